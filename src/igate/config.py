@@ -1,0 +1,448 @@
+"""Typed configuration with the paper's deployed defaults.
+
+Sources, in order of precedence (last wins):
+  1. the defaults below (the paper's Table II and text; every number cites why);
+  2. a TOML file (``--config FILE``), read with the stdlib ``tomllib``;
+  3. repeated ``--set section.key=value`` overrides (values parsed as TOML scalars,
+     falling back to a bare string).
+
+Every value is validated on load; an invalid one raises :class:`ConfigError`
+naming the key, the value and what is allowed.  The resolved configuration is
+written into every run's manifest (``Config.to_dict()``).
+
+Sections are frozen dataclasses.  Each field carries a ``spec`` in its metadata
+(type, range or choices, unit, doc); validation and ``igate config show`` read it.
+Add a parameter by adding a field with ``_f(...)`` to its section.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+
+class ConfigError(ValueError):
+    """An invalid configuration key or value (a user error: printed, never a traceback)."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    kind: type
+    doc: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[Any, ...] | None = None
+    lo_open: bool = False  # lo is exclusive
+    nullable: bool = False
+
+    def allowed(self) -> str:
+        if self.choices is not None:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        name = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}.get(
+            self.kind, self.kind.__name__
+        )
+        if self.lo is not None and self.hi is not None:
+            lb = "(" if self.lo_open else "["
+            return f"{name} in {lb}{self.lo}, {self.hi}]"
+        if self.lo is not None:
+            return f"{name} {'>' if self.lo_open else '>='} {self.lo}"
+        if self.hi is not None:
+            return f"{name} <= {self.hi}"
+        return name + (" or empty" if self.nullable else "")
+
+
+def _f(default: Any, kind: type, doc: str, **kw: Any) -> Any:
+    return field(default=default, metadata={"spec": Spec(kind=kind, doc=doc, **kw)})
+
+
+# --------------------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    # Paper §III-A: "hands every second frame and faces every fourth" (consumed frames).
+    hands_every_n: int = _f(2, int, "run MediaPipe Hands on every Nth consumed frame", lo=1, hi=100)
+    faces_every_n: int = _f(4, int, "run MediaPipe face detection on every Nth consumed frame", lo=1, hi=100)
+    # The paper's single-hand path: the perception returns one hand, never bound to a face.
+    max_num_hands: int = _f(1, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
+    hand_model_complexity: int = _f(1, int, "MediaPipe Hands model_complexity", choices=(0, 1))
+    min_hand_detection_confidence: float = _f(0.5, float, "MediaPipe Hands min_detection_confidence", lo=0.0, hi=1.0)
+    min_hand_tracking_confidence: float = _f(0.5, float, "MediaPipe Hands min_tracking_confidence", lo=0.0, hi=1.0)
+    # Full range: on the HaGRID photos it finds 20/20 faces against 12/20 for short range.
+    face_model_selection: int = _f(1, int, "MediaPipe face detection model_selection (1 = full range)", choices=(0, 1))
+    min_face_detection_confidence: float = _f(0.5, float, "MediaPipe face min_detection_confidence", lo=0.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class GestureConfig:
+    classifier: str = _f("rule", str, "gesture classifier", choices=("rule", "svm"))
+    model_path: str = _f("", str, "SVM artifact (.npz) for classifier=svm", nullable=True)
+    model_sha256: str = _f("", str, "pin the SVM artifact's SHA-256 (hex); empty = no pin", nullable=True)
+    # Paper §III-A: EMA alpha 0.35 on f_t, reset when the hand is lost.
+    ema_alpha: float = _f(0.35, float, "rule: EMA smoothing factor on f_t", lo=0.0, hi=1.0, lo_open=True)
+    theta_dir: float = _f(0.10, float, "rule: |v| component threshold, normalised image units", lo=0.0, hi=1.0)
+    theta_scale: float = _f(0.18, float, "rule: |delta s_t| threshold for FORWARD/BACK", lo=0.0, hi=10.0)
+    # As deployed, delta s_t is NOT divided by delta t (the paper's documented defect).
+    scale_divide_by_dt: bool = _f(False, bool, "rule: divide delta s_t by delta t (fixes the paper's defect)")
+    feature_variant: str = _f("image", str, "SVM features", choices=("image", "scale_invariant", "kinivi2d"))
+    mirror_left: bool = _f(False, bool, "scale_invariant: mirror left hands onto right")
+    svm_C: float = _f(10.0, float, "SVM C", lo=0.0, hi=1e6, lo_open=True)
+    svm_gamma: str = _f("scale", str, "SVM gamma ('scale', 'auto' or a positive number)")
+    test_fraction: float = _f(0.25, float, "held-out fraction of the stratified split", lo=0.0, hi=1.0, lo_open=True)
+    split_seed: int = _f(42, int, "stratified split seed", lo=0)
+    samples_per_class: int = _f(400, int, "capture: frames recorded per class", lo=1, hi=100000)
+
+
+@dataclass(frozen=True)
+class DlibEmbedderConfig:
+    # Measured on 75 real photos of 18 people (shared/notes/face-verification.md): with
+    # dlib's unit descriptors 0.55/0.45 admit every impostor; 0.95/0.93 gave 0/694 false
+    # opens and 0/56 misses on stills.  Calibrate on drone video (igate calibrate-gate).
+    tau_on: float = _f(0.95, float, "dlib: open the gate at cosine >= tau_on", lo=-1.0, hi=1.0)
+    tau_off: float = _f(0.93, float, "dlib: scored crops below tau_off count toward closing", lo=-1.0, hi=1.0)
+
+
+@dataclass(frozen=True)
+class ArcfaceOnnxEmbedderConfig:
+    # The paper's ArcFace MobileFaceNet (insightface w600k_mbf.onnx) operating point.
+    tau_on: float = _f(0.55, float, "arcface_onnx: open threshold", lo=-1.0, hi=1.0)
+    tau_off: float = _f(0.45, float, "arcface_onnx: close threshold", lo=-1.0, hi=1.0)
+    model_path: str = _f("", str, "path to a user-supplied ArcFace ONNX model (e.g. w600k_mbf.onnx)", nullable=True)
+    model_sha256: str = _f("", str, "pin the ONNX model's SHA-256 (hex); empty = no pin", nullable=True)
+
+
+@dataclass(frozen=True)
+class IdentityConfig:
+    embedder: str = _f("dlib", str, "face embedder", choices=("dlib", "arcface_onnx"))
+    # 'aligned' by default (EER 0.04% with dlib); 'padded' reproduces the paper's unaligned crop.
+    crop: str = _f("aligned", str, "face crop", choices=("aligned", "padded"))
+    padded_crop_margin: float = _f(0.2, float, "padded crop: margin added on each side, fraction of the box", lo=0.0, hi=2.0)
+    enrol_n: int = _f(20, int, "enrolment: accepted crops averaged into the template (paper N=20)", lo=1, hi=1000)
+    enrol_min_face_px: int = _f(40, int, "enrolment: minimum face box side in px", lo=8, hi=2000)
+    enrol_min_score: float = _f(0.6, float, "enrolment: minimum detection score", lo=0.0, hi=1.0)
+    enrol_min_sharpness: float = _f(10.0, float, "enrolment: minimum variance of the Laplacian on the crop", lo=0.0)
+    enrol_timeout_s: float = _f(60.0, float, "enrolment: give up after this long", lo=0.0, lo_open=True)
+    k: int = _f(3, int, "Schmitt trigger: consecutive scored crops below tau_off to close (shared)", lo=1, hi=100)
+    # Paper: crops whose detection is older than 0.35 s are refused (stale-box fix).
+    max_crop_age_s: float = _f(0.35, float, "refuse crops whose detection is older than this (Delta_max)", lo=0.0)
+    # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
+    gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
+    max_faces_embedded: int = _f(2, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    dlib: DlibEmbedderConfig = field(default_factory=DlibEmbedderConfig)
+    arcface_onnx: ArcfaceOnnxEmbedderConfig = field(default_factory=ArcfaceOnnxEmbedderConfig)
+
+    def thresholds(self) -> tuple[float, float]:
+        """(tau_on, tau_off) of the selected embedder: thresholds belong to the embedder."""
+        sub = getattr(self, self.embedder)
+        return float(sub.tau_on), float(sub.tau_off)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    rc_rate_hz: float = _f(10.0, float, "RC transmit rate (paper: 10 Hz)", lo=1.0, hi=50.0)
+    mode_hold_s: float = _f(1.2, float, "a mode is held at least this long before a higher one takes over", lo=0.0)
+    mode_release_s: float = _f(0.8, float, "a mode is released after its condition is false this long", lo=0.0)
+    face_hold_s: float = _f(2.0, float, "arbiter holds its face predicate across detection gaps", lo=0.0)
+    search_after_s: float = _f(10.0, float, "nothing seen this long starts the search sweep", lo=0.0)
+    search_duration_s: float = _f(28.0, float, "search sweep duration (one rotation at ~13 deg/s)", lo=0.0)
+    search_yaw_rate_deg_s: float = _f(13.0, float, "search sweep yaw rate", lo=0.0, hi=100.0, lo_open=True)
+    battery_failsafe_pct: float = _f(15.0, float, "battery at or below this lands, irreversibly per arming", lo=0.0, hi=100.0)
+    # rho* = 0.075 of the frame area (face-box area / frame area): ~0.94 m standoff.
+    follow_target_area_frac: float = _f(0.075, float, "face-follow target: face-box area / frame area", lo=0.0, hi=1.0, lo_open=True)
+    follow_yaw_gain: float = _f(120.0, float, "face follow: yaw rc per unit of horizontal centre offset (frame widths)", lo=0.0)
+    follow_throttle_gain: float = _f(120.0, float, "face follow: throttle rc per unit vertical offset (frame heights)", lo=0.0)
+    follow_pitch_gain: float = _f(250.0, float, "face follow: pitch rc per unit of relative sqrt-area error", lo=0.0)
+    follow_max_rc: int = _f(30, int, "face follow: |rc| limit per axis", lo=0, hi=100)
+    follow_deadband_frac: float = _f(0.02, float, "face follow: centre offsets below this are zeroed", lo=0.0, hi=0.5)
+    # A sustained command moves ~3.9 m in 6 s (the paper): 0.65 m/s.
+    gesture_speed_m_s: float = _f(0.65, float, "gesture translation speed", lo=0.0, hi=5.0)
+    # The emulator's (documented) body velocity at |rc| = 100; a real Tello is configured the same way.
+    rc_full_scale_m_s: float = _f(1.0, float, "body speed at |rc| = 100", lo=0.0, hi=10.0, lo_open=True)
+    rc_full_scale_yaw_deg_s: float = _f(100.0, float, "yaw rate at |rc| = 100", lo=0.0, hi=1000.0, lo_open=True)
+    video_stale_hover_s: float = _f(0.5, float, "no new frame this long -> hover", lo=0.0)
+    link_lost_land_s: float = _f(5.0, float, "telemetry or video lost this long -> land", lo=0.0)
+
+    def gesture_rc(self) -> int:
+        """|rc| that gives gesture_speed_m_s (65 with the defaults)."""
+        return int(round(min(100.0, 100.0 * self.gesture_speed_m_s / self.rc_full_scale_m_s)))
+
+    def search_yaw_rc(self) -> int:
+        """yaw rc that gives search_yaw_rate_deg_s (13 with the defaults)."""
+        return int(round(min(100.0, 100.0 * self.search_yaw_rate_deg_s / self.rc_full_scale_yaw_deg_s)))
+
+
+@dataclass(frozen=True)
+class LinkConfig:
+    drone_ip: str = _f("192.168.10.1", str, "the Tello's IPv4 address (a literal)")
+    # 'auto' asks the kernel which local address routes to drone_ip (no packet is sent);
+    # never a hard-coded wildcard.
+    local_ip: str = _f("auto", str, "local IPv4 address to bind ('auto' = the route to drone_ip)")
+    command_port: int = _f(8889, int, "drone command port", lo=1, hi=65535)
+    local_command_port: int = _f(0, int, "local port for commands/replies (0 = ephemeral)", lo=0, hi=65535)
+    state_port: int = _f(8890, int, "local telemetry port", lo=1, hi=65535)
+    video_port: int = _f(11111, int, "local video port", lo=1, hi=65535)
+    command_timeout_s: float = _f(7.0, float, "reply timeout for ordinary commands", lo=0.0, lo_open=True)
+    read_timeout_s: float = _f(1.0, float, "reply timeout for read queries (battery? ...)", lo=0.0, lo_open=True)
+    takeoff_timeout_s: float = _f(20.0, float, "reply timeout for takeoff/land", lo=0.0, lo_open=True)
+    idempotent_retries: int = _f(3, int, "attempts for idempotent commands (command, streamon, reads)", lo=1, hi=20)
+    rc_ttl_s: float = _f(0.3, float, "RC sender sends zeros once the setpoint is older than this", lo=0.0, lo_open=True)
+    first_state_timeout_s: float = _f(3.0, float, "connect(): wait this long for the first state packet", lo=0.0, lo_open=True)
+    video_watchdog_s: float = _f(2.0, float, "no new frame this long reopens the decoder", lo=0.0, lo_open=True)
+    takeoff_done_height_cm: float = _f(20.0, float, "takeoff counts as done at h >= this (lost reply)", lo=0.0)
+
+
+@dataclass(frozen=True)
+class NarratorConfig:
+    backend: str = _f("template", str, "template | embedded | gguf:PATH | openai:URL")
+    queue_size: int = _f(8, int, "bounded drop-oldest queue of decisions to narrate", lo=1, hi=10000)
+    deadline_s: float = _f(2.0, float, "generation deadline; the template is logged instead", lo=0.0, lo_open=True)
+    max_tokens: int = _f(48, int, "generation length cap", lo=1, hi=4096)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    runs_dir: str = _f("runs", str, "where run directories are created")
+    seed: int = _f(0, int, "global seed recorded in the manifest", lo=0)
+
+
+@dataclass(frozen=True)
+class Config:
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    gesture: GestureConfig = field(default_factory=GestureConfig)
+    identity: IdentityConfig = field(default_factory=IdentityConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    link: LinkConfig = field(default_factory=LinkConfig)
+    narrator: NarratorConfig = field(default_factory=NarratorConfig)
+    run: RunConfig = field(default_factory=RunConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def get(self, dotted: str) -> Any:
+        obj: Any = self
+        for part in dotted.split("."):
+            obj = getattr(obj, part)
+        return obj
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def _is_section(tp: Any) -> bool:
+    return dataclasses.is_dataclass(tp)
+
+
+def _section_types(cls: type) -> dict[str, Any]:
+    import typing
+
+    return typing.get_type_hints(cls)
+
+
+def _coerce(key: str, value: Any, spec: Spec) -> Any:
+    def bad(extra: str = "") -> ConfigError:
+        return ConfigError(
+            f"invalid configuration value for {key!r}: {value!r}; expected {spec.allowed()}{extra}"
+        )
+
+    kind = spec.kind
+    if kind is bool:
+        if isinstance(value, bool):
+            v: Any = value
+        elif isinstance(value, str) and value.lower() in ("true", "false"):
+            v = value.lower() == "true"
+        else:
+            raise bad()
+    elif kind is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+            else:
+                raise bad()
+        v = int(value)
+    elif kind is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad()
+        v = float(value)
+        if not math.isfinite(v):
+            raise bad()
+    elif kind is str:
+        if not isinstance(value, str):
+            raise bad()
+        v = value
+    else:  # pragma: no cover - only the kinds above are used
+        raise bad()
+    if spec.choices is not None and v not in spec.choices:
+        raise bad()
+    if spec.lo is not None and (v < spec.lo or (spec.lo_open and v == spec.lo)):
+        raise bad()
+    if spec.hi is not None and v > spec.hi:
+        raise bad()
+    return v
+
+
+def _build(cls: type, data: Mapping[str, Any], prefix: str) -> Any:
+    hints = _section_types(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for name in data:
+        if name not in fields:
+            known = ", ".join(sorted(fields))
+            where = f"section {prefix.rstrip('.')!r}" if prefix else "the top level"
+            raise ConfigError(f"unknown configuration key {prefix + name!r}; {where} has: {known}")
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        tp = hints[name]
+        key = prefix + name
+        if _is_section(tp):
+            sub = data.get(name, {})
+            if not isinstance(sub, Mapping):
+                raise ConfigError(f"configuration key {key!r} is a section; got the value {sub!r}")
+            kwargs[name] = _build(tp, sub, key + ".")
+        elif name in data:
+            kwargs[name] = _coerce(key, data[name], f.metadata["spec"])
+    obj = cls(**kwargs)
+    _cross_check(obj, prefix)
+    return obj
+
+
+def _cross_check(obj: Any, prefix: str) -> None:
+    if isinstance(obj, (DlibEmbedderConfig, ArcfaceOnnxEmbedderConfig)):
+        if obj.tau_off > obj.tau_on:
+            raise ConfigError(
+                f"invalid thresholds for {prefix.rstrip('.')!r}: tau_off {obj.tau_off} > tau_on "
+                f"{obj.tau_on}; expected tau_off <= tau_on (a Schmitt trigger needs a gap)"
+            )
+    if isinstance(obj, GestureConfig):
+        g = obj.svm_gamma
+        if g not in ("scale", "auto"):
+            try:
+                ok = float(g) > 0
+            except ValueError:
+                ok = False
+            if not ok:
+                raise ConfigError(
+                    f"invalid configuration value for {prefix + 'svm_gamma'!r}: {g!r}; "
+                    "expected 'scale', 'auto' or a positive number"
+                )
+    if isinstance(obj, IdentityConfig):
+        sub = getattr(obj, obj.embedder, None)
+        if sub is None or not hasattr(sub, "tau_on") or not hasattr(sub, "tau_off"):
+            raise ConfigError(
+                f"embedder {obj.embedder!r} has no thresholds of its own in identity.{obj.embedder}; "
+                "every embedder needs its own tau_on/tau_off"
+            )
+    if isinstance(obj, NarratorConfig):
+        b = obj.backend
+        if not (b in ("template", "embedded") or b.startswith("gguf:") or b.startswith("openai:")):
+            raise ConfigError(
+                f"invalid configuration value for {prefix + 'backend'!r}: {b!r}; expected "
+                "'template', 'embedded', 'gguf:PATH' or 'openai:URL'"
+            )
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``section.key=value`` → (path, value).  Values are TOML scalars, else bare strings."""
+    if "=" not in text:
+        raise ConfigError(f"invalid --set {text!r}; expected section.key=value")
+    key, raw = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not p for p in key.split(".")):
+        raise ConfigError(f"invalid --set {text!r}; expected section.key=value")
+    raw = raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key.split("."), value
+
+
+def _merge(dst: dict[str, Any], path: Sequence[str], value: Any) -> None:
+    node = dst
+    for p in path[:-1]:
+        nxt = node.setdefault(p, {})
+        if not isinstance(nxt, dict):
+            raise ConfigError(f"configuration key {'.'.join(path)!r}: {p!r} is not a section")
+        node = nxt
+    node[path[-1]] = value
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: Sequence[str] = (),
+    *,
+    base: Mapping[str, Any] | None = None,
+) -> Config:
+    """Resolve defaults ← ``base`` dict ← TOML file ← ``--set`` overrides, validated."""
+    data: dict[str, Any] = {}
+    if base:
+        _deep_update(data, base)
+    if path is not None:
+        p = Path(path)
+        try:
+            raw = p.read_bytes()
+        except OSError as e:
+            raise ConfigError(f"cannot read configuration file {str(p)!r}: {e.strerror}") from None
+        try:
+            _deep_update(data, tomllib.loads(raw.decode("utf-8")))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+            raise ConfigError(f"configuration file {str(p)!r} is not valid TOML: {e}") from None
+    for text in overrides:
+        keys, value = parse_override(text)
+        _merge(data, keys, value)
+    return _build(Config, data, "")
+
+
+def _deep_update(dst: dict[str, Any], src: Mapping[str, Any]) -> None:
+    for k, v in src.items():
+        if isinstance(v, Mapping) and isinstance(dst.get(k), dict):
+            _deep_update(dst[k], v)
+        elif isinstance(v, Mapping):
+            dst[k] = {}
+            _deep_update(dst[k], v)
+        else:
+            dst[k] = v
+
+
+def iter_specs(cls: type = Config, prefix: str = "") -> list[tuple[str, Spec, Any]]:
+    """All (dotted key, spec, default) triples, for docs and ``config show``."""
+    out: list[tuple[str, Spec, Any]] = []
+    hints = _section_types(cls)
+    default = cls()
+    for f in dataclasses.fields(cls):
+        tp = hints[f.name]
+        if _is_section(tp):
+            out.extend(iter_specs(tp, prefix + f.name + "."))
+        else:
+            out.append((prefix + f.name, f.metadata["spec"], getattr(default, f.name)))
+    return out
+
+
+def to_toml(cfg: Config) -> str:
+    """Render a resolved configuration as TOML (``igate config show``)."""
+
+    def scalar(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+        return repr(v)
+
+    lines: list[str] = []
+
+    def emit(d: Mapping[str, Any], name: str) -> None:
+        flat = {k: v for k, v in d.items() if not isinstance(v, Mapping)}
+        subs = {k: v for k, v in d.items() if isinstance(v, Mapping)}
+        if name:
+            lines.append(f"[{name}]")
+        for k, v in flat.items():
+            lines.append(f"{k} = {scalar(v)}")
+        if name:
+            lines.append("")
+        for k, v in subs.items():
+            emit(v, f"{name}.{k}" if name else k)
+
+    emit(cfg.to_dict(), "")
+    return "\n".join(lines).rstrip() + "\n"

@@ -1,0 +1,95 @@
+"""Typed values that flow between the video link, perception, identity and control.
+
+Coordinate spaces are named in the fields: ``*_norm`` is MediaPipe-normalised image
+coordinates (x right, y down, both in [0, 1] of the frame, the camera's own
+un-mirrored view); ``*_px`` is pixels.  Times are seconds on the injected
+monotonic clock (``igate.clock``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One decoded video frame as handed out by the latest-frame buffer."""
+
+    seq: int  # monotonically increasing per link (never reused, even across decoder reopens)
+    image_bgr: np.ndarray  # H x W x 3 uint8, BGR (OpenCV order)
+    t_rx: float  # arrival of the last datagram of this frame
+    t_decoded: float  # when decoding finished
+    decode_ms: float  # decoder cost for this frame
+
+    @property
+    def height_px(self) -> int:
+        return int(self.image_bgr.shape[0])
+
+    @property
+    def width_px(self) -> int:
+        return int(self.image_bgr.shape[1])
+
+
+@dataclass(frozen=True, slots=True)
+class HandReading:
+    """One hand from MediaPipe Hands."""
+
+    landmarks_norm: np.ndarray  # (21, 3) float: x, y normalised to the image; z MediaPipe relative depth
+    handedness: str  # "Left" | "Right" as MediaPipe labels it on the un-mirrored image
+    score: float  # handedness score
+    box_norm: tuple[float, float, float, float]  # landmark box (x_min, y_min, x_max, y_max)
+    seq: int
+    t_rx: float
+
+    @property
+    def box_area_norm(self) -> float:
+        x0, y0, x1, y1 = self.box_norm
+        return max(0.0, x1 - x0) * max(0.0, y1 - y0)
+
+
+@dataclass(frozen=True, slots=True)
+class FaceDetection:
+    """One face from MediaPipe face detection (all faces of a frame are returned)."""
+
+    box_norm: tuple[float, float, float, float]  # (x_min, y_min, width, height), normalised
+    # 6 keypoints, normalised (x, y): right eye, left eye, nose tip, mouth centre,
+    # right ear tragion, left ear tragion (MediaPipe order; "right" = the subject's right).
+    keypoints_norm: np.ndarray  # (6, 2)
+    score: float
+    seq: int
+    t_rx: float
+    image_w_px: int
+    image_h_px: int
+
+    @property
+    def box_px(self) -> tuple[float, float, float, float]:
+        """(x, y, w, h) in pixels."""
+        x, y, w, h = self.box_norm
+        return (x * self.image_w_px, y * self.image_h_px, w * self.image_w_px, h * self.image_h_px)
+
+    @property
+    def keypoints_px(self) -> np.ndarray:
+        return self.keypoints_norm * np.array([self.image_w_px, self.image_h_px], dtype=float)
+
+    @property
+    def area_frac(self) -> float:
+        """rho_t: face-box area / frame area (the follower's controlled variable)."""
+        _, _, w, h = self.box_norm
+        return max(0.0, w) * max(0.0, h)
+
+    @property
+    def centre_norm(self) -> tuple[float, float]:
+        x, y, w, h = self.box_norm
+        return (x + w / 2.0, y + h / 2.0)
+
+
+@dataclass(frozen=True, slots=True)
+class StageResult:
+    """What a throttled perception stage produced on one frame, with its cost."""
+
+    ran: bool
+    cost_ms: float | None  # None when the stage did not run (throttled): no latency sample
+    hands: tuple[HandReading, ...] = field(default=())
+    faces: tuple[FaceDetection, ...] = field(default=())
