@@ -24,8 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from igate.errors import UserError
 
-class ConfigError(ValueError):
+
+class ConfigError(UserError, ValueError):
     """An invalid configuration key or value (a user error: printed, never a traceback)."""
 
 
@@ -38,8 +40,12 @@ class Spec:
     choices: tuple[Any, ...] | None = None
     lo_open: bool = False  # lo is exclusive
     nullable: bool = False
+    allowed_text: str | None = None  # overrides the generated description
+    numbers_as_str: bool = False  # a str field that also takes a number (e.g. svm_gamma)
 
     def allowed(self) -> str:
+        if self.allowed_text:
+            return self.allowed_text
         if self.choices is not None:
             return "one of " + ", ".join(repr(c) for c in self.choices)
         name = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}.get(
@@ -75,6 +81,9 @@ class PerceptionConfig:
     # Full range: on the HaGRID photos it finds 20/20 faces against 12/20 for short range.
     face_model_selection: int = _f(1, int, "MediaPipe face detection model_selection (1 = full range)", choices=(0, 1))
     min_face_detection_confidence: float = _f(0.5, float, "MediaPipe face min_detection_confidence", lo=0.0, hi=1.0)
+    # Legacy Hands keeps only the previous ROI (no timestamps, no smoothing): after a gap
+    # longer than this the graph is reset and re-detects (0.5 s ~ 7 hand calls at 15 Hz).
+    hand_retrack_gap_s: float = _f(0.5, float, "reset MediaPipe Hands tracking after a frame gap longer than this", lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -88,10 +97,15 @@ class GestureConfig:
     theta_scale: float = _f(0.18, float, "rule: |delta s_t| threshold for FORWARD/BACK", lo=0.0, hi=10.0)
     # As deployed, delta s_t is NOT divided by delta t (the paper's documented defect).
     scale_divide_by_dt: bool = _f(False, bool, "rule: divide delta s_t by delta t (fixes the paper's defect)")
+    # With the fix, theta_scale keeps its meaning at the deployed cadence: delta s_t is
+    # rescaled to this interval (hands every 2nd frame at 30 fps = 66.7 ms).
+    scale_ref_dt_s: float = _f(0.0667, float, "rule: reference interval for scale_divide_by_dt", lo=0.0, hi=10.0, lo_open=True)
     feature_variant: str = _f("image", str, "SVM features", choices=("image", "scale_invariant", "kinivi2d"))
     mirror_left: bool = _f(False, bool, "scale_invariant: mirror left hands onto right")
     svm_C: float = _f(10.0, float, "SVM C", lo=0.0, hi=1e6, lo_open=True)
-    svm_gamma: str = _f("scale", str, "SVM gamma ('scale', 'auto' or a positive number)")
+    svm_gamma: str = _f(
+        "scale", str, "SVM gamma", allowed_text="'scale', 'auto' or a positive number", numbers_as_str=True
+    )
     test_fraction: float = _f(0.25, float, "held-out fraction of the stratified split", lo=0.0, hi=1.0, lo_open=True)
     split_seed: int = _f(42, int, "stratified split seed", lo=0)
     samples_per_class: int = _f(400, int, "capture: frames recorded per class", lo=1, hi=100000)
@@ -165,6 +179,9 @@ class ControlConfig:
     rc_full_scale_yaw_deg_s: float = _f(100.0, float, "yaw rate at |rc| = 100", lo=0.0, hi=1000.0, lo_open=True)
     video_stale_hover_s: float = _f(0.5, float, "no new frame this long -> hover", lo=0.0)
     link_lost_land_s: float = _f(5.0, float, "telemetry or video lost this long -> land", lo=0.0)
+    # Hands run on every 2nd frame: at the paper's 8.4 fps in flight a reading arrives every
+    # ~0.24 s, so 0.5 s tolerates one missed hand inference and no more (= video_stale_hover_s).
+    gesture_max_age_s: float = _f(0.5, float, "a hand reading older than this is no gesture", lo=0.0)
 
     def gesture_rc(self) -> int:
         """|rc| that gives gesture_speed_m_s (65 with the defaults)."""
@@ -270,6 +287,8 @@ def _coerce(key: str, value: Any, spec: Spec) -> Any:
         if not math.isfinite(v):
             raise bad()
     elif kind is str:
+        if spec.numbers_as_str and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = repr(value)
         if not isinstance(value, str):
             raise bad()
         v = value

@@ -1,0 +1,130 @@
+"""Reading a run directory back, with clear errors naming file and row."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from igate.runlog.schema import SCHEMA_VERSION, TABLES
+from igate.runlog.writer import RunLogError
+
+
+def _parse(value: str, type_: str) -> Any:
+    if value == "":
+        return None
+    if type_ == "int":
+        return int(value)
+    if type_ == "float":
+        v = float(value)
+        if math.isnan(v):
+            return None
+        return v
+    if type_ == "bool":
+        if value in ("1", "true", "True"):
+            return True
+        if value in ("0", "false", "False"):
+            return False
+        raise ValueError("not a boolean (expected 0 or 1)")
+    return value
+
+
+@dataclass
+class Run:
+    path: Path
+    manifest: dict[str, Any]
+    tables: dict[str, list[dict[str, Any]]]
+    summary: dict[str, Any] | None
+    warnings: list[str] = field(default_factory=list)
+
+    def column(self, table: str, name: str) -> list[Any]:
+        return [r.get(name) for r in self.tables.get(table, [])]
+
+
+def read_table(path: Path, table: str, warnings: list[str] | None = None) -> list[dict[str, Any]]:
+    """Parse one table; a truncated last line (no newline) is dropped with a warning."""
+    cols = {c.name: c.type for c in TABLES[table]}
+    try:
+        raw = path.read_bytes()
+    except OSError as e:
+        raise RunLogError(f"{path}: cannot read table: {e.strerror}") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise RunLogError(f"{path}: not UTF-8 text (byte {e.start})") from None
+    if not text:
+        raise RunLogError(f"{path}: empty file; expected a header line with columns {list(cols)}")
+    lines = text.split("\n")
+    truncated = lines[-1] != ""
+    if truncated:
+        # The writer flushes complete lines; a line without '\n' was being written when the
+        # process died.  It is the one row a crash may lose.
+        if warnings is not None:
+            warnings.append(f"{path.name}: dropped an incomplete last row (the run did not end cleanly)")
+        lines = lines[:-1]
+    else:
+        lines = lines[:-1]
+    if not lines:
+        raise RunLogError(f"{path}: truncated before the header line")
+    rows_iter = csv.reader(lines)
+    header = next(rows_iter)
+    missing = [c for c in cols if c not in header]
+    if missing:
+        raise RunLogError(f"{path}: header lacks column(s) {missing}; found {header}")
+    out: list[dict[str, Any]] = []
+    for lineno, cells in enumerate(rows_iter, start=2):
+        if len(cells) != len(header):
+            raise RunLogError(
+                f"{path}: row {lineno - 1} (line {lineno}) has {len(cells)} cells; expected {len(header)}"
+            )
+        row: dict[str, Any] = {}
+        for name, value in zip(header, cells):
+            t = cols.get(name, "str")
+            try:
+                row[name] = _parse(value, t)
+            except ValueError:
+                raise RunLogError(
+                    f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} is not {t}"
+                ) from None
+        out.append(row)
+    return out
+
+
+def load_run(path: str | Path) -> Run:
+    p = Path(path)
+    if not p.is_dir():
+        raise RunLogError(f"{str(p)!r} is not a run directory (no such directory)")
+    mpath = p / "manifest.json"
+    if not mpath.exists():
+        raise RunLogError(f"{mpath}: missing; a run directory needs the manifest written before arming")
+    try:
+        manifest = json.loads(mpath.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise RunLogError(f"{mpath}: not valid JSON ({e})") from None
+    if not isinstance(manifest, dict):
+        raise RunLogError(f"{mpath}: expected a JSON object")
+    version = manifest.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise RunLogError(
+            f"{mpath}: schema_version {version!r}; this IGate reads schema version {SCHEMA_VERSION}"
+        )
+    warnings: list[str] = []
+    tables: dict[str, list[dict[str, Any]]] = {}
+    for t in TABLES:
+        tp = p / f"{t}.csv"
+        if not tp.exists():
+            raise RunLogError(f"{tp}: missing table (every run has all of {', '.join(TABLES)})")
+        tables[t] = read_table(tp, t, warnings)
+    summary = None
+    sp = p / "summary.json"
+    if sp.exists():
+        try:
+            summary = json.loads(sp.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as e:
+            raise RunLogError(f"{sp}: not valid JSON ({e})") from None
+    else:
+        warnings.append("summary.json missing: the run did not shut down cleanly")
+    return Run(path=p, manifest=manifest, tables=tables, summary=summary, warnings=warnings)

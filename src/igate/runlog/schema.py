@@ -1,0 +1,187 @@
+"""The run-record format: tables, columns, types, units, and the time definitions.
+
+A run directory ``runs/<YYYYMMDDTHHMMSSZ>-<4 hex>/`` holds:
+
+- ``manifest.json`` — written (atomically) **before arming**; never rewritten.
+- ``schema.json`` — this module's tables rendered as JSON (every column's type,
+  unit and meaning, plus :data:`TIME_DEFINITIONS`).
+- one CSV table per stream (``<table>.csv``), header first, **flushed per row**, so
+  a killed process loses at most the row it was writing.  Parquet cannot survive a
+  kill, so it is offered only as an export.  ``pandas.read_csv(run / "frames.csv")``
+  loads any table in one line.
+- ``summary.json`` — written at a clean shutdown (counters, end time); absent after
+  a crash, which the reader reports.
+
+A run directory never contains a face template or an embedding.
+
+Empty cells mean "not applicable on this row" (e.g. a throttled stage that did not
+run has an empty cost column: it contributes no latency sample).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+SCHEMA_VERSION = 1
+
+#: The definitions every latency figure in IGate uses (foundation issue).
+TIME_DEFINITIONS: dict[str, str] = {
+    "clock": "all t_* columns are seconds on one monotonic clock (CLOCK_MONOTONIC, or the "
+    "injected clock of a replay); wall time appears only in the manifest",
+    "t_rx": "arrival of the last datagram of a frame",
+    "frame_age_ms": "t_consume - t_rx",
+    "camera_to_command_ms": "t_setpoint - t_rx, for the frame whose perception produced the setpoint",
+    "transmit_wait_ms": "t_sent - t_setpoint",
+    "rc_jitter_ms": "|t_send_i - (t_0 + i * 100 ms)| for the i-th RC transmission of the run",
+    "every_nth": "'every 2nd/4th frame' counts consumed frames (consumed_index), not received ones",
+    "throttled_stages": "a throttled stage contributes a latency sample only on frames where it ran",
+    "dedup": "frames are deduplicated by sequence number before any rate is computed",
+}
+
+
+@dataclass(frozen=True)
+class Column:
+    name: str
+    type: str  # "int" | "float" | "str" | "bool"
+    unit: str  # "" when dimensionless
+    doc: str
+
+
+def _c(name: str, type_: str, unit: str, doc: str) -> Column:
+    return Column(name, type_, unit, doc)
+
+
+TABLES: dict[str, tuple[Column, ...]] = {
+    "telemetry": (
+        _c("t_rx", "float", "s", "receive time of the state packet"),
+        _c("battery_pct", "int", "%", "bat"),
+        _c("height_cm", "int", "cm", "h"),
+        _c("tof_cm", "int", "cm", "tof"),
+        _c("baro_m", "float", "m", "baro"),
+        _c("yaw_deg", "int", "deg", "yaw (signed)"),
+        _c("pitch_deg", "int", "deg", "pitch"),
+        _c("roll_deg", "int", "deg", "roll"),
+        _c("vgx", "int", "dm/s", "vgx (units undocumented by DJI)"),
+        _c("vgy", "int", "dm/s", "vgy"),
+        _c("vgz", "int", "dm/s", "vgz"),
+        _c("templ_c", "int", "degC", "templ"),
+        _c("temph_c", "int", "degC", "temph"),
+        _c("motor_time_s", "int", "s", "time"),
+        _c("agx", "float", "0.001 g", "agx"),
+        _c("agy", "float", "0.001 g", "agy"),
+        _c("agz", "float", "0.001 g", "agz"),
+        _c("mid", "int", "", "mission pad id (-1/-2 when none)"),
+    ),
+    "frames": (
+        _c("seq", "int", "", "frame sequence number from the link (unique per frame)"),
+        _c("consumed_index", "int", "", "0-based index among consumed frames (throttling counts these)"),
+        _c("t_rx", "float", "s", "arrival of the frame's last datagram"),
+        _c("t_consume", "float", "s", "when the pipeline took the frame from the buffer"),
+        _c("frame_age_ms", "float", "ms", "t_consume - t_rx"),
+        _c("decode_ms", "float", "ms", "decoder cost"),
+        _c("dropped_before", "int", "", "frames overwritten in the buffer since the previous consumed frame"),
+        _c("hands_ran", "bool", "", "MediaPipe Hands ran on this frame"),
+        _c("hand_ms", "float", "ms", "hand landmark cost (empty unless hands_ran)"),
+        _c("n_hands", "int", "", "hands found (empty unless hands_ran)"),
+        _c("handedness", "str", "", "Left|Right of the hand used"),
+        _c("hand_scale", "float", "", "palm length in normalised image units"),
+        _c("gesture", "str", "", "classifier output (CENTER..BACK, none); empty unless hands_ran"),
+        _c("gesture_confidence", "float", "", "classifier confidence"),
+        _c("rule_ms", "float", "ms", "rule classifier cost (only with classifier=rule, only when it ran)"),
+        _c("svm_ms", "float", "ms", "SVM classifier cost (only with classifier=svm, only when it ran)"),
+        _c("faces_ran", "bool", "", "MediaPipe face detection ran on this frame"),
+        _c("face_ms", "float", "ms", "face detection cost (empty unless faces_ran)"),
+        _c("n_faces", "int", "", "faces detected (empty unless faces_ran)"),
+        _c("face_area_frac", "float", "", "largest face box area / frame area"),
+        _c("embed_submitted", "int", "", "crops handed to the embedder process from this frame"),
+        _c("similarity", "float", "", "S_t: highest cosine applied to the gate on this frame (empty if none)"),
+        _c("detection_age_ms", "float", "ms", "age of the detection whose score was applied (t_apply - t_rx)"),
+        _c("embed_ms", "float", "ms", "embedder cost of the applied score (in the embedder process)"),
+        _c("authorized", "bool", "", "a_t after this frame"),
+        _c("gate_reason", "str", "", "why a_t is what it is (opened, held, closed_k, closed_absence, ...)"),
+    ),
+    "decisions": (
+        _c("t", "float", "s", "arbiter evaluation time (= t_setpoint)"),
+        _c("source", "str", "", "frame | tick (10 Hz tick with no new frame)"),
+        _c("seq", "int", "", "frame seq for source=frame"),
+        _c("t_rx", "float", "s", "t_rx of that frame"),
+        _c("camera_to_command_ms", "float", "ms", "t_setpoint - t_rx (source=frame only)"),
+        _c("mode", "str", "", "BATTERY_FAILSAFE|LINK_LOST|GESTURE|FACE_FOLLOW|SEARCH|HOVER|..."),
+        _c("prev_mode", "str", "", "mode before this decision"),
+        _c("candidate_mode", "str", "", "M*: highest-priority mode whose condition holds"),
+        _c("reason", "str", "", "machine-readable reason code"),
+        _c("reason_text", "str", "", "human-readable reason"),
+        _c("cmd_lr", "int", "rc", "roll: left(-)/right(+) -100..100"),
+        _c("cmd_fb", "int", "rc", "pitch: back(-)/forward(+)"),
+        _c("cmd_ud", "int", "rc", "throttle: down(-)/up(+)"),
+        _c("cmd_yaw", "int", "rc", "yaw: ccw(-)/cw(+)"),
+        _c("authorized", "bool", "", "a_t used by this decision"),
+        _c("gesture", "str", "", "gesture used by this decision"),
+        _c("battery_pct", "float", "%", "battery used by this decision"),
+        _c("failsafe_threshold_pct", "float", "%", "battery failsafe threshold in force"),
+    ),
+    "commands": (
+        _c("t_sent", "float", "s", "transmit time"),
+        _c("channel", "str", "", "rc | sdk"),
+        _c("text", "str", "", "the datagram as sent (the transmitted rc, after TTL and hover lock)"),
+        _c("rc_index", "int", "", "i: index of this RC transmission (rc only)"),
+        _c("t_setpoint", "float", "s", "compute time of the setpoint sent (rc only)"),
+        _c("transmit_wait_ms", "float", "ms", "t_sent - t_setpoint (rc only)"),
+        _c("rc_jitter_ms", "float", "ms", "|t_sent - (t_0 + i * period)| (rc only)"),
+        _c("ttl_zeroed", "bool", "", "zeros sent because the setpoint was older than the TTL"),
+        _c("suppressed", "bool", "", "hover lock: zeros transmitted instead of the logged command"),
+        _c("logged_lr", "int", "rc", "setpoint before suppression/TTL"),
+        _c("logged_fb", "int", "rc", ""),
+        _c("logged_ud", "int", "rc", ""),
+        _c("logged_yaw", "int", "rc", ""),
+        _c("reply", "str", "", "reply text (sdk only)"),
+        _c("t_reply", "float", "s", "reply receive time (sdk only)"),
+        _c("outcome", "str", "", "ok | error | timeout | decided_from_state | no_reply_expected"),
+    ),
+    "trials": (
+        _c("trial_id", "str", "", "unique id"),
+        _c("kind", "str", "", "flight | ground | webcam | cued_hold"),
+        _c("cue", "str", "", "cued class or scenario step"),
+        _c("t_start", "float", "s", "window start"),
+        _c("t_end", "float", "s", "window end"),
+        _c("expected_transition", "str", "", "e.g. HOVER->GESTURE; empty for cued holds"),
+        _c("notes", "str", "", "free text"),
+    ),
+    "narrator": (
+        _c("t_decision", "float", "s", "time of the decision narrated"),
+        _c("t_logged", "float", "s", "when the sentence was logged"),
+        _c("backend", "str", "", "template | embedded | gguf:... | openai:..."),
+        _c("source", "str", "", "model | template"),
+        _c("sentence", "str", "", "the logged sentence"),
+        _c("latency_ms", "float", "ms", "generation latency"),
+        _c("timed_out", "bool", "", "the deadline cancelled generation"),
+        _c("guard_rejected", "bool", "", "the fact guard rejected the model's sentence"),
+        _c("guard_reason", "str", "", "why"),
+        _c("queue_drops", "int", "", "decisions dropped from the queue so far"),
+    ),
+    "events": (
+        _c("t", "float", "s", "event time"),
+        _c("kind", "str", "", "e.g. video_reconnect, link_rehandshake, failsafe, takeoff, land, error"),
+        _c("detail", "str", "", "free text"),
+    ),
+}
+
+
+def schema_document() -> dict[str, Any]:
+    """The JSON written as ``schema.json``."""
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "format": "CSV, header first, one row per line, flushed per row; empty cell = not applicable",
+        "time_definitions": TIME_DEFINITIONS,
+        "tables": {
+            name: [
+                {"name": c.name, "type": c.type, "unit": c.unit, "doc": c.doc} for c in cols
+            ]
+            for name, cols in TABLES.items()
+        },
+    }
+
+
+def columns(table: str) -> tuple[str, ...]:
+    return tuple(c.name for c in TABLES[table])
