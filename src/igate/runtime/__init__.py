@@ -1,0 +1,1 @@
+"""igate.runtime: the flight session and the igate fly command."""

@@ -1,0 +1,401 @@
+"""``igate fly``: assemble the system, validate before arming, enrol, fly, land.
+
+Start-up order (nothing arms until every step has passed):
+
+1. resolve the configuration; load and self-test the gesture classifier (an SVM
+   artifact is hash-checked and must predict on a canonical hand) — any failure
+   refuses takeoff with the reason;
+2. create the run directory and write the manifest (config, classifier and
+   embedder hashes, preregistration hash) — before arming;
+3. connect the link (or start the emulator), start telemetry and video;
+4. start the embedder process; enrol the operator (N accepted face crops);
+5. take off (unless ``--no-takeoff`` or ``--drone none``) and run the loop.
+
+Ctrl-C lands (the loop is interrupted, a ``land`` is sent, then everything is
+closed with bounded joins).  The template lives only inside the identity step.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
+from igate.config import Config
+from igate.errors import UserError
+
+log = logging.getLogger(__name__)
+
+
+class FlyError(UserError):
+    """A start-up check failed: the aircraft is not armed."""
+
+
+@dataclass
+class FlyOptions:
+    drone: str = "tello"  # tello | emulator | none
+    camera: str = "drone"  # drone | webcam[:N] | FILE
+    classifier: str | None = None  # overrides gesture.classifier
+    model_path: str | None = None
+    model_sha256: str | None = None
+    no_takeoff: bool = False
+    hover_lock: bool = False
+    headless: bool = False
+    realtime: bool = False
+    record_video: bool = False
+    prereg: str | None = None
+    enrol_from: str | None = None  # a video file to enrol from (default: the camera)
+    max_duration_s: float | None = None
+    drone_ip: str | None = None
+    local_ip: str | None = None
+    emulator: Any = None  # an already running emulator (demo/tests)
+    command_line: list[str] = field(default_factory=lambda: list(sys.argv))
+
+
+def _parse_camera(camera: str) -> tuple[str, Any]:
+    if camera == "drone":
+        return "drone", None
+    if camera == "webcam" or camera.startswith("webcam:"):
+        idx = camera.split(":", 1)[1] if ":" in camera else "0"
+        if not idx.isdigit():
+            raise FlyError(f"--camera {camera!r}: expected webcam or webcam:N with N a camera index")
+        return "webcam", int(idx)
+    p = Path(camera)
+    if not p.is_file():
+        raise FlyError(f"--camera {camera!r}: expected 'drone', 'webcam[:N]' or an existing video file")
+    return "file", p
+
+
+# ---------------------------------------------------------------------------- classifier
+
+
+def build_classifier(cfg: Config, *, name: str, model_path: str | None, model_sha256: str | None):
+    """Load and self-test the classifier; returns (classifier, manifest info)."""
+    import numpy as np
+
+    from igate.gesture.labels import GESTURES
+    from igate.perception.types import HandReading
+
+    if name == "rule":
+        from igate.gesture.rule import RuleClassifier
+
+        clf = RuleClassifier.from_config(cfg.gesture)
+        info = {"name": "rule", "model_path": None, "model_sha256": None, "feature_variant": "image"}
+    elif name == "svm":
+        from igate.gesture.artifact import ArtifactError
+        from igate.gesture.svm import SvmClassifier, SvmError
+
+        path = model_path or cfg.gesture.model_path
+        if not path:
+            raise FlyError("--classifier svm needs --model PATH (an SVM artifact written by 'igate train')")
+        try:
+            clf = SvmClassifier.from_artifact(str(path), expected_sha256=model_sha256 or cfg.gesture.model_sha256 or None)
+        except (ArtifactError, SvmError) as e:
+            raise FlyError(f"refusing to arm: {e}") from None
+        from igate.runlog.manifest import sha256_file
+
+        info = {"name": "svm", "model_path": str(path), "model_sha256": sha256_file(path),
+                "feature_variant": clf.feature_variant}
+    else:
+        raise FlyError(f"--classifier {name!r}: expected 'rule' or 'svm'")
+    # Self-test: a canonical open hand must produce one of the vocabulary's labels.
+    lm = _canonical_hand()
+    reading = HandReading(landmarks_norm=lm, handedness="Right", score=1.0,
+                          box_norm=(float(lm[:, 0].min()), float(lm[:, 1].min()),
+                                    float(lm[:, 0].max()), float(lm[:, 1].max())),
+                          seq=0, t_rx=0.0)
+    try:
+        pred = clf.update(reading, t_s=0.0)
+        clf.reset()
+    except Exception as e:
+        raise FlyError(f"refusing to arm: the {name} classifier failed its self-test prediction: {e}") from None
+    if pred.label not in GESTURES:
+        raise FlyError(f"refusing to arm: the {name} classifier's self-test returned {pred.label!r}")
+    return clf, info
+
+
+def _canonical_hand():
+    """A plausible right hand (index pointing up) in normalised image coordinates."""
+    import numpy as np
+
+    pts = np.array([
+        [0.50, 0.80], [0.45, 0.75], [0.42, 0.70], [0.40, 0.66], [0.38, 0.62],
+        [0.47, 0.62], [0.47, 0.54], [0.47, 0.49], [0.47, 0.44],
+        [0.51, 0.62], [0.52, 0.66], [0.52, 0.69], [0.52, 0.71],
+        [0.55, 0.63], [0.55, 0.67], [0.55, 0.70], [0.55, 0.72],
+        [0.58, 0.65], [0.58, 0.68], [0.58, 0.70], [0.58, 0.72],
+    ])
+    return np.column_stack([pts, np.zeros(21)])
+
+
+# ---------------------------------------------------------------------------- frames
+
+
+def iter_frames(source: Any, *, limit_s: float | None = None, clock: Clock) -> Iterator[Any]:
+    """Frames of a source, newest each time, until it is exhausted (for enrolment)."""
+    last = None
+    t0 = clock.now()
+    while not source.exhausted:
+        if limit_s is not None and clock.now() - t0 > limit_s:
+            return
+        r = source.get(newer_than_seq=last, timeout_s=0.1)
+        if r is None:
+            continue
+        last = r.frame.seq
+        yield r.frame
+
+
+# ---------------------------------------------------------------------------- the command
+
+
+def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
+            session_hook: Callable[[Any], None] | None = None) -> Path:
+    """Run a whole session; returns the run directory.  Raises FlyError before arming."""
+    from igate.drone.rc import RcSender
+    from igate.identity.embedder import EmbedderSpec
+    from igate.identity.enrol import enrol_from_config
+    from igate.identity.gate import SchmittGate
+    from igate.identity.worker import EmbedderWorker
+    from igate.perception.faces import FaceDetector
+    from igate.perception.pipeline import Perception
+    from igate.runlog.manifest import build_manifest, sha256_file
+    from igate.runlog.writer import RunWriter
+    from igate.runtime.session import FlightSession, IdentityStep
+
+    say = progress or (lambda msg: log.info(msg))
+    kind, cam = _parse_camera(opts.camera)
+    if opts.drone not in ("tello", "emulator", "none"):
+        raise FlyError(f"--drone {opts.drone!r}: expected tello, emulator or none")
+    if kind == "drone" and opts.drone == "none":
+        raise FlyError("--camera drone needs a drone: use --drone tello|emulator, or --camera webcam/FILE")
+    deterministic = kind == "file" and not opts.realtime and opts.drone == "none"
+    clock: Clock = FakeClock(start_s=0.0) if deterministic else SYSTEM_CLOCK
+
+    # 1. classifier, validated before anything else starts
+    name = opts.classifier or cfg.gesture.classifier
+    classifier, clf_info = build_classifier(cfg, name=name, model_path=opts.model_path,
+                                            model_sha256=opts.model_sha256)
+    prereg_sha = None
+    if opts.prereg:
+        try:
+            prereg_sha = sha256_file(opts.prereg)
+        except OSError as e:
+            raise FlyError(f"--prereg {opts.prereg!r}: cannot read ({e.strerror})") from None
+    spec = EmbedderSpec.from_config(cfg.identity)
+    emb_info = {"name": spec.kind, "crop": spec.crop, "model_path": spec.model_path or None,
+                "model_sha256": (sha256_file(spec.model_path) if spec.model_path else None)}
+    if spec.kind == "dlib":
+        import face_recognition_models as frm
+
+        p = frm.face_recognition_model_location()
+        emb_info["model_path"] = p
+        emb_info["model_sha256"] = sha256_file(p)
+
+    # 2. run directory + manifest, before arming
+    run = RunWriter.create(cfg.run.runs_dir)
+    perception = None
+    worker = None
+    link = None
+    emulator = None
+    narrator = None
+    source = None
+    session = None
+    try:
+        run.write_manifest(build_manifest(
+            config=cfg.to_dict(), command_line=opts.command_line,
+            seeds={"run": cfg.run.seed, "split": cfg.gesture.split_seed},
+            classifier=clf_info, embedder=emb_info, prereg_sha256=prereg_sha,
+            biometric_video=opts.record_video,
+            extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
+                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
+                           "faces_phase": 1 if cfg.perception.hands_every_n > 1 and cfg.perception.faces_every_n > 1 else 0}},
+        ))
+        say(f"run directory {run.path}")
+
+        # 3. link / source
+        if opts.drone in ("tello", "emulator"):
+            link, emulator = _connect(cfg, opts, clock=clock, say=say)
+        if kind == "drone":
+            source = _LinkSource(link)
+        elif kind == "webcam":
+            from igate.camera.webcam import WebcamSource
+
+            source = WebcamSource(cam, clock=clock)
+            source.start()
+        else:
+            from igate.camera.file import VideoFileSource
+
+            source = VideoFileSource(cam, clock=clock, realtime=opts.realtime)
+
+        # 4. embedder process and enrolment
+        say("starting the embedder process")
+        worker = EmbedderWorker.from_config(cfg, clock=clock)
+        worker.start(wait=True)
+        say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
+        face_detector = FaceDetector.from_config(cfg.perception)
+        embedder = spec.build()
+        if kind == "file":
+            from igate.camera.file import VideoFileSource
+
+            enrol_clock = FakeClock(start_s=0.0)
+            enrol_src = VideoFileSource(opts.enrol_from or cam, clock=enrol_clock)
+            enrol_src.start()
+            frames = iter_frames(enrol_src, clock=enrol_clock)
+            template = enrol_from_config(frames, face_detector, embedder, cfg, clock=enrol_clock)
+            enrol_src.close()
+        else:
+            frames = iter_frames(source, clock=clock, limit_s=cfg.identity.enrol_timeout_s)
+            template = enrol_from_config(frames, face_detector, embedder, cfg, clock=clock)
+        face_detector.close()
+        del embedder
+        run.write("events", {"t": clock.now(), "kind": "enrolled", "detail": f"{cfg.identity.enrol_n} crops"})
+        say("operator enrolled (template in memory only)")
+        if kind == "file":
+            source.start()
+
+        identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock,
+                                sync=deterministic)
+        perception = Perception.from_config(cfg.perception)
+
+        narrator = _narrator(cfg, run, clock)
+
+        if link is not None:
+            rc = link.rc
+        else:
+            rc = RcSender.from_config(cfg, lambda text: None, clock=clock)
+        if opts.hover_lock:
+            # Hover lock sits at the transmit boundary only: zeros go on the wire,
+            # the logged command is what the arbiter computed.
+            rc.suppress_transmit(True)
+        session = FlightSession(
+            cfg, clock=clock, source=source, perception=perception, classifier=classifier,
+            classifier_name=name, run=run, identity=identity, rc=rc, drive_rc=link is None,
+            link=link, narrator=narrator, expect_telemetry=link is not None,
+        )
+        rc._on_record = session.on_rc_record  # one commands row per transmission
+        if session_hook is not None:
+            session_hook(session)
+
+        # 5. arm
+        if link is not None and not opts.no_takeoff:
+            say("taking off")
+            run.write("events", {"t": clock.now(), "kind": "takeoff", "detail": ""})
+            link.takeoff()
+        say("flying: Ctrl-C lands")
+        try:
+            session.run_loop(max_duration_s=opts.max_duration_s)
+        except KeyboardInterrupt:
+            say("Ctrl-C: landing")
+            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "Ctrl-C"})
+        return run.path
+    finally:
+        _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
+                  perception=perception, narrator=narrator, source=source, clock=clock)
+
+
+class _LinkSource:
+    def __init__(self, link: Any) -> None:
+        self.link = link
+
+    def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0):
+        return self.link.get_frame(newer_than_seq=newer_than_seq, timeout_s=timeout_s)
+
+    @property
+    def exhausted(self) -> bool:
+        return False
+
+    def close(self) -> None:
+        pass
+
+
+def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None]):
+    from igate.drone.link import LinkError, TelloLink
+
+    emulator = None
+    overrides: dict[str, Any] = {}
+    if opts.drone == "emulator":
+        emulator = opts.emulator
+        if emulator is None:
+            from igate.emulator import start_default_emulator
+
+            emulator = start_default_emulator(clock=clock)
+        overrides = dict(drone_ip=emulator.host, local_ip="127.0.0.1", command_port=emulator.command_port,
+                         state_port=emulator.state_port, video_port=emulator.video_port)
+    if opts.drone_ip:
+        overrides["drone_ip"] = opts.drone_ip
+    if opts.local_ip:
+        overrides["local_ip"] = opts.local_ip
+    link = TelloLink.from_config(cfg, clock=clock, **overrides)
+    try:
+        say(f"connecting to the Tello at {link.drone_ip}")
+        link.connect()
+        say(f"battery {link.battery_pct()}%")
+        link.streamon()
+    except LinkError as e:
+        link.close()
+        if emulator is not None and opts.emulator is None:
+            emulator.stop()
+        raise FlyError(f"cannot connect to the drone: {e}") from None
+    return link, emulator
+
+
+def _narrator(cfg: Config, run: Any, clock: Clock):
+    try:
+        from igate.narrator.worker import Narrator
+
+        return Narrator.from_config(cfg, sink=lambda row: run.write("narrator", row), clock=clock)
+    except Exception as e:  # the narrator is optional; the template is the fallback
+        log.warning("narrator unavailable: %s", e)
+        return None
+
+
+def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, perception: Any,
+              narrator: Any, source: Any, clock: Clock) -> None:
+    summary: dict[str, Any] = {"t_end": clock.now()}
+    try:
+        if link is not None and link.connected:
+            try:
+                if session is not None and not session.landing_done(timeout_s=0.0):
+                    session.landing_done(timeout_s=25.0)
+                else:
+                    link.land()
+                run.write("events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
+            except Exception as e:
+                log.error("land at shutdown failed: %s", e)
+                run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
+            if session is not None:
+                session._log_link(clock.now())
+    finally:
+        for obj, how in ((narrator, "close"), (worker, "close"), (perception, "close"), (source, "close"),
+                         (link, "close")):
+            if obj is not None:
+                try:
+                    getattr(obj, how)()
+                except Exception as e:  # never hang or crash on the way out
+                    log.warning("shutdown: %s.%s failed: %s", type(obj).__name__, how, e)
+        if emulator is not None:
+            try:
+                emulator.stop()
+            except Exception as e:
+                log.warning("shutdown: emulator stop failed: %s", e)
+        if session is not None:
+            c = session.counters
+            summary.update({"frames": c.frames, "decisions": c.decisions, "rc_sends": c.rc_sends,
+                            "ticks_without_frame": c.ticks_without_frame, "telemetry_rows": c.telemetry_rows,
+                            "embed_submissions": c.embed_submissions, "embed_results": c.embed_results,
+                            "mode_counts": c.mode_counts})
+        if link is not None:
+            summary.update({"video_reconnects": link.video_reconnects,
+                            "link_rehandshakes": link.link_rehandshakes})
+        if worker is not None:
+            st = worker.stats
+            summary["embedder"] = {"submissions": st.submissions, "results": st.results,
+                                   "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
+                                   "pending_replaced": st.pending_replaced}
+        run.write_summary(summary)
+        run.close()

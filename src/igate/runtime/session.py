@@ -1,0 +1,503 @@
+"""The flight session: perception → gate → arbiter → RC, once per consumed frame.
+
+Contract (issue 6):
+
+* Perception, gate and arbiter run **once per consumed frame**; when no new frame
+  arrives the arbiter still ticks at the RC rate (10 Hz) so its timeouts fire.
+* The RC sender transmits the latest setpoint at 10 Hz with the link's TTL
+  (``igate.drone.rc``).  With a drone it is the link's own thread; without one
+  (``--drone none``) the loop ticks a sender whose transmit goes nowhere, so the
+  ``commands`` table still shows what would have been sent, on the same grid.
+* Nothing in the loop waits on the embedder: faces are offered to the embedder
+  process and finished scores are applied when they arrive (``sync_identity`` —
+  used for deterministic file replays only — waits for each result instead, so a
+  replay is reproducible; the clock does not move while it waits).
+* Safety: the setpoint handed to the sender is the arbiter's command, and the
+  arbiter's GESTURE command is non-zero only when a_t = 1 on that tick.  Hover lock
+  sits at the transmit boundary (the sender's suppressor) and nothing upstream
+  reads it.  A landing decision (battery failsafe, link lost) lands at once on a
+  separate thread so the loop keeps logging; after a failsafe landing nothing in
+  this session takes off again.
+
+Every consumed frame writes a ``frames`` row and a ``decisions`` row; every
+arbiter tick without a frame writes a ``decisions`` row; every RC transmission
+and SDK command a ``commands`` row; every new telemetry packet a ``telemetry`` row.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol
+
+import numpy as np
+
+from igate.clock import Clock
+from igate.config import Config
+from igate.control.arbiter import ArbiterState, Decision, arbitrate
+from igate.control.inputs import ArbiterInputs, FaceTarget
+from igate.drone.rc import RcSender, RcSendRecord
+from igate.drone.video import FrameRead
+from igate.gesture.labels import NONE as NO_GESTURE
+from igate.gesture.prediction import GestureClassifier, GesturePrediction
+from igate.identity.gate import GateState, SchmittGate, ScoredCrop
+from igate.perception.pipeline import Perception, PerceptionResult
+from igate.perception.types import FaceDetection
+from igate.runlog.writer import RunWriter
+
+log = logging.getLogger(__name__)
+
+
+class FrameSource(Protocol):
+    def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None: ...
+
+    @property
+    def exhausted(self) -> bool: ...
+
+
+@dataclass
+class SessionCounters:
+    frames: int = 0
+    ticks_without_frame: int = 0
+    decisions: int = 0
+    rc_sends: int = 0
+    telemetry_rows: int = 0
+    embed_submissions: int = 0
+    embed_results: int = 0
+    landings: int = 0
+    mode_counts: dict[str, int] = field(default_factory=dict)
+
+
+def _ms(t0: float, t1: float) -> float:
+    return (t1 - t0) * 1000.0
+
+
+class FlightSession:
+    """One armed session.  Build with :func:`igate.runtime.build.build_session`."""
+
+    def __init__(
+        self,
+        cfg: Config,
+        *,
+        clock: Clock,
+        source: FrameSource,
+        perception: Perception,
+        classifier: GestureClassifier,
+        classifier_name: str,
+        run: RunWriter,
+        identity: "IdentityStep | None",
+        rc: RcSender,
+        drive_rc: bool,
+        link: Any = None,
+        narrator: Any = None,
+        on_frame: Callable[[FrameRead, PerceptionResult, GestureStepInfo, GateState, Decision], None] | None = None,
+        expect_telemetry: bool = True,
+    ) -> None:
+        self.cfg = cfg
+        self.clock = clock
+        self.source = source
+        self.perception = perception
+        self.classifier = classifier
+        self.classifier_name = classifier_name
+        self.run = run
+        self.identity = identity
+        self.rc = rc
+        self.drive_rc = drive_rc  # True: this loop ticks the sender (no drone / deterministic)
+        self.link = link
+        self.narrator = narrator
+        self.on_frame = on_frame
+        self.counters = SessionCounters()
+        self.period_s = 1.0 / cfg.control.rc_rate_hz
+        self._state = ArbiterState.from_config(clock.now(), cfg.control, expect_telemetry=expect_telemetry)
+        self._last_seq: int | None = None
+        self._last_pred: GesturePrediction | None = None
+        self._hand_seen_t: float | None = None
+        self._face_seen_t: float | None = None
+        self._face_count = 0
+        self._follow: FaceTarget | None = None
+        self._video_t: float | None = None
+        self._last_telemetry_t: float | None = None
+        self._sdk_logged = 0
+        self._landing_thread: threading.Thread | None = None
+        self._landed_after_failsafe = False
+        self._stop = threading.Event()
+        self._next_tick = clock.now() + self.period_s
+        self._last_reconnects = 0
+        self._last_rehandshakes = 0
+        self.last_decision: Decision | None = None
+        self.last_gate: GateState | None = None
+
+    # ------------------------------------------------------------------ records
+
+    def on_rc_record(self, rec: RcSendRecord) -> None:
+        """RC sender callback (any thread): one ``commands`` row per transmission."""
+        self.counters.rc_sends += 1
+        i = self.counters.rc_sends - 1
+        t0 = self._rc_t0 if hasattr(self, "_rc_t0") else None
+        if t0 is None:
+            self._rc_t0 = rec.t_sent
+            t0 = rec.t_sent
+        jitter_ms = abs(rec.t_sent - (t0 + i * self.period_s)) * 1000.0
+        a, b, c, d = rec.sent
+        la, lb, lc, ld = rec.commanded
+        self.run.write("commands", {
+            "t_sent": rec.t_sent, "channel": "rc", "text": f"rc {a} {b} {c} {d}", "rc_index": i,
+            "t_setpoint": rec.t_setpoint,
+            "transmit_wait_ms": None if rec.t_setpoint is None else _ms(rec.t_setpoint, rec.t_sent),
+            "rc_jitter_ms": jitter_ms, "ttl_zeroed": rec.ttl_zeroed, "suppressed": rec.suppressed,
+            "logged_lr": la, "logged_fb": lb, "logged_ud": lc, "logged_yaw": ld,
+            "outcome": "no_reply_expected",
+        })
+
+    def _log_link(self, now: float) -> None:
+        link = self.link
+        if link is None:
+            return
+        st = link.state.latest() if link.state is not None else None
+        if st is not None and st.t_rx != self._last_telemetry_t:
+            self._last_telemetry_t = st.t_rx
+            s = st.state
+            self.counters.telemetry_rows += 1
+            self.run.write("telemetry", {
+                "t_rx": st.t_rx, "battery_pct": s.bat, "height_cm": s.h, "tof_cm": s.tof,
+                "baro_m": s.baro, "yaw_deg": s.yaw, "pitch_deg": s.pitch, "roll_deg": s.roll,
+                "vgx": s.vgx, "vgy": s.vgy, "vgz": s.vgz, "templ_c": s.templ, "temph_c": s.temph,
+                "motor_time_s": s.time, "agx": s.agx, "agy": s.agy, "agz": s.agz, "mid": s.mid,
+            })
+        cmds = list(link.commands)
+        for rec in cmds[self._sdk_logged:]:
+            self.run.write("commands", {
+                "t_sent": rec.t_sent, "channel": "sdk", "text": rec.text, "reply": rec.reply_text,
+                "t_reply": rec.t_done, "outcome": rec.outcome,
+            })
+        self._sdk_logged = len(cmds)
+        rc = link.video_reconnects
+        if rc != self._last_reconnects:
+            self.run.write("events", {"t": now, "kind": "video_reconnect", "detail": f"total {rc}"})
+            self._last_reconnects = rc
+        rh = link.link_rehandshakes
+        if rh != self._last_rehandshakes:
+            self.run.write("events", {"t": now, "kind": "link_rehandshake", "detail": f"total {rh}"})
+            self._last_rehandshakes = rh
+
+    # ------------------------------------------------------------------ one step
+
+    def _telemetry(self) -> tuple[float | None, float | None, bool]:
+        link = self.link
+        if link is None or link.state is None:
+            return None, None, False
+        st = link.state.latest()
+        if st is None:
+            return None, None, bool(getattr(link, "flying", False))
+        return float(st.state.bat), st.t_rx, st.state.h > 0 or st.state.tof > 30
+
+    def _inputs(self, gate: GateState) -> ArbiterInputs:
+        battery, t_tel, airborne = self._telemetry()
+        p = self._last_pred
+        gesture = NO_GESTURE
+        gesture_t = None
+        if p is not None and p.label != NO_GESTURE:
+            gesture, gesture_t = p.label, p.t_s
+        return ArbiterInputs(
+            battery_pct=None if battery is None else max(0.0, min(100.0, battery)),
+            telemetry_t_s=t_tel,
+            video_t_s=self._video_t,
+            airborne=airborne,
+            gesture=gesture,
+            gesture_t_s=gesture_t,
+            authorized_now=bool(gate.authorized),
+            hand_seen_t_s=self._hand_seen_t,
+            face_seen_t_s=self._face_seen_t,
+            face_count=self._face_count,
+            follow_face=self._follow if gate.authorized else None,
+        )
+
+    def _decide(self, gate: GateState, now: float, *, source: str, frame_read: FrameRead | None) -> Decision:
+        inputs = self._inputs(gate)
+        decision, self._state = arbitrate(inputs, self._state, now, self.cfg.control)
+        t_setpoint = self.clock.now()
+        cmd = decision.command
+        self.rc.set_setpoint(roll=cmd.roll, pitch=cmd.pitch, throttle=cmd.throttle, yaw=cmd.yaw,
+                             t_setpoint=t_setpoint)
+        self.counters.decisions += 1
+        self.counters.mode_counts[str(decision.mode)] = self.counters.mode_counts.get(str(decision.mode), 0) + 1
+        f = frame_read.frame if frame_read is not None else None
+        self.run.write("decisions", {
+            "t": t_setpoint, "source": source,
+            "seq": f.seq if f is not None else None,
+            "t_rx": f.t_rx if f is not None else None,
+            "camera_to_command_ms": _ms(f.t_rx, t_setpoint) if f is not None else None,
+            "mode": str(decision.mode), "prev_mode": str(decision.previous_mode),
+            "candidate_mode": str(decision.candidate), "reason": decision.reason_code,
+            "reason_text": decision.reason_text,
+            "cmd_lr": cmd.roll, "cmd_fb": cmd.pitch, "cmd_ud": cmd.throttle, "cmd_yaw": cmd.yaw,
+            "authorized": decision.authorized_now, "gesture": decision.gesture,
+            "battery_pct": decision.battery_pct, "failsafe_threshold_pct": decision.battery_failsafe_pct,
+        })
+        if decision.land:
+            self._land(decision, now)
+        if self.narrator is not None:
+            self._narrate(decision, gate)
+        self.last_decision = decision
+        return decision
+
+    def _narrate(self, decision: Decision, gate: GateState) -> None:
+        from igate.narrator.facts import DecisionFacts
+
+        try:
+            self.narrator.observe(DecisionFacts(
+                t_s=decision.t_s, mode=str(decision.mode), prev_mode=str(decision.previous_mode),
+                reason=decision.reason_code, authorized=bool(decision.authorized_now),
+                similarity=gate.score, gesture=None if decision.gesture == NO_GESTURE else decision.gesture,
+                battery_pct=decision.battery_pct, failsafe_pct=decision.battery_failsafe_pct,
+            ))
+        except Exception as e:  # the narrator can never break control
+            log.warning("narrator: observe failed: %s", e)
+
+    def _land(self, decision: Decision, now: float) -> None:
+        if self._landing_thread is not None or self.link is None:
+            return
+        self.run.write("events", {"t": now, "kind": "failsafe_land", "detail": f"{decision.mode}: {decision.reason_code}"})
+        self.counters.landings += 1
+
+        def land() -> None:
+            try:
+                self.link.land()
+                self.run.write("events", {"t": self.clock.now(), "kind": "landed", "detail": str(decision.mode)})
+            except Exception as e:
+                log.error("failsafe land failed: %s; sending emergency", e)
+                self.run.write("events", {"t": self.clock.now(), "kind": "error", "detail": f"land failed: {e}"})
+            self._landed_after_failsafe = True
+
+        self._landing_thread = threading.Thread(target=land, name="igate-failsafe-land", daemon=True)
+        self._landing_thread.start()
+
+    # ------------------------------------------------------------------ frames
+
+    def process_frame(self, read: FrameRead) -> Decision:
+        frame = read.frame
+        now = read.t_consumed
+        dropped = 0 if self._last_seq is None else max(0, frame.seq - self._last_seq - 1)
+        self._last_seq = frame.seq
+        self._video_t = frame.t_rx
+        self.counters.frames += 1
+        pr = self.perception.process(frame)
+        row: dict[str, Any] = {
+            "seq": frame.seq, "consumed_index": pr.index, "t_rx": frame.t_rx, "t_consume": now,
+            "frame_age_ms": read.age_s * 1000.0, "decode_ms": frame.decode_ms, "dropped_before": dropped,
+            "hands_ran": pr.hands.ran, "faces_ran": pr.faces.ran,
+        }
+        info = GestureStepInfo()
+        if pr.hands.ran:
+            hand = pr.hand
+            row["hand_ms"] = pr.hands.cost_ms
+            row["n_hands"] = len(pr.hands.hands)
+            t0 = time.perf_counter()
+            pred = self.classifier.update(hand, t_s=frame.t_rx)
+            cost_ms = (time.perf_counter() - t0) * 1000.0
+            self._last_pred = pred
+            info.prediction = pred
+            row[f"{self.classifier_name}_ms"] = cost_ms
+            row["gesture"] = pred.label
+            row["gesture_confidence"] = pred.confidence
+            if hand is not None:
+                self._hand_seen_t = frame.t_rx
+                row["handedness"] = hand.handedness
+                from igate.gesture.features import palm_length
+
+                row["hand_scale"] = float(palm_length(hand.landmarks_norm))
+        faces: tuple[FaceDetection, ...] = ()
+        if pr.faces.ran:
+            faces = pr.face_list
+            row["face_ms"] = pr.faces.cost_ms
+            row["n_faces"] = len(faces)
+            self._face_count = len(faces)
+            if faces:
+                self._face_seen_t = frame.t_rx
+                row["face_area_frac"] = max(f.area_frac for f in faces)
+        gate = self._identity_step(frame.image_bgr if faces else None, faces, row, now)
+        row["authorized"] = gate.authorized
+        row["gate_reason"] = gate.reason
+        self.run.write("frames", row)
+        decision = self._decide(gate, now, source="frame", frame_read=read)
+        if self.on_frame is not None:
+            self.on_frame(read, pr, info, gate, decision)
+        return decision
+
+    def _identity_step(self, image_bgr: np.ndarray | None, faces: tuple[FaceDetection, ...],
+                       row: dict[str, Any], now: float) -> GateState:
+        ident = self.identity
+        if ident is None:
+            gate = GateState(authorized=False, score=None, n_faces=len(faces), n_fresh=0,
+                             detection_age_s=None, reason="no_identity", below_run=0,
+                             last_scored_t_rx=None, changed=False)
+            self.last_gate = gate
+            return gate
+        gate, info = ident.step(image_bgr, faces, now=now)
+        if info.submitted:
+            self.counters.embed_submissions += 1
+        self.counters.embed_results += info.results
+        row["embed_submitted"] = info.submitted
+        if gate.score is not None:
+            row["similarity"] = gate.score
+        if gate.detection_age_s is not None and gate.score is not None:
+            row["detection_age_ms"] = gate.detection_age_s * 1000.0
+        if info.embed_ms is not None:
+            row["embed_ms"] = info.embed_ms
+        # The follow target: the embedding decides whether to follow, the box where.
+        target = ident.follow_target(faces, now=now) if faces else None
+        if target is not None:
+            self._follow = FaceTarget.from_detection(target)
+        elif faces == () and self._follow is not None and not gate.authorized:
+            self._follow = None
+        self.last_gate = gate
+        return gate
+
+    def tick(self, now: float) -> Decision:
+        """An arbiter tick without a new frame (so timeouts fire at 10 Hz)."""
+        self.counters.ticks_without_frame += 1
+        gate = self._identity_step(None, (), {}, now)
+        return self._decide(gate, now, source="tick", frame_read=None)
+
+    # ------------------------------------------------------------------ the loop
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def run_loop(self, *, max_duration_s: float | None = None, until: Callable[[], bool] | None = None) -> None:
+        """Consume frames and tick until the source ends, ``stop()``, or the duration passes."""
+        t_start = self.clock.now()
+        self._next_tick = t_start + self.period_s
+        while not self._stop.is_set():
+            now = self.clock.now()
+            if max_duration_s is not None and now - t_start >= max_duration_s:
+                break
+            if until is not None and until():
+                break
+            if self.source.exhausted:
+                break
+            wait = max(0.0, self._next_tick - now)
+            read = self.source.get(newer_than_seq=self._last_seq, timeout_s=wait)
+            if read is not None:
+                self.process_frame(read)
+                # A frame is also an arbiter evaluation: push the next no-frame tick back.
+                self._next_tick = max(self._next_tick, read.t_consumed + self.period_s)
+            now = self.clock.now()
+            if read is None and now >= self._next_tick - 1e-9:
+                self.tick(now)
+                self._next_tick += self.period_s
+                if self._next_tick < now:  # a stall: skip missed ticks, don't burst
+                    self._next_tick = now + self.period_s
+            if self.drive_rc:
+                self._drive_rc(now)
+            self._log_link(now)
+
+    def _drive_rc(self, now: float) -> None:
+        pacer = getattr(self, "_rc_deadline", None)
+        if pacer is None:
+            self._rc_deadline = now
+        while self._rc_deadline <= now + 1e-9:
+            self.rc.tick(now, deadline_s=self._rc_deadline)
+            self._rc_deadline += self.period_s
+
+    def landing_done(self, *, timeout_s: float) -> bool:
+        t = self._landing_thread
+        if t is None:
+            return True
+        t.join(timeout=timeout_s)
+        return not t.is_alive()
+
+
+@dataclass
+class GestureStepInfo:
+    prediction: GesturePrediction | None = None
+
+
+@dataclass
+class IdentityStepInfo:
+    submitted: int = 0
+    results: int = 0
+    embed_ms: float | None = None
+
+
+class IdentityStep:
+    """Worker + in-memory template + Schmitt gate, applied once per consumed frame.
+
+    The template never leaves this object; only scalar scores are returned.  With
+    ``sync=True`` (deterministic file replay) each submission is waited for in
+    wall time while the injected clock stands still, so results are reproducible.
+    """
+
+    def __init__(self, worker: Any, template: Any, gate: SchmittGate, *, clock: Clock,
+                 sync: bool = False, sync_timeout_s: float = 10.0) -> None:
+        self.worker = worker
+        self.template = template
+        self.gate = gate
+        self.clock = clock
+        self.sync = sync
+        self.sync_timeout_s = sync_timeout_s
+        self._best: tuple[FaceDetection, float] | None = None
+        self.tau_on = gate.tau_on if hasattr(gate, "tau_on") else None
+
+    def _collect(self) -> tuple[list[ScoredCrop], int, float | None]:
+        scored: list[ScoredCrop] = []
+        n = 0
+        embed_ms = None
+        for res in self.worker.poll():
+            n += 1
+            embed_ms = res.compute_ms
+            if len(res.embeddings) == 0:
+                continue
+            cos = np.atleast_1d(self.template.cosine(res.embeddings))
+            for det, s in zip(res.detections, cos):
+                scored.append(ScoredCrop(score=float(s), t_rx=det.t_rx, seq=det.seq))
+                if self._best is None or det.t_rx > self._best[0].t_rx or s > self._best[1]:
+                    self._best = (det, float(s))
+        return scored, n, embed_ms
+
+    def step(self, image_bgr: np.ndarray | None, faces: tuple[FaceDetection, ...], *, now: float
+             ) -> tuple[GateState, IdentityStepInfo]:
+        info = IdentityStepInfo()
+        if faces and image_bgr is not None:
+            rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
+            what = self.worker.submit(rgb, faces)
+            if what in ("dispatched", "pending"):
+                info.submitted = min(len(faces), self.worker.max_faces)
+        scored, n, embed_ms = self._collect()
+        if self.sync and info.submitted:
+            deadline = time.monotonic() + self.sync_timeout_s
+            while time.monotonic() < deadline and (self.worker.busy or getattr(self.worker, "_pending", None)):
+                time.sleep(0.002)
+                more, m, e = self._collect()
+                scored += more
+                n += m
+                embed_ms = e if e is not None else embed_ms
+            more, m, e = self._collect()
+            scored += more
+            n += m
+        info.results = n
+        info.embed_ms = embed_ms
+        gate = self.gate.update(scored, now=now, n_faces=len(faces))
+        return gate, info
+
+    def follow_target(self, faces: tuple[FaceDetection, ...], *, now: float) -> FaceDetection | None:
+        """The detection to follow: nearest to the best-scoring embedded face.
+
+        Only while the gate is open (the caller drops the target otherwise).  With one
+        face in view that face is the target.
+        """
+        if not faces or not self.gate.authorized:
+            return None
+        if self._best is None:
+            return max(faces, key=lambda f: f.area_frac) if len(faces) == 1 else None
+        bx, by = self._best[0].centre_norm
+        best = min(faces, key=lambda f: (f.centre_norm[0] - bx) ** 2 + (f.centre_norm[1] - by) ** 2)
+        dx = best.centre_norm[0] - bx
+        dy = best.centre_norm[1] - by
+        # 0.25 of the frame: a face cannot cross a quarter of the image between two face
+        # detections (133 ms apart at 30 fps) unless it is a different face.
+        if dx * dx + dy * dy > 0.25 ** 2:
+            return None
+        return best
