@@ -378,7 +378,10 @@ class FlightSession:
                 break
             if self.source.exhausted:
                 break
-            wait = max(0.0, self._next_tick - now)
+            wake = self._next_tick
+            if self.drive_rc and getattr(self, "_rc_deadline", None) is not None:
+                wake = min(wake, self._rc_deadline)
+            wait = max(0.0, wake - now)
             read = self.source.get(newer_than_seq=self._last_seq, timeout_s=wait)
             if read is not None:
                 self.process_frame(read)
