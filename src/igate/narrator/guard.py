@@ -1,0 +1,337 @@
+"""The fact guard: is a model sentence consistent with the facts the model was given?
+
+A sentence is **accepted** only if every check below passes; the first failure
+is the rejection reason (logged; the template is logged instead).  Checks, in
+order:
+
+1. form — non-empty, at most :data:`MAX_CHARS` characters, no control
+   characters (a random-weight model emits raw bytes; a log line must not);
+2. numbers — every number must equal a fact *as written* (within the rounding its
+   written decimals imply: "94" matches 94.4, "0.97" matches 0.968).  A number
+   next to a role word must match *that* fact: battery/charge/power → battery_pct,
+   threshold/failsafe/limit → failsafe_pct, similarity/score/cosine → similarity;
+   a bare number may match any fact.  Percent numbers may also match
+   ``similarity * 100``;
+3. battery claims — "low battery", "battery (is) low/critical/...", "running low
+   on power", "below the threshold" only when battery_pct ≤ failsafe_pct (the
+   paper's "at or below" rule; its model wrote "low battery" at 94 %);
+   "battery ok/fine/healthy/full", "above the threshold" only when above it;
+4. authorization — negative phrases (unauthorized, not verified, unrecognised,
+   impostor, gate closed, ...) only when ``authorized`` is False; positive words
+   (authorized, verified, recognised, gate open, ...) only when True.  Negatives
+   are matched and removed first so "not verified" is never read as "verified";
+5. gesture — left/right/up/down/forward/back(ward)/center/centre must name
+   ``facts.gesture`` (idioms "back to", "right now", "right away", "left the" and
+   "60% left" are not directions); a bare "gesture" needs a gesture label or a gesture mode;
+6. mode — words for hover, search, follow, gesture mode, failsafe, landing, link
+   lost and stale video must describe ``facts.mode``; a mention cued as past
+   ("from hover", "was following", "no longer searching", "hover ended") must
+   describe ``facts.prev_mode`` instead.
+
+The reason code (``facts.reason``) is removed before checking, so a sentence may
+quote it.  Spelled-out numbers ("ninety-four") are not recognised — a known gap.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import unicodedata
+from dataclasses import dataclass
+
+from igate.narrator.facts import DecisionFacts
+
+#: A log sentence longer than this is not "one sentence" (the template's longest is ~150).
+MAX_CHARS = 300
+
+
+@dataclass(frozen=True)
+class GuardVerdict:
+    accepted: bool
+    reason: str = ""  # empty when accepted
+
+    def __bool__(self) -> bool:
+        return self.accepted
+
+
+_ACCEPT = GuardVerdict(True, "")
+
+
+def _reject(reason: str) -> GuardVerdict:
+    return GuardVerdict(False, reason)
+
+
+# --------------------------------------------------------------------------- numbers
+
+_TOKEN_RE = re.compile(r"-?\d+(?:\.\d+)?(?:\s*(?:%|percent\b))?|[a-z]+|[,;:()\[\]!?]|\.(?!\d)")
+_BARRIERS = frozenset(",;:()[]!?.")  # a role word never binds across punctuation
+_NUMBER_RE = re.compile(r"^(-?\d+(?:\.\d+)?)\s*(%|percent)?$")
+_ROLE_WORDS = {
+    "battery": "battery", "charge": "battery", "power": "battery", "bat": "battery",
+    "threshold": "failsafe", "failsafe": "failsafe", "limit": "failsafe", "cutoff": "failsafe",
+    "minimum": "failsafe",
+    "similarity": "similarity", "score": "similarity", "cosine": "similarity",
+    "confidence": "similarity", "match": "similarity",
+}
+_ROLE_BEFORE = 3  # tokens looked at before a number ("battery is at 94")
+_ROLE_AFTER = 2  # and after it ("15% failsafe threshold")
+
+
+def _fmt(v: float) -> str:
+    return f"{v:g}"
+
+
+def _matches(written: str, value: float | None) -> bool:
+    if value is None:
+        return False
+    x = float(written)
+    decimals = len(written.split(".")[1]) if "." in written else 0
+    return abs(x - value) <= 0.5 * 10.0 ** (-decimals) + 1e-9
+
+
+def _check_numbers(text: str, f: DecisionFacts) -> GuardVerdict:
+    tokens = [m.group(0) for m in _TOKEN_RE.finditer(text)]
+    fact_of = {"battery": f.battery_pct, "failsafe": f.failsafe_pct, "similarity": f.similarity}
+    for i, tok in enumerate(tokens):
+        m = _NUMBER_RE.match(tok)
+        if not m:
+            continue
+        written, is_pct = m.group(1), m.group(2) is not None
+        # Nearest role word wins; ties go to the word before (English puts the noun first).
+        role, best = None, math.inf
+        for step, reach in ((-1, _ROLE_BEFORE), (1, _ROLE_AFTER)):
+            for k in range(1, reach + 1):
+                j = i + step * k
+                if j < 0 or j >= len(tokens) or tokens[j] in _BARRIERS:
+                    break
+                r = _ROLE_WORDS.get(tokens[j])
+                d = k + (0.5 if step > 0 else 0.0)
+                if r is not None and d < best:
+                    role, best = r, d
+                    break
+        sim_pct = None if f.similarity is None else f.similarity * 100.0
+        if role is not None:
+            value = fact_of[role]
+            ok = _matches(written, value) or (role == "similarity" and is_pct and _matches(written, sim_pct))
+            if not ok:
+                have = "unknown" if value is None else _fmt(value)
+                return _reject(f"number_role: {tok.strip()} given for {role}, fact is {have}")
+            continue
+        candidates = [f.battery_pct, f.failsafe_pct, f.similarity]
+        if is_pct:
+            candidates.append(sim_pct)
+        if not any(_matches(written, v) for v in candidates):
+            return _reject(f"number_unmatched: {tok.strip()} is not a fact")
+    return _ACCEPT
+
+
+# --------------------------------------------------------------------------- battery
+
+_POWER = r"(?:battery|charge|power)"
+_LOWWORD = r"(?:low|weak|critical|critically\s+low|depleted|dying|drained|flat|empty|exhausted)"
+_LOW_CLAIMS = [
+    re.compile(rf"\b{_LOWWORD}\s+(?:on\s+)?{_POWER}\b"),
+    re.compile(rf"\b{_POWER}\s+(?:(?:is|was|has|now|running|getting|level|levels|too|very|gone|become|becoming)\s+)*{_LOWWORD}\b"),
+    re.compile(rf"\brunning\s+(?:low|out)\s+(?:on|of)\s+{_POWER}\b"),
+    re.compile(rf"\bout\s+of\s+{_POWER}\b"),
+    re.compile(r"\b(?:at\s+or\s+below|below|under|beneath|reached|hit|crossed)\s+(?:the\s+)?(?:\d+(?:\.\d+)?\s*%\s+)?(?:battery\s+)?(?:failsafe\s+|fail-safe\s+|safety\s+)?(?:threshold|limit|minimum)\b"),
+    re.compile(r"\b(?:battery\s+)?(?:failsafe|fail-safe)\s+(?:was\s+|has\s+been\s+|is\s+)?(?:triggered|tripped|engaged|activated|reached|hit)\b"),
+]
+_OK_CLAIMS = [
+    re.compile(rf"\b{_POWER}\s+(?:(?:is|was|still|level|levels|remains|looks|now)\s+)*(?:ok|okay|fine|healthy|good|high|full|sufficient|plenty|adequate|normal|safe)\b"),
+    re.compile(rf"\b(?:healthy|good|high|full|sufficient|plenty\s+of|adequate|normal|safe)\s+{_POWER}\b"),
+    re.compile(r"\babove\s+(?:the\s+)?(?:\d+(?:\.\d+)?\s*%\s+)?(?:battery\s+)?(?:failsafe\s+|fail-safe\s+|safety\s+)?(?:threshold|limit|minimum)\b"),
+]
+
+
+def _check_battery(text: str, f: DecisionFacts) -> GuardVerdict:
+    low = f.battery_low
+    batt = "unknown" if f.battery_pct is None else f"{_fmt(f.battery_pct)}%"
+    for rx in _LOW_CLAIMS:
+        m = rx.search(text)
+        if m and low is not True:
+            return _reject(
+                f"low_battery_claim: {m.group(0)!r} but battery {batt}, failsafe {_fmt(f.failsafe_pct)}%"
+            )
+    for rx in _OK_CLAIMS:
+        m = rx.search(text)
+        if m and low is not False:
+            return _reject(
+                f"battery_ok_claim: {m.group(0)!r} but battery {batt}, failsafe {_fmt(f.failsafe_pct)}%"
+            )
+    return _ACCEPT
+
+
+# --------------------------------------------------------------------------- authorization
+
+_AUTH_VERB = r"(?:authori[sz]ed|verified|recogni[sz]ed|authenticated|identified|enrolled)"
+_NEG_AUTH = re.compile(
+    r"\b(?:"
+    r"un(?:authori[sz]ed|verified|recogni[sz]ed|authenticated|identified|known\s+(?:person|face|operator|user))"
+    rf"|(?:not|never|no\s+longer|isn't|wasn't|is\s+not|was\s+not)\s+(?:been\s+|be\s+|yet\s+)?{_AUTH_VERB}"
+    r"|(?:impostor|imposter|stranger|intruder)s?"
+    r"|(?:authori[sz]ation|verification|identity|access|control)\s+(?:was\s+|is\s+|has\s+been\s+)?(?:lost|failed|denied|revoked|refused|rejected|withdrawn)"
+    r"|(?:lost|losing|loses|failed|fails)\s+(?:the\s+)?(?:authori[sz]ation|verification)"
+    r"|(?:operator|face|identity|person)\s+(?:was\s+|is\s+)?(?:rejected|denied)"
+    r"|(?:gate|identity\s+gate)\s+(?:is\s+|was\s+|has\s+)?(?:closed|shut|closes|closing)"
+    r"|(?:closed|shut)\s+(?:the\s+)?gate"
+    r"|no\s+(?:authori[sz]ed|verified|recogni[sz]ed)\s+(?:operator|face|person|user)"
+    r")\b"
+)
+_POS_AUTH = re.compile(
+    rf"\b(?:{_AUTH_VERB[3:-1]}"  # the bare verbs, after negatives were removed
+    r"|(?:gate|identity\s+gate)\s+(?:is\s+|was\s+|has\s+)?(?:open|opened|opens|opening)"
+    r"|(?:authori[sz]ation|verification|access|identity)\s+(?:was\s+|is\s+|has\s+been\s+)?(?:granted|confirmed|succeeded|passed|established)"
+    r")\b"
+)
+
+
+# "the LEFT gesture was recognised" is about the hand, not the operator's identity.
+_NOT_IDENTITY = re.compile(
+    r"\b(?:gestures?|left|right|up|down|forward|back|center|centre|hand|command|pose)\s+"
+    r"(?:was\s+|is\s+|has\s+been\s+|being\s+)?(?:not\s+)?(?:recogni[sz]ed|identified|detected)\b"
+)
+
+
+def _check_authorization(text: str, f: DecisionFacts) -> tuple[GuardVerdict, str]:
+    text = _NOT_IDENTITY.sub(lambda m: m.group(0).split()[0] + " ", text)
+    m = _NEG_AUTH.search(text)
+    if m and f.authorized:
+        return _reject(f"authorization_claim: {m.group(0)!r} but the operator is authorized"), text
+    text = _NEG_AUTH.sub(" ", text)
+    m = _POS_AUTH.search(text)
+    if m and not f.authorized:
+        return _reject(f"authorization_claim: {m.group(0)!r} but the operator is not authorized"), text
+    return _ACCEPT, text
+
+
+# --------------------------------------------------------------------------- gesture
+
+_GESTURE_WORDS = {
+    "left": "LEFT", "right": "RIGHT", "up": "UP", "upward": "UP", "upwards": "UP",
+    "down": "DOWN", "downward": "DOWN", "downwards": "DOWN",
+    "forward": "FORWARD", "forwards": "FORWARD",
+    "back": "BACK", "backward": "BACK", "backwards": "BACK",
+    "center": "CENTER", "centre": "CENTER",
+}
+_GESTURE_RE = re.compile(r"\b(" + "|".join(_GESTURE_WORDS) + r")\b")
+# Idioms that use a direction word for something else.
+_GESTURE_IDIOMS = re.compile(
+    r"\b(?:back\s+to|right\s+now|right\s+away|left\s+the|left\s+view|left\s+sight|left\s+over)\b"
+    # "60% left", "battery left": remaining charge, not a direction
+    r"|(?:\d\s*%|\bpercent|\bbattery|\bcharge|\bpower)\s*,?\s+left\b"
+)
+_BARE_GESTURE = re.compile(r"\bgestures?\b")
+
+
+def _check_gesture(text: str, f: DecisionFacts) -> GuardVerdict:
+    scrubbed = _GESTURE_IDIOMS.sub(" ", text)
+    for m in _GESTURE_RE.finditer(scrubbed):
+        said = _GESTURE_WORDS[m.group(1)]
+        if said != f.gesture:
+            have = f.gesture or "no gesture"
+            return _reject(f"gesture_claim: {m.group(1)!r} but the gesture is {have}")
+    if f.gesture is None and "GESTURE" not in (f.mode, f.prev_mode):
+        no_gesture = re.sub(r"\bno\s+gestures?\b", " ", scrubbed)
+        m = _BARE_GESTURE.search(no_gesture)
+        if m:
+            return _reject("gesture_claim: a gesture is mentioned but none was read")
+    return _ACCEPT
+
+
+# --------------------------------------------------------------------------- mode
+
+# concept -> (pattern, modes in which the concept is true)
+_MODE_CONCEPTS: dict[str, tuple[re.Pattern[str], frozenset[str]]] = {
+    "hover": (
+        re.compile(r"\b(?:hover|hovers|hovering|hovered|holds?\s+(?:its\s+)?position|holding\s+(?:its\s+)?position|stationary)\b"),
+        frozenset({"HOVER", "VIDEO_STALE"}),
+    ),
+    "search": (
+        re.compile(r"\b(?:search|searches|searching|searched|sweep|sweeps|sweeping|scan|scans|scanning|looking\s+for)\b"),
+        frozenset({"SEARCH"}),
+    ),
+    "follow": (
+        re.compile(r"\b(?:follow|follows|following|followed|tracking|tracks|tracked)\b"),
+        frozenset({"FACE_FOLLOW"}),
+    ),
+    "gesture mode": (
+        re.compile(r"\bgesture[\s-]+(?:mode|control|controlled)\b"),
+        frozenset({"GESTURE"}),
+    ),
+    "failsafe": (
+        # "the 15% failsafe threshold" names a number, not the mode.
+        re.compile(r"\b(?:fail-?safe)\b(?!\s+(?:threshold|level|limit|of|at|percentage))"),
+        frozenset({"BATTERY_FAILSAFE"}),
+    ),
+    "landing": (
+        re.compile(r"\b(?:land|lands|landing|landed|touch(?:es|ing)?\s+down)\b"),
+        frozenset({"BATTERY_FAILSAFE", "LINK_LOST"}),
+    ),
+    "link lost": (
+        re.compile(r"\b(?:link|connection|signal|telemetry)[\s-]+(?:was\s+|is\s+|has\s+been\s+)?(?:lost|dropped|down)\b|\blost\s+(?:the\s+)?(?:link|connection|signal|telemetry)\b"),
+        frozenset({"LINK_LOST"}),
+    ),
+    "stale video": (
+        re.compile(r"\b(?:stale[\s-]+video|video\s+(?:is\s+|was\s+|went\s+)?(?:stale|frozen|lost|stalled)|no\s+new\s+(?:video\s+)?frames?)\b"),
+        frozenset({"VIDEO_STALE"}),
+    ),
+}
+_PAST_BEFORE = re.compile(
+    r"\b(?:from|was|were|previously|after|stopped|stops|ended|ending|leaving|leaves|exits|exited|exiting|"
+    r"no\s+longer|instead\s+of|out\s+of|quit|quits|abandons|abandoned)\s+"
+    # up to two words between the cue and the mode, but "from hover to gesture" ends the past at "to"
+    r"(?:(?!(?:to|into|now|then|and|but|so|is|are|while)\b)[\w-]+\s+){0,2}$"
+)
+_PAST_AFTER = re.compile(r"^\s*(?:mode\s+)?(?:ended|ends|stopped|stops|released|is\s+released|was\s+released|is\s+over|finished|ceased)\b")
+
+
+def _check_mode(text: str, f: DecisionFacts) -> GuardVerdict:
+    for concept, (rx, modes) in _MODE_CONCEPTS.items():
+        for m in rx.finditer(text):
+            past = bool(_PAST_BEFORE.search(text[: m.start()])) or bool(_PAST_AFTER.match(text[m.end():]))
+            if past:
+                if f.prev_mode in modes:
+                    continue
+                return _reject(
+                    f"mode_claim: {m.group(0)!r} (as the previous mode) but the previous mode is "
+                    f"{f.prev_mode or 'unknown'}"
+                )
+            if f.mode in modes:
+                continue
+            return _reject(f"mode_claim: {m.group(0)!r} but the mode is {f.mode}")
+    return _ACCEPT
+
+
+# --------------------------------------------------------------------------- entry point
+
+
+def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
+    """Accept ``sentence`` only if it agrees with ``facts`` (see the module docstring)."""
+    if not isinstance(sentence, str):
+        return _reject(f"form: {type(sentence).__name__} is not text")
+    s = sentence.strip()
+    if not s:
+        return _reject("form: empty sentence")
+    if len(s) > MAX_CHARS:
+        return _reject(f"form: {len(s)} characters > {MAX_CHARS}")
+    if any(unicodedata.category(c).startswith("C") for c in s):
+        return _reject("form: control characters in the sentence")
+    text = " " + s.lower().replace("\u2019", "'") + " "
+    if facts.reason:
+        # Whole code only: a code "n" must not delete every "n" in the sentence.
+        code = re.escape(facts.reason.lower())
+        text = re.sub(rf"(?<![\w.:-]){code}(?![\w:-]|\.\w)", " ", text)
+    text = re.sub(r"\s+", " ", text)
+    for check in (_check_numbers, _check_battery):
+        v = check(text, facts)
+        if not v:
+            return v
+    v, text = _check_authorization(text, facts)
+    if not v:
+        return v
+    for check in (_check_gesture, _check_mode):
+        v = check(text, facts)
+        if not v:
+            return v
+    return _ACCEPT
