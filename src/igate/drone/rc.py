@@ -1,0 +1,308 @@
+"""The RC sender: the latest setpoint on the wire at a fixed rate, with a TTL.
+
+Contract
+--------
+* ``tick(now)`` is the whole per-send decision; the sender's thread calls it on a
+  deadline grid (``DeadlinePacer``) and tests call it (or ``run_until``) on a
+  ``FakeClock``.  Each tick transmits exactly one ``rc a b c d`` datagram unless
+  the sender is paused (while a blocking motion command runs, or after emergency).
+* **TTL.**  Every setpoint carries ``t_setpoint``, the time its inputs were
+  computed.  Once ``now - t_setpoint > ttl_s`` (default 0.3 s = 3 periods at
+  10 Hz) the sender transmits zeros: a stalled pipeline can never keep an old
+  command flying.  A setpoint stamped in the future (more than 10 ms: a clock bug)
+  is treated as expired too.
+* **Keep-alive.**  The Tello auto-lands 15 s after the last command; 10 Hz rc
+  (zeros included) keeps it flying, so the link needs no separate keep-alive.
+* **Transmit suppression** (hover lock) sits at the transmit boundary only: while
+  suppressed the datagram carries zeros but the record still holds the commanded
+  values, so logs show what the controller asked for.
+* **Records.**  Per send: t_sent, the values sent, the values commanded, the
+  setpoint's t_setpoint, whether the TTL zeroed it, whether it was suppressed, and
+  how late the send was against its deadline.
+
+Pacing is deadline-based: deadlines sit on a fixed grid ``t0 + k·period``, so
+there is no drift; a slow tick borrows from the next one (which then fires at
+once), and after a stall longer than a period the missed ticks are skipped, not
+burst.  GIL note: CPython's default switch interval is 5 ms, i.e. a woken sender
+may wait up to 5 ms for a decoding or inference thread to yield the GIL — 5 % of
+the 100 ms period and, thanks to the grid, never cumulative.  We keep the
+interpreter default (changing ``sys.setswitchinterval`` is process-global and costs
+the perception threads throughput); pass ``gil_switch_interval_s`` to ``start()``
+to tighten it, and ``bench/stream_latency.py`` reports the measured send jitter.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import sys
+import threading
+from dataclasses import dataclass
+from typing import Callable
+
+from igate.clock import SYSTEM_CLOCK, Clock, SystemClock
+from igate.drone.protocol import format_command
+
+log = logging.getLogger(__name__)
+
+RcValues = tuple[int, int, int, int]  # (roll, pitch, throttle, yaw), each -100..100
+ZERO_RC: RcValues = (0, 0, 0, 0)
+_FUTURE_TOLERANCE_S = 0.01  # setpoints stamped by another thread a hair after our now()
+
+
+class RcError(ValueError):
+    """An invalid RC setpoint (names the axis and the allowed range)."""
+
+
+def _check_axis(name: str, v: object) -> int:
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise RcError(f"rc {name} must be an int in -100..100, got {v!r}")
+    if not -100 <= v <= 100:
+        raise RcError(f"rc {name} must be in -100..100, got {v}")
+    return v
+
+
+@dataclass(frozen=True, slots=True)
+class RcSetpoint:
+    """One commanded RC vector and the time its inputs were computed."""
+
+    roll: int
+    pitch: int
+    throttle: int
+    yaw: int
+    t_setpoint: float
+
+    def __post_init__(self) -> None:
+        for name in ("roll", "pitch", "throttle", "yaw"):
+            _check_axis(name, getattr(self, name))
+
+    @property
+    def values(self) -> RcValues:
+        return (self.roll, self.pitch, self.throttle, self.yaw)
+
+
+@dataclass(frozen=True, slots=True)
+class RcSendRecord:
+    t_sent: float
+    sent: RcValues  # what went on the wire
+    commanded: RcValues  # the setpoint's values (unchanged by TTL or suppression)
+    t_setpoint: float | None  # None: no setpoint was ever given
+    ttl_zeroed: bool
+    suppressed: bool
+    late_s: float  # t_sent - its deadline (0 for a direct tick())
+
+
+class DeadlinePacer:
+    """Deadlines on a fixed grid ``start_s + k·period_s`` (no drift, no bursts)."""
+
+    def __init__(self, period_s: float, *, start_s: float) -> None:
+        if period_s <= 0:
+            raise ValueError(f"DeadlinePacer: period_s must be > 0, got {period_s}")
+        self.period_s = period_s
+        self.start_s = start_s
+        self._k = 0  # deadline = start_s + k * period_s (computed, never accumulated: no float drift)
+        self.skipped = 0  # grid slots skipped after stalls longer than a period
+
+    @property
+    def deadline_s(self) -> float:
+        return self.start_s + self._k * self.period_s
+
+    def due(self, now: float) -> bool:
+        return now >= self.deadline_s
+
+    def wait_s(self, now: float) -> float:
+        return max(0.0, self.deadline_s - now)
+
+    def advance(self, now: float) -> None:
+        """Call after the tick of the current deadline; ``now`` = when it finished."""
+        self._k += 1
+        if self.deadline_s < now:
+            # More than a whole period late: one immediate tick, then back on the grid.
+            missed = int((now - self.deadline_s) / self.period_s)
+            self._k += missed
+            self.skipped += missed
+
+
+class RcSender:
+    """Transmits the latest RC setpoint at ``rate_hz`` through ``transmit(text)``."""
+
+    def __init__(
+        self,
+        transmit: Callable[[str], None],
+        *,
+        clock: Clock = SYSTEM_CLOCK,
+        rate_hz: float = 10.0,
+        ttl_s: float = 0.3,
+        suppressor: Callable[[], bool] | None = None,
+        max_records: int = 200_000,  # ~5.5 h at 10 Hz
+        on_record: Callable[[RcSendRecord], None] | None = None,
+    ) -> None:
+        if rate_hz <= 0:
+            raise ValueError(f"RcSender: rate_hz must be > 0, got {rate_hz}")
+        if ttl_s <= 0:
+            raise ValueError(f"RcSender: ttl_s must be > 0, got {ttl_s}")
+        self._transmit = transmit
+        self._clock = clock
+        self.rate_hz = rate_hz
+        self.period_s = 1.0 / rate_hz
+        self.ttl_s = ttl_s
+        self._suppressor = suppressor
+        self._suppress_flag = False
+        self._on_record = on_record
+        self._lock = threading.Lock()
+        self._setpoint: RcSetpoint | None = None
+        self._paused = False
+        self.records: collections.deque[RcSendRecord] = collections.deque(maxlen=max_records)
+        self.sends = 0
+        self.ttl_zeroed = 0
+        self.suppressed_sends = 0
+        self.transmit_errors = 0
+        self._pacer: DeadlinePacer | None = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._saved_switch_interval: float | None = None
+
+    @classmethod
+    def from_config(cls, cfg, transmit: Callable[[str], None], *, clock: Clock = SYSTEM_CLOCK,
+                    **kw) -> "RcSender":
+        """``cfg`` is the top-level ``Config``: rate from control, TTL from link."""
+        return cls(transmit, clock=clock, rate_hz=cfg.control.rc_rate_hz, ttl_s=cfg.link.rc_ttl_s, **kw)
+
+    # ---- inputs
+
+    def set_setpoint(self, *, roll: int, pitch: int, throttle: int, yaw: int,
+                     t_setpoint: float) -> None:
+        """Replace the setpoint; ``t_setpoint`` = when its inputs were computed."""
+        sp = RcSetpoint(roll, pitch, throttle, yaw, float(t_setpoint))
+        with self._lock:
+            self._setpoint = sp
+
+    def hover(self) -> None:
+        """Zero setpoint stamped now."""
+        with self._lock:
+            self._setpoint = RcSetpoint(0, 0, 0, 0, self._clock.now())
+
+    @property
+    def setpoint(self) -> RcSetpoint | None:
+        with self._lock:
+            return self._setpoint
+
+    def suppress_transmit(self, on: bool) -> None:
+        """Hover lock: transmit zeros while on; records keep the commanded values."""
+        self._suppress_flag = bool(on)
+
+    def pause(self) -> None:
+        """Stop transmitting (e.g. while a blocking motion command runs)."""
+        with self._lock:
+            self._paused = True
+
+    def resume(self) -> None:
+        with self._lock:
+            self._paused = False
+
+    @property
+    def paused(self) -> bool:
+        return self._paused
+
+    # ---- the decision
+
+    def values_for(self, now: float) -> tuple[RcValues, RcValues, float | None, bool, bool]:
+        """(sent, commanded, t_setpoint, ttl_zeroed, suppressed) at ``now`` (pure)."""
+        with self._lock:
+            sp = self._setpoint
+        if sp is None:
+            commanded, t_sp, expired = ZERO_RC, None, False
+        else:
+            commanded, t_sp = sp.values, sp.t_setpoint
+            age_s = now - sp.t_setpoint
+            expired = age_s > self.ttl_s or age_s < -_FUTURE_TOLERANCE_S
+        ttl_zeroed = expired and commanded != ZERO_RC
+        suppressed = self._suppress_flag or bool(self._suppressor and self._suppressor())
+        sent = ZERO_RC if (expired or suppressed) else commanded
+        return sent, commanded, t_sp, ttl_zeroed, suppressed
+
+    def tick(self, now: float, *, deadline_s: float | None = None) -> RcSendRecord | None:
+        """Transmit once (unless paused) and record it."""
+        if self._paused:
+            return None
+        sent, commanded, t_sp, ttl_zeroed, suppressed = self.values_for(now)
+        try:
+            self._transmit(format_command("rc", *sent))
+        except OSError as e:
+            self.transmit_errors += 1
+            log.warning("rc: transmit failed (%d so far): %s", self.transmit_errors, e)
+        t_sent = self._clock.now()
+        rec = RcSendRecord(t_sent, sent, commanded, t_sp, ttl_zeroed, suppressed,
+                           0.0 if deadline_s is None else now - deadline_s)
+        self.sends += 1
+        self.ttl_zeroed += ttl_zeroed
+        self.suppressed_sends += suppressed
+        self.records.append(rec)
+        if self._on_record is not None:
+            try:
+                self._on_record(rec)
+            except Exception:
+                log.exception("rc: on_record callback failed")
+        return rec
+
+    # ---- pacing loop
+
+    def _step(self, sleep: Callable[[float], None]) -> None:
+        pacer = self._pacer
+        assert pacer is not None
+        now = self._clock.now()
+        if pacer.due(now):
+            self.tick(now, deadline_s=pacer.deadline_s)
+            pacer.advance(self._clock.now())
+        else:
+            sleep(pacer.wait_s(now))
+
+    def run_until(self, t_end_s: float) -> None:
+        """Run the paced loop synchronously until ``clock.now() >= t_end_s`` (tests, FakeClock)."""
+        if self._pacer is None:
+            self._pacer = DeadlinePacer(self.period_s, start_s=self._clock.now())
+        while self._clock.now() < t_end_s:
+            self._step(lambda s: self._clock.sleep(min(s, t_end_s - self._clock.now()) or 1e-9))
+
+    def start(self, *, gil_switch_interval_s: float | None = None) -> None:
+        if self._thread is not None:
+            return
+        if gil_switch_interval_s is not None:
+            self._saved_switch_interval = sys.getswitchinterval()
+            sys.setswitchinterval(gil_switch_interval_s)
+        self._pacer = DeadlinePacer(self.period_s, start_s=self._clock.now())
+        self._stop.clear()
+        self._thread = threading.Thread(target=self._run, name="igate-rc-sender", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        # Real clock: wait on the stop event so stop() is immediate; a fake clock advances.
+        real = isinstance(self._clock, SystemClock)
+        sleep = self._stop.wait if real else self._clock.sleep
+        while not self._stop.is_set():
+            try:
+                self._step(sleep)
+            except Exception:  # keep the keep-alive alive
+                log.exception("rc: tick failed")
+                self._stop.wait(self.period_s)
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def pacer(self) -> DeadlinePacer | None:
+        return self._pacer
+
+    def stop(self, *, join_timeout_s: float = 1.0) -> None:
+        """Stop the thread (bounded join).  Never hangs."""
+        self._stop.set()
+        t = self._thread
+        if t is not None:
+            t.join(timeout=join_timeout_s)
+            if t.is_alive():
+                log.warning("rc: sender thread did not stop within %.1f s", join_timeout_s)
+        self._thread = None
+        if self._saved_switch_interval is not None:
+            sys.setswitchinterval(self._saved_switch_interval)
+            self._saved_switch_interval = None
