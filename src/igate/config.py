@@ -73,6 +73,9 @@ class PerceptionConfig:
     # Paper §III-A: "hands every second frame and faces every fourth" (consumed frames).
     hands_every_n: int = _f(2, int, "run MediaPipe Hands on every Nth consumed frame", lo=1, hi=100)
     faces_every_n: int = _f(4, int, "run MediaPipe face detection on every Nth consumed frame", lo=1, hi=100)
+    # Faces run on consumed_index % faces_every_n == faces_phase.  Phase 1 interleaves them
+    # with the hands frames (even indexes), so no frame pays for both detectors (~15 + ~6 ms).
+    faces_phase: int = _f(1, int, "face detection runs on consumed frames with index % faces_every_n == faces_phase", lo=0, hi=99)
     # The paper's single-hand path: the perception returns one hand, never bound to a face.
     max_num_hands: int = _f(1, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
     hand_model_complexity: int = _f(1, int, "MediaPipe Hands model_complexity", choices=(0, 1))
@@ -210,6 +213,15 @@ class LinkConfig:
     first_state_timeout_s: float = _f(3.0, float, "connect(): wait this long for the first state packet", lo=0.0, lo_open=True)
     video_watchdog_s: float = _f(2.0, float, "no new frame this long reopens the decoder", lo=0.0, lo_open=True)
     takeoff_done_height_cm: float = _f(20.0, float, "takeoff counts as done at h >= this (lost reply)", lo=0.0)
+    # Lost motion reply: the state decides.  1 s of stable telemetry (10 packets at 10 Hz)
+    # counts as "manoeuvre over"; 3 s without any movement after the send proves the
+    # command was never executed (a real takeoff spins the motors within ~1 s).
+    motion_settle_s: float = _f(1.0, float, "lost motion reply: telemetry stable this long = done", lo=0.0, lo_open=True)
+    motion_not_started_s: float = _f(3.0, float, "lost motion reply: no movement this long after the send = not executed", lo=0.0, lo_open=True)
+    rehandshake_after_s: float = _f(2.0, float, "telemetry silent this long re-sends command (+streamon)", lo=0.0, lo_open=True)
+    # A frame whose size is an exact multiple of 1460 B has no short last datagram:
+    # close it after this idle gap (under one 33 ms frame interval at 30 fps).
+    video_idle_close_s: float = _f(0.02, float, "close a pending video access unit after this idle gap", lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)
@@ -218,6 +230,10 @@ class NarratorConfig:
     queue_size: int = _f(8, int, "bounded drop-oldest queue of decisions to narrate", lo=1, hi=10000)
     deadline_s: float = _f(2.0, float, "generation deadline; the template is logged instead", lo=0.0, lo_open=True)
     max_tokens: int = _f(48, int, "generation length cap", lo=1, hi=4096)
+    # One of the 2 cores: the control loop, perception and the embedder keep the other.
+    n_threads: int = _f(1, int, "embedded/gguf: llama.cpp CPU threads", lo=1, hi=64)
+    model_sha256: str = _f("", str, "gguf:PATH: pin the model's SHA-256 (hex); empty = no pin", nullable=True)
+    openai_model: str = _f("", str, "openai:URL: the request's model name (e.g. an Ollama tag)", nullable=True)
 
 
 @dataclass(frozen=True)
@@ -346,6 +362,11 @@ def _cross_check(obj: Any, prefix: str) -> None:
                     f"invalid configuration value for {prefix + 'svm_gamma'!r}: {g!r}; "
                     "expected 'scale', 'auto' or a positive number"
                 )
+    if isinstance(obj, PerceptionConfig) and obj.faces_phase >= obj.faces_every_n:
+        raise ConfigError(
+            f"invalid configuration value for {prefix + 'faces_phase'!r}: {obj.faces_phase}; expected "
+            f"0..{obj.faces_every_n - 1} (below perception.faces_every_n)"
+        )
     if isinstance(obj, IdentityConfig):
         sub = getattr(obj, obj.embedder, None)
         if sub is None or not hasattr(sub, "tau_on") or not hasattr(sub, "tau_off"):

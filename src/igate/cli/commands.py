@@ -45,3 +45,60 @@ def fly(
                       max_duration_s=duration, drone_ip=drone_ip)
     path = run_fly(cfg, opts, progress=_progress)
     typer.echo(str(path))
+
+
+eval_app = typer.Typer(help="Offline evaluations: the gesture classifier and the face gate.", no_args_is_help=True)
+app.add_typer(eval_app, name="eval")
+
+
+@eval_app.command("gesture")
+def eval_gesture(
+    sessions: Annotated[Optional[list[str]], typer.Argument(help="session files (igate capture / dataset import)")] = None,
+    out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, PNG)")] = "eval-gesture",
+    variant: Annotated[str, typer.Option(help="image | scale_invariant | kinivi2d | compare")] = "compare",
+    holds: Annotated[Optional[list[str]], typer.Option("--holds", help="cued-hold record CSV (repeatable; two give the per-class gap)")] = None,
+    seed: Annotated[int, typer.Option(help="split seed")] = 42,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
+    from igate.analysis.gesture_eval import run_gesture_eval
+
+    cfg = resolve(config, set_)
+    run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
+                     gesture_cfg=cfg.gesture)
+    typer.echo(f"{out}/gesture_eval.md")
+
+
+@app.command("report")
+def report(
+    runs: Annotated[list[str], typer.Argument(help="run directories")],
+    html: Annotated[bool, typer.Option("--html", help="one self-contained HTML file instead of Markdown + PNG")] = False,
+    out: Annotated[Optional[str], typer.Option(help="output directory (default RUN/report, or ./report for several runs)")] = None,
+) -> None:
+    """Latency, fps, modes, authorization, RC, search coverage, battery, narrator and trials of runs."""
+    from igate.analysis.report import main_report
+
+    raise typer.Exit(main_report(runs, html=html, out=out))
+
+
+@app.command("check")
+def check(
+    run: Annotated[str, typer.Argument(help="a run directory")],
+    prereg: Annotated[Optional[str], typer.Option(help="preregistration file to compare with the manifest")] = None,
+) -> None:
+    """The regression test: fail when the manifest and the per-frame columns disagree."""
+    from igate.analysis.check import main_check
+
+    raise typer.Exit(main_check(run, prereg=prereg))
+
+
+@app.command("audit")
+def audit(
+    claims: Annotated[str, typer.Argument(help="a YAML claims file, or the name of a shipped one (golden, demo)")],
+    runs: Annotated[list[str], typer.Argument(help="run directories")],
+) -> None:
+    """Recompute every claimed figure from the logs; exit non-zero if any is not reproduced."""
+    from igate.analysis.audit import main_audit
+
+    raise typer.Exit(main_audit(claims, runs))

@@ -62,7 +62,9 @@ def _register_optional_commands() -> None:
 def main(argv: list[str] | None = None) -> int:
     _register_optional_commands()
     try:
-        app(args=argv, standalone_mode=False)
+        rc = app(args=argv, standalone_mode=False)
+        if isinstance(rc, int):
+            return rc
     except UserError as e:
         typer.echo(f"igate: error: {e}", err=True)
         return e.exit_code

@@ -212,8 +212,7 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             classifier=clf_info, embedder=emb_info, prereg_sha256=prereg_sha,
             biometric_video=opts.record_video,
             extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
-                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
-                           "faces_phase": 1 if cfg.perception.hands_every_n > 1 and cfg.perception.faces_every_n > 1 else 0}},
+                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic}},
         ))
         say(f"run directory {run.path}")
 
@@ -260,7 +259,7 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
 
         identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock,
                                 sync=deterministic)
-        perception = Perception.from_config(cfg.perception)
+        perception = build_perception(cfg)
 
         narrator = _narrator(cfg, run, clock)
 
@@ -296,6 +295,17 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
     finally:
         _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
                   perception=perception, narrator=narrator, source=source, clock=clock)
+
+
+def build_perception(cfg: Config):
+    from igate.perception.faces import FaceDetector
+    from igate.perception.hands import HandDetector
+    from igate.perception.pipeline import Perception
+
+    pc = cfg.perception
+    return Perception(hands=HandDetector.from_config(pc), faces=FaceDetector.from_config(pc),
+                      hands_every_n=pc.hands_every_n, faces_every_n=pc.faces_every_n,
+                      faces_phase=pc.faces_phase)
 
 
 class _LinkSource:
