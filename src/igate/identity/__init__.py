@@ -1,1 +1,16 @@
-"""igate.identity"""
+"""igate.identity -- the identity gate (paper Sec. III-C, V-C).
+
+Modules (import what you need; nothing heavy is imported here):
+  embedder      Embedder interface, EmbedderSpec (picklable recipe), typed errors
+  align         dlib 5-point chip on a MediaPipe box, ArcFace similarity alignment, padded crop
+  dlib_embedder default backend (dlib ResNet v1, 128-D, unit-normalised)
+  onnx_embedder user-supplied ArcFace ONNX model (112x112, (x-127.5)/127.5)
+  worker        EmbedderWorker: the embedder in a spawned process, latest-wins, non-blocking
+  gate          SchmittGate: Eq. 2 + freshness (Delta_max) + absence close; GateState records
+  enrol         enrol() -> Template (memory only: refuses pickling/copy, prints no components)
+  live          LiveIdentity: worker + template + gate, one step per control tick
+  scan          scan_for_template(run_dir, vectors): leak scan (binary and text)
+  cache         on-disk cache of evaluation-image embeddings (never a template)
+  evaluate      evaluate_faces(): FTA, EER, FNMR@FMR + Wilson, Table IV, hysteresis, figures
+  calibrate     calibrate_gate() / calibrate_tau_on(): tau_on for a target FMR
+"""

@@ -1,0 +1,194 @@
+"""The face-embedder interface: a crop stage and an embedding stage.
+
+An embedder is split in two because the two halves have very different costs and
+must run in different places:
+
+* :meth:`Embedder.prepare` turns (frame image, one MediaPipe detection) into a small
+  fixed-size RGB chip (dlib: 150x150 aligned by the 5-point predictor, ~1 ms;
+  ArcFace: 112x112 by a similarity transform, <1 ms).  Cheap: it runs where the frame
+  is, i.e. in the caller's process.
+* :meth:`Embedder.embed_chips` turns chips into unit-length embeddings.  Expensive
+  (dlib ~100 ms per face on the target CPU, holding the GIL), so the live system runs
+  it in a separate process (:mod:`igate.identity.worker`), which only ever receives
+  chips, never frames.
+
+Every embedding leaving an embedder is **L2-normalised float32** (dlib's raw
+descriptor norms are 1.32-1.63), so the cosine is a dot product.
+
+Backends: :class:`igate.identity.dlib_embedder.DlibEmbedder` (default, offline from
+the registry) and :class:`igate.identity.onnx_embedder.ArcFaceOnnxEmbedder` (a
+user-supplied ArcFace ONNX file).  :class:`EmbedderSpec` is the small picklable
+description a worker process rebuilds its embedder from.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from igate.errors import UserError
+from igate.perception.types import FaceDetection
+
+CROP_MODES = ("aligned", "padded")
+EMBEDDER_KINDS = ("dlib", "arcface_onnx")
+
+
+class IdentityError(UserError):
+    """Base of the identity package's typed errors (user-facing: printed, not a traceback)."""
+
+
+class EmbedderModelError(IdentityError):
+    """A model file is missing, unreadable, corrupt, has the wrong hash or the wrong shape."""
+
+
+class CropError(IdentityError):
+    """A detection cannot be turned into a crop (empty box, bad image, bad keypoints)."""
+
+
+class EmbedderWorkerError(IdentityError):
+    """The embedder process failed to start, died, or reported an error."""
+
+
+@dataclass(frozen=True)
+class EmbedderSpec:
+    """Picklable recipe for an embedder (what a worker process builds in its own memory).
+
+    kind: 'dlib' | 'arcface_onnx'; crop: 'aligned' | 'padded'; padded_margin: the
+    padded crop's margin on each side as a fraction of the box; model_path /
+    model_sha256: the ONNX file and its optional SHA-256 pin (arcface_onnx only).
+    """
+
+    kind: str = "dlib"
+    crop: str = "aligned"
+    padded_margin: float = 0.2
+    model_path: str = ""
+    model_sha256: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in EMBEDDER_KINDS:
+            raise ValueError(f"EmbedderSpec.kind: expected one of {EMBEDDER_KINDS}, got {self.kind!r}")
+        if self.crop not in CROP_MODES:
+            raise ValueError(f"EmbedderSpec.crop: expected one of {CROP_MODES}, got {self.crop!r}")
+        if not (0.0 <= self.padded_margin <= 2.0):
+            raise ValueError(f"EmbedderSpec.padded_margin: expected a fraction in [0, 2], got {self.padded_margin!r}")
+        if self.kind == "arcface_onnx" and not self.model_path:
+            raise EmbedderModelError(
+                "arcface_onnx embedder: no model file given (set identity.arcface_onnx.model_path "
+                "to a user-supplied ArcFace ONNX model such as insightface's w600k_mbf.onnx)"
+            )
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "EmbedderSpec":
+        """From an :class:`igate.config.IdentityConfig` (or a full Config with ``.identity``)."""
+        ident = getattr(cfg, "identity", cfg)
+        return cls(
+            kind=ident.embedder,
+            crop=ident.crop,
+            padded_margin=float(ident.padded_crop_margin),
+            model_path=str(ident.arcface_onnx.model_path or "") if ident.embedder == "arcface_onnx" else "",
+            model_sha256=str(ident.arcface_onnx.model_sha256 or "") if ident.embedder == "arcface_onnx" else "",
+        )
+
+    def build(self) -> "Embedder":
+        """Load the models and return the embedder (slow: model loads)."""
+        if self.kind == "dlib":
+            from igate.identity.dlib_embedder import DlibEmbedder
+
+            return DlibEmbedder(crop=self.crop, padded_margin=self.padded_margin)
+        from igate.identity.onnx_embedder import ArcFaceOnnxEmbedder
+
+        return ArcFaceOnnxEmbedder(
+            self.model_path, crop=self.crop, padded_margin=self.padded_margin, model_sha256=self.model_sha256 or None
+        )
+
+
+    def build_cropper(self) -> "Cropper":
+        """Only the cheap crop half (for the caller's process; no embedding network loaded)."""
+        if self.kind == "dlib":
+            from igate.identity.dlib_embedder import DlibCropper
+
+            return DlibCropper(crop=self.crop, padded_margin=self.padded_margin)
+        from igate.identity.onnx_embedder import ArcFaceCropper
+
+        return ArcFaceCropper(crop=self.crop, padded_margin=self.padded_margin)
+
+    @property
+    def chip_size_px(self) -> int:
+        return 150 if self.kind == "dlib" else 112
+
+
+class Cropper(Protocol):
+    """The crop half of an embedder: ``prepare(image_rgb, detection) -> chip``."""
+
+    chip_size_px: int
+    crop: str
+
+    def prepare(self, image_rgb: np.ndarray, detection: FaceDetection) -> np.ndarray: ...
+
+
+class Embedder(abc.ABC):
+    """A face embedder: ``prepare`` (cheap, caller's process) + ``embed_chips`` (expensive).
+
+    Attributes every backend sets:
+      embedder_id -- stable identifier of the model *and* crop mode (cache key part;
+                     e.g. ``dlib_resnet_v1/aligned``); two embedders with equal ids give
+                     equal embeddings for equal chips.
+      dim         -- embedding length (dlib 128, ArcFace usually 512).
+      chip_size_px -- side of the square RGB uint8 chip ``prepare`` returns.
+      crop        -- 'aligned' | 'padded'.
+    """
+
+    embedder_id: str
+    dim: int
+    chip_size_px: int
+    crop: str
+
+    @abc.abstractmethod
+    def prepare(self, image_rgb: np.ndarray, detection: FaceDetection) -> np.ndarray:
+        """(chip_size_px, chip_size_px, 3) uint8 RGB chip for one detection of this image.
+
+        ``image_rgb`` is the full H x W x 3 uint8 RGB frame the detection was made on.
+        Raises :class:`CropError` when the detection cannot be cropped.
+        """
+
+    @abc.abstractmethod
+    def embed_chips(self, chips: np.ndarray) -> np.ndarray:
+        """(n, dim) float32 unit-norm embeddings of ``chips`` of shape (n, S, S, 3) uint8 RGB."""
+
+    def embed(self, image_rgb: np.ndarray, detection: FaceDetection) -> np.ndarray:
+        """Convenience: prepare + embed one face in this process -> (dim,) unit vector."""
+        chip = self.prepare(image_rgb, detection)
+        return self.embed_chips(chip[None])[0]
+
+    def check_chips(self, chips: np.ndarray) -> np.ndarray:
+        """Validate a chip batch (typed error naming what was expected)."""
+        chips = np.asarray(chips)
+        s = self.chip_size_px
+        if chips.dtype != np.uint8 or chips.ndim != 4 or chips.shape[1:] != (s, s, 3):
+            raise CropError(
+                f"{self.embedder_id}: chips must be uint8 of shape (n, {s}, {s}, 3), "
+                f"got {chips.dtype} {chips.shape}"
+            )
+        return chips
+
+
+def l2_normalise(vectors: np.ndarray) -> np.ndarray:
+    """Row-wise L2 normalisation to float32 (zero rows raise: a zero embedding is a model fault)."""
+    v = np.asarray(vectors, dtype=np.float64)
+    if v.ndim == 1:
+        v = v[None]
+    norms = np.linalg.norm(v, axis=1, keepdims=True)
+    if not np.all(np.isfinite(v)) or np.any(norms <= 1e-12):
+        raise EmbedderModelError("embedding model produced a zero or non-finite vector")
+    return (v / norms).astype(np.float32)
+
+
+def check_image_rgb(image_rgb: np.ndarray, *, name: str = "image_rgb") -> np.ndarray:
+    """An H x W x 3 uint8 contiguous array, or a :class:`CropError` saying what was expected."""
+    img = np.asarray(image_rgb)
+    if img.dtype != np.uint8 or img.ndim != 3 or img.shape[2] != 3 or img.shape[0] < 2 or img.shape[1] < 2:
+        raise CropError(f"{name}: expected an H x W x 3 uint8 RGB image, got {img.dtype} {img.shape}")
+    return np.ascontiguousarray(img)

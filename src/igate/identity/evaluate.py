@@ -1,0 +1,625 @@
+"""Face-verification evaluation (``igate eval faces``): scores, error rates, Table IV, figures.
+
+Pipeline
+--------
+1. **Acquire + embed** every probe (an image file, or a frame of a video): MediaPipe
+   full-range detection, the ``max_faces`` largest faces, the configured crop, the
+   embedder.  Runs in ``workers`` spawned processes with a rich progress bar, and
+   caches per-image embeddings on disk (:mod:`igate.identity.cache`) so a rerun is
+   instant.  A probe with no face (or no croppable face) is a **failure to acquire**
+   (FTA), counted apart from comparison errors.
+2. **Template**: the enrolment probes (the operator's first ``enrol_n`` acceptable
+   probes: one face, min size/score, sharpness -- the rules of ``enrol()``), or the
+   head of the positives when no enrolment source is given (those are then excluded
+   from the genuine scores).  It exists only in memory during the evaluation.
+3. **Scores**: S = the highest cosine over the probe's embedded faces (as the gate
+   does).  Genuine = positives, impostor = negatives.
+4. **Metrics** (ISO/IEC 19795-1 wording: FMR/FNMR are comparison-level, FRR adds FTA):
+   EER and its threshold; FNMR at FMR 1e-2 / 1e-3 / 1e-4 where the impostor count
+   resolves it (n >= 1/FMR), with Wilson intervals; FMR/FNMR at the deployed tau_on;
+   the paper's Table IV (per frame and through the deployed gate, at the EER threshold
+   and at the deployed one); the hysteresis cost; the EER threshold against a growing
+   negative set (prefixes in the given order, the paper's Fig. 4).
+
+Gate replay: positives (then negatives) are replayed in order through
+:class:`~igate.identity.gate.SchmittGate` -- video frames at their own timestamps,
+still images at ``still_period_s`` apart (0.25 s: about the paper's face-detection
+rate, faces every 4th of ~15 consumed frames/s).  An FTA probe is a frame with no
+scored crop.  At the EER threshold the gate uses tau_off = tau_EER - (tau_on - tau_off).
+
+Not done here (left for later, see the report): the background population and the
+standoff-sweep (Fig. 3) analyses, and reading recorded runs as a source.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from igate.identity.cache import CachedFaces, EmbeddingCache, file_sha256
+from igate.identity.embedder import EmbedderSpec, IdentityError
+from igate.identity.enrol import Template
+from igate.identity.gate import SchmittGate, ScoredCrop
+
+IMAGE_EXTS = {".jpg", ".jpeg", ".png", ".bmp", ".webp", ".tif", ".tiff"}
+VIDEO_EXTS = {".mp4", ".avi", ".mov", ".mkv", ".h264", ".264", ".webm"}
+FMR_TARGETS = (1e-2, 1e-3, 1e-4)
+
+
+class EvaluationError(IdentityError):
+    """Bad evaluation input (missing source, no faces to enrol, empty score set)."""
+
+
+@dataclass(frozen=True)
+class Item:
+    """One probe: an image file, or frame ``frame_index`` (at ``t_s``) of a video."""
+
+    path: str
+    frame_index: int | None = None
+    t_s: float | None = None
+
+    @property
+    def label(self) -> str:
+        return self.path if self.frame_index is None else f"{self.path}#f{self.frame_index}"
+
+
+def _video_items(path: Path, *, frame_step: int, max_frames: int | None) -> list[Item]:
+    """Frames of a video from its packets (no decoding: one packet per frame for H.264
+    in MP4/MKV; sorted by pts = presentation order, the order ``decode`` yields)."""
+    import av
+
+    try:
+        with av.open(str(path)) as c:
+            stream = c.streams.video[0]
+            tb = float(stream.time_base) if stream.time_base else 1.0 / 25
+            pts = sorted(p.pts for p in c.demux(stream) if p.pts is not None and p.size > 0)
+    except (av.FFmpegError, IndexError) as exc:
+        raise EvaluationError(f"cannot read video {path}: {exc}") from exc
+    if not pts:
+        raise EvaluationError(f"video {path} has no frames")
+    t0 = pts[0]
+    items = [Item(str(path), i, (p - t0) * tb) for i, p in enumerate(pts) if i % frame_step == 0]
+    return items[:max_frames] if max_frames is not None else items
+
+
+def collect_items(source: str | Path | Sequence[str | Path], *, frame_step: int = 1, max_frames: int | None = None) -> list[Item]:
+    """Probes of a source: a folder (images, recursively, sorted), an image, a video
+    (every ``frame_step``-th frame), or a list of those (concatenated in order)."""
+    if isinstance(source, (list, tuple)):
+        out: list[Item] = []
+        for s in source:
+            out += collect_items(s, frame_step=frame_step, max_frames=max_frames)
+        return out
+    p = Path(source)
+    if p.is_dir():
+        return [Item(str(f)) for f in sorted(p.rglob("*")) if f.suffix.lower() in IMAGE_EXTS and f.is_file()]
+    if p.is_file() and p.suffix.lower() in IMAGE_EXTS:
+        return [Item(str(p))]
+    if p.is_file() and p.suffix.lower() in VIDEO_EXTS:
+        return _video_items(p, frame_step=max(1, int(frame_step)), max_frames=max_frames)
+    if not p.exists():
+        raise EvaluationError(f"evaluation source {p} does not exist")
+    raise EvaluationError(
+        f"evaluation source {p}: expected a folder of images, an image ({', '.join(sorted(IMAGE_EXTS))}) "
+        f"or a video ({', '.join(sorted(VIDEO_EXTS))})"
+    )
+
+
+# --------------------------------------------------------------------------- embedding (workers)
+
+_STATE: dict[str, Any] = {}
+
+
+def _init_worker(spec: EmbedderSpec, detector_kwargs: dict[str, Any], max_faces: int) -> None:
+    from igate.perception.faces import FaceDetector
+
+    _STATE["embedder"] = spec.build()
+    _STATE["detector"] = FaceDetector(**detector_kwargs)
+    _STATE["max_faces"] = int(max_faces)
+
+
+def _faces_of_image(image_bgr: np.ndarray) -> CachedFaces:
+    import cv2
+
+    from igate.identity.align import sharpness_laplacian_var
+    from igate.identity.embedder import CropError
+    from igate.perception.types import Frame
+
+    emb = _STATE["embedder"]
+    dets = _STATE["detector"].detect(Frame(seq=0, image_bgr=image_bgr, t_rx=0.0, t_decoded=0.0, decode_ms=0.0))
+    dets = sorted(dets, key=lambda d: d.area_frac, reverse=True)[: _STATE["max_faces"]]
+    rgb = cv2.cvtColor(image_bgr, cv2.COLOR_BGR2RGB)
+    chips, boxes, scores, sharp = [], [], [], []
+    for d in dets:
+        try:
+            chip = emb.prepare(rgb, d)
+        except CropError:
+            continue
+        chips.append(chip)
+        boxes.append(tuple(float(v) for v in d.box_px))
+        scores.append(float(d.score))
+        sharp.append(sharpness_laplacian_var(chip))
+    e = emb.embed_chips(np.stack(chips)) if chips else np.zeros((0, emb.dim), np.float32)
+    return CachedFaces(e, tuple(boxes), tuple(scores), tuple(sharp), n_detected=len(dets))
+
+
+def _process_task(task: tuple[str, list[tuple[int, int | None]]]) -> list[tuple[int, CachedFaces | str]]:
+    """(path, [(result slot, frame index or None)]) -> [(slot, faces or an error text)]."""
+    import cv2
+
+    path, wanted = task
+    out: list[tuple[int, CachedFaces | str]] = []
+    if wanted and wanted[0][1] is None:
+        for slot, _ in wanted:
+            img = cv2.imread(path, cv2.IMREAD_COLOR)
+            out.append((slot, f"unreadable image {path}") if img is None else (slot, _faces_of_image(img)))
+        return out
+    import av
+
+    by_index = {fi: slot for slot, fi in wanted}
+    last = max(by_index)
+    with av.open(path) as c:
+        for i, fr in enumerate(c.decode(video=0)):
+            if i in by_index:
+                out.append((by_index[i], _faces_of_image(fr.to_ndarray(format="bgr24"))))
+            if i >= last:
+                break
+    return out
+
+
+@dataclass
+class Probe:
+    item: Item
+    faces: CachedFaces | None  # None: unreadable
+    error: str | None = None
+
+    @property
+    def acquired(self) -> bool:
+        return self.faces is not None and self.faces.acquired
+
+
+def _image_key(item: Item, hashes: dict[str, str]) -> str:
+    if item.path not in hashes:
+        hashes[item.path] = file_sha256(item.path)
+    h = hashes[item.path]
+    return h if item.frame_index is None else f"{h}#f{item.frame_index}"
+
+
+def embed_items(
+    items: Sequence[Item],
+    spec: EmbedderSpec,
+    *,
+    cache_dir: str | Path | None,
+    detector_kwargs: dict[str, Any] | None = None,
+    max_faces: int = 2,
+    workers: int = 2,
+    progress: bool = True,
+    chunk: int = 8,
+) -> tuple[list[Probe], dict[str, int]]:
+    """Probes for ``items`` (cache first, then ``workers`` spawned processes).
+
+    Returns (probes in item order, counters {'cached', 'computed'}).
+    """
+    detector_kwargs = dict(detector_kwargs or {"model_selection": 1, "min_detection_confidence": 0.5})
+    detector_id = "mp_face_full" if detector_kwargs.get("model_selection", 1) == 1 else "mp_face_short"
+    detector_id += f"@{detector_kwargs.get('min_detection_confidence', 0.5):g}/max{max_faces}"
+    embedder_id = _embedder_id(spec)
+    cache = EmbeddingCache(cache_dir) if cache_dir is not None else None
+    hashes: dict[str, str] = {}
+    keys = [_image_key(it, hashes) for it in items]
+    results: list[Probe | None] = [None] * len(items)
+    missing: list[int] = []
+    for i, (it, key) in enumerate(zip(items, keys)):
+        hit = cache.get(key, embedder_id=embedder_id, crop=spec.crop, detector_id=detector_id) if cache is not None else None
+        if hit is not None:
+            results[i] = Probe(it, hit)
+        else:
+            missing.append(i)
+    counters = {"cached": len(items) - len(missing), "computed": 0}
+    # tasks: images in chunks; a video's missing frames split across the workers
+    tasks: list[tuple[str, list[tuple[int, int | None]]]] = []
+    by_video: dict[str, list[tuple[int, int | None]]] = {}
+    img_batch: list[int] = []
+    for i in missing:
+        it = items[i]
+        if it.frame_index is None:
+            img_batch.append(i)
+        else:
+            by_video.setdefault(it.path, []).append((i, it.frame_index))
+    for j in range(0, len(img_batch), chunk):
+        for i in img_batch[j : j + chunk]:
+            tasks.append((items[i].path, [(i, None)]))
+    n_split = max(1, workers)
+    for path, frames in by_video.items():
+        per = max(1, math.ceil(len(frames) / n_split))
+        for j in range(0, len(frames), per):
+            tasks.append((path, frames[j : j + per]))
+
+    def store(done: list[tuple[int, CachedFaces | str]]) -> None:
+        rows = []
+        for slot, res in done:
+            if isinstance(res, str):
+                results[slot] = Probe(items[slot], None, error=res)
+            else:
+                results[slot] = Probe(items[slot], res)
+                rows.append((keys[slot], res))
+        counters["computed"] += len(done)
+        if cache is not None and rows:
+            cache.put_many(rows, embedder_id=embedder_id, crop=spec.crop, detector_id=detector_id)
+
+    if tasks:
+        from rich.progress import Progress
+
+        with Progress(disable=not progress, transient=True) as bar:
+            job = bar.add_task(f"embedding {len(missing)} probes ({embedder_id})", total=len(missing))
+            if workers <= 1:
+                _init_worker(spec, detector_kwargs, max_faces)
+                for t in tasks:
+                    done = _process_task(t)
+                    store(done)
+                    bar.advance(job, len(done))
+            else:
+                import multiprocessing as mp
+
+                with ProcessPoolExecutor(
+                    max_workers=workers,
+                    mp_context=mp.get_context("spawn"),
+                    initializer=_init_worker,
+                    initargs=(spec, detector_kwargs, max_faces),
+                ) as pool:
+                    futs = [pool.submit(_process_task, t) for t in tasks]
+                    for fut in as_completed(futs):
+                        done = fut.result()
+                        store(done)
+                        bar.advance(job, len(done))
+    if cache is not None:
+        cache.close()
+    return [p for p in results if p is not None], counters
+
+
+def _embedder_id(spec: EmbedderSpec) -> str:
+    """The id the spec's embedder will report, without loading the network."""
+    if spec.kind == "dlib":
+        return "dlib_resnet_v1/" + ("aligned5" if spec.crop == "aligned" else f"padded{spec.padded_margin:g}")
+    from igate.identity.onnx_embedder import sha256_file
+
+    try:
+        digest = sha256_file(Path(spec.model_path).expanduser())
+    except OSError as exc:
+        raise EvaluationError(f"cannot read ONNX model {spec.model_path}: {exc}") from exc
+    return f"arcface_onnx:{digest[:16]}/" + ("aligned" if spec.crop == "aligned" else f"padded{spec.padded_margin:g}")
+
+
+# --------------------------------------------------------------------------- scoring and metrics
+
+
+def acceptable_for_enrolment(p: Probe, *, min_face_px: float, min_score: float, min_sharpness: float) -> bool:
+    """The enrol() rules on a probe: exactly one face, big, confident, sharp."""
+    f = p.faces
+    if f is None or f.n_detected != 1 or len(f.embeddings) != 1:
+        return False
+    _, _, w, h = f.boxes_px[0]
+    return min(w, h) >= min_face_px and f.scores[0] >= min_score and f.sharpness[0] >= min_sharpness
+
+
+def build_template(probes: Sequence[Probe], *, n: int, embedder_id: str, **rules: float) -> tuple[Template, list[int]]:
+    """Template from the first ``n`` acceptable probes -> (template, their indices)."""
+    used = [i for i, p in enumerate(probes) if acceptable_for_enrolment(p, **rules)][:n]
+    if len(used) < n:
+        raise EvaluationError(f"enrolment: only {len(used)} of the {len(probes)} enrolment probes are acceptable, need {n}")
+    embs = np.stack([probes[i].faces.embeddings[0] for i in used])  # type: ignore[union-attr]
+    return Template.from_embeddings(embs, embedder_id=embedder_id), used
+
+
+def probe_score(p: Probe, template: Template) -> float | None:
+    """The highest cosine over the probe's faces (None: failure to acquire)."""
+    if not p.acquired:
+        return None
+    return float(np.max(np.atleast_1d(template.cosine(p.faces.embeddings))))  # type: ignore[union-attr]
+
+
+def _rate(k: int, n: int) -> dict[str, Any]:
+    from igate.analysis.stats import wilson_interval
+
+    if n == 0:
+        return {"k": 0, "n": 0, "rate": None, "ci95": None}
+    lo, hi = wilson_interval(int(k), int(n), confidence=0.95)
+    return {"k": int(k), "n": int(n), "rate": k / n, "ci95": [lo, hi]}
+
+
+def replay_gate(
+    scores: Sequence[float | None], times_s: Sequence[float], *, tau_on: float, tau_off: float, k: int, absence_close_s: float
+) -> list[bool]:
+    """a_t after each probe, replaying the sequence through a SchmittGate (fresh crops)."""
+    gate = SchmittGate(tau_on=tau_on, tau_off=tau_off, k=k, max_crop_age_s=1e9, absence_close_s=absence_close_s)
+    out = []
+    for s, t in zip(scores, times_s):
+        out.append(gate.update([] if s is None else [ScoredCrop(s, t)], now=t).authorized)
+    return out
+
+
+def _switches(a: Sequence[bool]) -> int:
+    return int(sum(1 for x, y in zip(a, a[1:]) if x != y))
+
+
+def _times(items: Sequence[Item], still_period_s: float, t0: float = 0.0) -> list[float]:
+    """Monotonic replay times: video frames keep their own spacing, anything else
+    (stills, a jump to another file) advances by ``still_period_s``."""
+    out, t, prev = [], t0, None
+    for it in items:
+        if prev is not None and it.t_s is not None and prev.t_s is not None and prev.path == it.path and it.t_s > prev.t_s:
+            t += it.t_s - prev.t_s
+        else:
+            t += still_period_s
+        out.append(t)
+        prev = it
+    return out
+
+
+@dataclass
+class FaceEvalReport:
+    """Everything ``igate eval faces`` reports (scores and rates only; no embeddings)."""
+
+    embedder_id: str
+    tau_on: float
+    tau_off: float
+    k: int
+    n_enrol: int
+    counts: dict[str, int]
+    fta: dict[str, Any]
+    eer: float | None
+    eer_threshold: float | None
+    fnmr_at_fmr: dict[str, Any]
+    at_deployed: dict[str, Any]
+    table_iv: list[dict[str, Any]]
+    hysteresis: dict[str, Any]
+    eer_growth: list[dict[str, Any]]
+    cache: dict[str, int]
+    genuine: list[float] = field(repr=False, default_factory=list)
+    impostor: list[float] = field(repr=False, default_factory=list)
+    labels: dict[str, list[str]] = field(repr=False, default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("labels")
+        return d
+
+    def write(self, out_dir: str | Path, *, plots: bool = True) -> list[Path]:
+        """report.json, scores.csv, table_iv.md and (plots) det.png, hist.png, eer_growth.png."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        files = [out / "report.json", out / "scores.csv", out / "table_iv.md"]
+        files[0].write_text(json.dumps(self.to_dict(), indent=2))
+        with open(files[1], "w") as fh:
+            fh.write("probe,label,score\n")
+            for kind, vals in (("genuine", self.genuine), ("impostor", self.impostor)):
+                for lab, s in zip(self.labels.get(kind, []), vals):
+                    fh.write(f"{json.dumps(lab)},{kind},{s:.6f}\n")
+        lines = ["| Condition | Frames | FRR (%) |", "|---|---:|---:|"]
+        for r in self.table_iv:
+            frr = "n/a" if r["frr"] is None else f"{100 * r['frr']:.1f}"
+            lines.append(f"| {r['condition']} | {r['frames']} | {frr} |")
+        files[2].write_text("\n".join(lines) + "\n")
+        if plots and self.genuine and self.impostor:
+            files += plot_report(self, out)
+        return files
+
+
+def evaluate_scores(
+    genuine_items: Sequence[Item],
+    genuine: Sequence[float | None],
+    impostor_items: Sequence[Item],
+    impostor: Sequence[float | None],
+    *,
+    tau_on: float,
+    tau_off: float,
+    k: int = 3,
+    absence_close_s: float = 2.0,
+    still_period_s: float = 0.25,
+    embedder_id: str = "",
+    n_enrol: int = 0,
+    cache_counts: dict[str, int] | None = None,
+) -> FaceEvalReport:
+    """All metrics from per-probe scores (None = FTA), in probe order."""
+    from igate.analysis import stats
+
+    g = np.array([s for s in genuine if s is not None], dtype=float)
+    im = np.array([s for s in impostor if s is not None], dtype=float)
+    if len(g) == 0 or len(im) == 0:
+        raise EvaluationError(f"need scored genuine and impostor probes, got {len(g)} genuine and {len(im)} impostor")
+    fta = {"genuine": _rate(len(genuine) - len(g), len(genuine)), "impostor": _rate(len(impostor) - len(im), len(impostor))}
+    e, thr = stats.eer(g, im)
+    fnmr_fmr: dict[str, Any] = {}
+    for target in FMR_TARGETS:
+        r = stats.fnmr_at_fmr(g, im, target)
+        if r is None:
+            fnmr_fmr[f"{target:g}"] = {"resolved": False, "needs_impostors": int(math.ceil(1 / target)), "have": len(im)}
+        else:
+            fnmr, t = r
+            fnmr_fmr[f"{target:g}"] = {"resolved": True, "threshold": t, **_rate(int(round(fnmr * len(g))), len(g))}
+    fm = int(np.sum(im >= tau_on))
+    fnm = int(np.sum(g < tau_on))
+    fta_g = (len(genuine) - len(g)) / len(genuine)
+    fnmr_dep = fnm / len(g)
+    at_dep = {
+        "fmr": _rate(fm, len(im)),
+        "fnmr": _rate(fnm, len(g)),
+        # system level: FRR = FTA + (1 - FTA) * FNMR (ISO/IEC 19795-1)
+        "frr_system": fta_g + (1 - fta_g) * fnmr_dep,
+        "rule_of_three_fmr_bound": (3.0 / len(im)) if fm == 0 else None,
+    }
+    t_g = _times(genuine_items, still_period_s)
+    gap = tau_on - tau_off
+    table = []
+    for name, t_on in (("EER threshold", thr), ("deployed", tau_on)):
+        per = [s is not None and s >= t_on for s in genuine]
+        scored = [i for i, s in enumerate(genuine) if s is not None]
+        table.append({"condition": f"per frame, tau={t_on:.3f} ({name})", "frames": len(scored), "frr": 1 - float(np.mean([per[i] for i in scored]))})
+        a = replay_gate(genuine, t_g, tau_on=t_on, tau_off=t_on - gap, k=k, absence_close_s=absence_close_s)
+        table.append({"condition": f"through the gate, tau_on={t_on:.3f} tau_off={t_on - gap:.3f} ({name})", "frames": len(scored), "frr": 1 - float(np.mean([a[i] for i in scored]))})
+    # hysteresis cost on the deployed thresholds
+    a_g = replay_gate(genuine, t_g, tau_on=tau_on, tau_off=tau_off, k=k, absence_close_s=absence_close_s)
+    p_g = [s is not None and s >= tau_on for s in genuine]
+    t_i = _times(impostor_items, still_period_s)
+    a_i = replay_gate(impostor, t_i, tau_on=tau_on, tau_off=tau_off, k=k, absence_close_s=absence_close_s)
+    p_i = [s is not None and s >= tau_on for s in impostor]
+    # handover: the operator's sequence, then the impostors' (operator walks off, impostor walks in)
+    t_h = t_g + [t_g[-1] + still_period_s + t for t in _times(impostor_items, still_period_s)]
+    a_h = replay_gate(list(genuine) + list(impostor), t_h, tau_on=tau_on, tau_off=tau_off, k=k, absence_close_s=absence_close_s)
+    ng = max(1, len(genuine) - 1)
+    hyst = {
+        "mode_switches_per_100_genuine_frames": {"gate": 100 * _switches(a_g) / ng, "per_frame": 100 * _switches(p_g) / ng},
+        "impostor_frames_authorized": {"gate": _rate(sum(a_i), len(impostor)), "per_frame": _rate(sum(p_i), len(impostor))},
+        "handover_impostor_frames_authorized": int(sum(a_h[len(genuine):])),
+    }
+    growth = []
+    im_seq = [s for s in impostor if s is not None]
+    sizes = sorted({n for n in (10, 20, 50, 100, 200, 500, 1000, 2000, 5000, 10000, len(im_seq)) if 2 <= n <= len(im_seq)})
+    for n in sizes:
+        ge, gt = stats.eer(g, np.array(im_seq[:n]))
+        growth.append({"n_impostor": n, "eer": ge, "threshold": gt})
+    return FaceEvalReport(
+        embedder_id=embedder_id,
+        tau_on=tau_on,
+        tau_off=tau_off,
+        k=k,
+        n_enrol=n_enrol,
+        counts={"genuine_probes": len(genuine), "genuine_scored": len(g), "impostor_probes": len(impostor), "impostor_scored": len(im)},
+        fta=fta,
+        eer=e,
+        eer_threshold=thr,
+        fnmr_at_fmr=fnmr_fmr,
+        at_deployed=at_dep,
+        table_iv=table,
+        hysteresis=hyst,
+        eer_growth=growth,
+        cache=dict(cache_counts or {}),
+        genuine=[float(s) for s in g],
+        impostor=[float(s) for s in im],
+        labels={
+            "genuine": [it.label for it, s in zip(genuine_items, genuine) if s is not None],
+            "impostor": [it.label for it, s in zip(impostor_items, impostor) if s is not None],
+        },
+    )
+
+
+def evaluate_faces(
+    positives: str | Path | Sequence[str | Path],
+    negatives: str | Path | Sequence[str | Path],
+    *,
+    enrol_source: str | Path | Sequence[str | Path] | None = None,
+    cfg: Any = None,
+    cache_dir: str | Path | None = None,
+    workers: int | None = None,
+    frame_step: int = 1,
+    progress: bool = True,
+    still_period_s: float = 0.25,
+) -> FaceEvalReport:
+    """Evaluate the configured embedder on operator positives vs impostor negatives.
+
+    ``cfg``: an IdentityConfig (or Config); default: the paper's defaults (dlib).
+    """
+    from igate.config import IdentityConfig
+
+    ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
+    spec = EmbedderSpec.from_config(ident)
+    tau_on, tau_off = ident.thresholds()
+    n_workers = workers if workers is not None else max(1, min(2, os.cpu_count() or 1))
+    common = dict(cache_dir=cache_dir, max_faces=ident.max_faces_embedded, workers=n_workers, progress=progress)
+    pos_items = collect_items(positives, frame_step=frame_step)
+    neg_items = collect_items(negatives, frame_step=frame_step)
+    enr_items = collect_items(enrol_source, frame_step=frame_step) if enrol_source is not None else []
+    if not pos_items or not neg_items:
+        raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives")
+    all_probes, counters = embed_items(enr_items + pos_items + neg_items, spec, **common)
+    enr = all_probes[: len(enr_items)]
+    pos = all_probes[len(enr_items) : len(enr_items) + len(pos_items)]
+    neg = all_probes[len(enr_items) + len(pos_items) :]
+    rules = dict(min_face_px=ident.enrol_min_face_px, min_score=ident.enrol_min_score, min_sharpness=ident.enrol_min_sharpness)
+    eid = _embedder_id(spec)
+    if enr:
+        template, _ = build_template(enr, n=min(ident.enrol_n, len(enr)), embedder_id=eid, **rules)
+    else:
+        template, used = build_template(pos, n=ident.enrol_n, embedder_id=eid, **rules)
+        cut = used[-1] + 1  # the genuine set starts after the enrolment head
+        pos, pos_items = pos[cut:], pos_items[cut:]
+    return evaluate_scores(
+        pos_items,
+        [probe_score(p, template) for p in pos],
+        neg_items,
+        [probe_score(p, template) for p in neg],
+        tau_on=tau_on,
+        tau_off=tau_off,
+        k=ident.k,
+        absence_close_s=ident.gate_absence_close_s,
+        still_period_s=still_period_s,
+        embedder_id=eid,
+        n_enrol=template.n_samples,
+        cache_counts=counters,
+    )
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def plot_report(report: FaceEvalReport, out_dir: str | Path) -> list[Path]:
+    """det.png (FNMR vs FMR, log axes), hist.png (scores + thresholds), eer_growth.png."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from igate.analysis import stats
+
+    out = Path(out_dir)
+    g, im = np.array(report.genuine), np.array(report.impostor)
+    files = []
+    fmr, fnmr, _ = stats.det_curve(g, im)
+    floor_fmr, floor_fnmr = 0.5 / len(im), 0.5 / len(g)  # zero rates drawn at half a count
+    fig, ax = plt.subplots(figsize=(4.5, 4))
+    ax.step(np.maximum(fmr, floor_fmr), np.maximum(fnmr, floor_fnmr), where="post")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("FMR")
+    ax.set_ylabel("FNMR")
+    ax.set_title(f"DET, {report.embedder_id}\nEER {100 * (report.eer or 0):.2f}% (n_g={len(g)}, n_i={len(im)})", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    files.append(out / "det.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    bins = np.linspace(min(g.min(), im.min()), max(g.max(), im.max()), 50)
+    ax.hist(im, bins=bins, alpha=0.6, label=f"impostor (n={len(im)})", density=True)
+    ax.hist(g, bins=bins, alpha=0.6, label=f"genuine (n={len(g)})", density=True)
+    for x, lab, st in ((report.tau_on, "tau_on", "-"), (report.tau_off, "tau_off", ":"), (report.eer_threshold, "EER thr", "--")):
+        if x is not None:
+            ax.axvline(x, color="k", linestyle=st, linewidth=1, label=f"{lab} {x:.3f}")
+    ax.set_xlabel("cosine similarity to the template")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    files.append(out / "hist.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    if report.eer_growth:
+        n = [r["n_impostor"] for r in report.eer_growth]
+        ax.plot(n, [r["threshold"] for r in report.eer_growth], "o-", label="EER threshold")
+        ax2 = ax.twinx()
+        ax2.plot(n, [100 * r["eer"] for r in report.eer_growth], "s--", color="tab:red", label="EER (%)")
+        ax2.set_ylabel("EER (%)")
+        ax.set_xscale("log")
+    ax.set_xlabel("negative set size")
+    ax.set_ylabel("EER threshold")
+    fig.tight_layout()
+    files.append(out / "eer_growth.png")
+    fig.savefig(files[-1], dpi=120)
+    plt.close(fig)
+    return files

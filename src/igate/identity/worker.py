@@ -1,0 +1,360 @@
+"""The embedder in a separate process, fed the freshest crops, never blocking the caller.
+
+Why a process: dlib's descriptor (~100 ms per face here) holds the GIL; on a thread it
+stalled a 1 ms sleep loop on the main thread by a median 104 ms (p95 169 ms).  The
+child is started with the ``spawn`` context (MediaPipe's threads and ``fork`` do not
+mix) and lowers its own priority (nice +5) so on 2 cores the control loop wins.
+
+Transport: one shared-memory block holding up to ``max_faces`` chips plus a duplex
+pipe for small messages (a job header of a few hundred bytes; results of n x dim
+float32).  Chips are cut in the caller's process (``Cropper.prepare``, ~1 ms), so
+frames never cross the process boundary.
+
+Selection policy under load (exactly):
+
+1. Per ``submit`` (one frame's detections): drop faces whose detection is older than
+   ``max_crop_age_s`` now; keep the ``max_faces`` largest by box area (default 2).
+2. At most **one job in flight**.  If the child is busy (or still starting), the
+   submission goes into a single *pending* slot, replacing any older pending one
+   (queue depth 1, latest wins; replacements are counted).  Pending submissions keep a
+   reference to the frame and are cropped only when dispatched.
+3. When a result arrives (in ``poll``), the pending submission is dispatched if its
+   detections are still fresh, else dropped (counted).
+
+``poll()`` is non-blocking (``Connection.poll(0)``) and returns :class:`EmbedResult`
+objects carrying the detection's ``seq`` and ``t_rx``.  A dead or failed child never
+raises from ``submit``/``poll``: the worker reports ``healthy == False`` and ``error``,
+and no results arrive, so the gate closes by its absence rule.  Start-up errors
+(corrupt model file, ...) raise :class:`EmbedderWorkerError` from ``start``/``wait_ready``.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import time
+from dataclasses import dataclass, field
+from multiprocessing import shared_memory
+from typing import Any, Sequence
+
+import numpy as np
+
+from igate.clock import SYSTEM_CLOCK, Clock
+from igate.identity.embedder import CropError, EmbedderSpec, EmbedderWorkerError
+from igate.perception.types import FaceDetection
+
+
+@dataclass(frozen=True)
+class EmbedResult:
+    """Embeddings of one dispatched submission (rows align with ``detections``)."""
+
+    seq: int
+    t_rx: float
+    detections: tuple[FaceDetection, ...]
+    embeddings: np.ndarray  # (n, dim) float32, unit rows
+    t_submitted: float  # caller clock, when the chips were handed over
+    t_result: float  # caller clock, when poll() received it
+    compute_ms: float  # the child's own embedding time
+
+
+@dataclass
+class WorkerStats:
+    submissions: int = 0
+    dispatched: int = 0
+    results: int = 0
+    pending_replaced: int = 0  # a newer submission took the pending slot
+    pending_dropped_stale: int = 0  # pending went stale before the child was free
+    faces_stale: int = 0  # faces refused at submit for age > max_crop_age_s
+    faces_beyond_max: int = 0  # fresh faces beyond the max_faces largest
+    crop_errors: int = 0
+    job_errors: int = 0
+    compute_ms: list[float] = field(default_factory=list)
+
+
+@dataclass
+class _Pending:
+    image_rgb: np.ndarray
+    detections: tuple[FaceDetection, ...]
+    seq: int
+    t_rx: float
+
+
+def _worker_main(spec: EmbedderSpec, shm_name: str, conn: Any) -> None:
+    """Child process: build the embedder, then serve jobs until 'stop' or EOF."""
+    try:
+        os.nice(5)
+    except OSError:
+        pass
+    try:
+        embedder = spec.build()
+    except Exception as exc:  # report any start-up failure as text; the parent raises it typed
+        conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        conn.close()
+        return
+    shm = shared_memory.SharedMemory(name=shm_name, create=False)
+    # No resource_tracker.unregister here: a spawned child shares the parent's tracker,
+    # where the name is one set entry; the parent unregisters it once when it unlinks.
+    conn.send(("ready", embedder.embedder_id, int(embedder.dim), int(embedder.chip_size_px)))
+    try:
+        while True:
+            try:
+                msg = conn.recv()
+            except (EOFError, OSError):
+                break
+            if msg[0] == "stop":
+                break
+            if msg[0] == "job":
+                _, job_id, n, size = msg
+                try:
+                    chips = np.ndarray((n, size, size, 3), dtype=np.uint8, buffer=shm.buf).copy()
+                    t0 = time.perf_counter()
+                    embs = embedder.embed_chips(chips)
+                    conn.send(("result", job_id, embs, (time.perf_counter() - t0) * 1e3))
+                except Exception as exc:
+                    conn.send(("job_error", job_id, f"{type(exc).__name__}: {exc}"))
+    finally:
+        shm.close()
+        conn.close()
+
+
+class EmbedderWorker:
+    """A child process embedding the freshest face chips (see the module docstring).
+
+    Use as a context manager or call ``start()`` / ``close()``.
+    """
+
+    def __init__(
+        self,
+        spec: EmbedderSpec,
+        *,
+        max_faces: int = 2,
+        max_crop_age_s: float = 0.35,
+        clock: Clock = SYSTEM_CLOCK,
+        start_method: str = "spawn",
+    ) -> None:
+        if start_method not in ("spawn", "forkserver"):
+            raise ValueError(f"EmbedderWorker start_method: 'spawn' or 'forkserver' (never fork), got {start_method!r}")
+        if int(max_faces) < 1:
+            raise ValueError(f"EmbedderWorker max_faces must be >= 1, got {max_faces}")
+        self.spec = spec
+        self.max_faces = int(max_faces)
+        self.max_crop_age_s = float(max_crop_age_s)
+        self.clock = clock
+        self._ctx = mp.get_context(start_method)
+        self._cropper = spec.build_cropper()
+        self.chip_size_px = int(spec.chip_size_px)
+        self.stats = WorkerStats()
+        self.embedder_id: str | None = None
+        self.dim: int | None = None
+        self.error: str | None = None
+        self._proc: Any = None
+        self._conn: Any = None
+        self._shm: shared_memory.SharedMemory | None = None
+        self._ready = False
+        self._in_flight: tuple[int, _Pending, float] | None = None  # (job_id, submission, t_submitted)
+        self._pending: _Pending | None = None
+        self._job_id = 0
+
+    @classmethod
+    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
+        ident = getattr(cfg, "identity", cfg)
+        return cls(
+            EmbedderSpec.from_config(ident),
+            max_faces=ident.max_faces_embedded,
+            max_crop_age_s=ident.max_crop_age_s,
+            clock=clock,
+        )
+
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self, *, wait: bool = True, timeout_s: float = 120.0) -> "EmbedderWorker":
+        """Spawn the child.  With ``wait``, block until its models are loaded (start-up
+        phase only; spawning + importing dlib takes a few seconds on this CPU)."""
+        if self._proc is not None:
+            return self
+        nbytes = self.max_faces * self.chip_size_px * self.chip_size_px * 3
+        self._shm = shared_memory.SharedMemory(create=True, size=nbytes)
+        parent_conn, child_conn = self._ctx.Pipe(duplex=True)
+        self._conn = parent_conn
+        self._proc = self._ctx.Process(
+            target=_worker_main, args=(self.spec, self._shm.name, child_conn), name="igate-embedder", daemon=True
+        )
+        self._proc.start()
+        child_conn.close()
+        if wait:
+            self.wait_ready(timeout_s=timeout_s)
+        return self
+
+    def wait_ready(self, *, timeout_s: float = 120.0) -> None:
+        """Block until the child reports ready; raise EmbedderWorkerError on its failure."""
+        if self._proc is None:
+            raise EmbedderWorkerError("EmbedderWorker.wait_ready: call start() first")
+        deadline = time.monotonic() + timeout_s  # real time: a child process does not follow a fake clock
+        while not self._ready:
+            self._drain()
+            if self.error is not None:
+                raise EmbedderWorkerError(f"embedder process failed: {self.error}")
+            if self._ready:
+                break
+            if time.monotonic() > deadline:
+                raise EmbedderWorkerError(f"embedder process not ready after {timeout_s:.0f} s")
+            self._conn.poll(0.05)
+
+    @property
+    def ready(self) -> bool:
+        return self._ready
+
+    @property
+    def busy(self) -> bool:
+        return self._in_flight is not None
+
+    @property
+    def healthy(self) -> bool:
+        return self.error is None and self._proc is not None and self._proc.is_alive()
+
+    def close(self, *, timeout_s: float = 5.0) -> None:
+        if self._proc is not None:
+            try:
+                self._conn.send(("stop",))
+            except (OSError, BrokenPipeError, ValueError):
+                pass
+            self._proc.join(timeout_s)
+            if self._proc.is_alive():
+                self._proc.terminate()
+                self._proc.join(timeout_s)
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._shm is not None:
+            self._shm.close()
+            try:
+                self._shm.unlink()
+            except FileNotFoundError:
+                pass
+            self._shm = None
+        self._ready = False
+        self._in_flight = None
+        self._pending = None
+
+    def __enter__(self) -> "EmbedderWorker":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ hot path
+
+    def select_faces(self, detections: Sequence[FaceDetection], *, now: float) -> tuple[FaceDetection, ...]:
+        """Fresh faces (age <= max_crop_age_s), largest box area first, at most max_faces."""
+        fresh = [d for d in detections if 0.0 <= now - d.t_rx <= self.max_crop_age_s]
+        self.stats.faces_stale += len(detections) - len(fresh)
+        fresh.sort(key=lambda d: d.area_frac, reverse=True)
+        self.stats.faces_beyond_max += max(0, len(fresh) - self.max_faces)
+        return tuple(fresh[: self.max_faces])
+
+    def submit(self, image_rgb: np.ndarray, detections: Sequence[FaceDetection]) -> str:
+        """Offer one frame's faces.  Never blocks.  Returns what happened:
+        'dispatched' | 'pending' (child busy/starting; latest wins) | 'no_fresh_face' | 'unhealthy'."""
+        if self._proc is None or self.error is not None:
+            return "unhealthy"
+        now = self.clock.now()
+        chosen = self.select_faces(detections, now=now)
+        if not chosen:
+            return "no_fresh_face"
+        self.stats.submissions += 1
+        sub = _Pending(image_rgb=image_rgb, detections=chosen, seq=chosen[0].seq, t_rx=max(d.t_rx for d in chosen))
+        if self._ready and self._in_flight is None:
+            return "dispatched" if self._dispatch(sub, now=now) else "no_fresh_face"
+        if self._pending is not None:
+            self.stats.pending_replaced += 1
+        self._pending = sub
+        return "pending"
+
+    def poll(self) -> list[EmbedResult]:
+        """Results received since the last call (non-blocking); dispatches the pending job."""
+        results = self._drain()
+        if self._ready and self._in_flight is None and self._pending is not None:
+            sub, self._pending = self._pending, None
+            now = self.clock.now()
+            if all(0.0 <= now - d.t_rx <= self.max_crop_age_s for d in sub.detections):
+                self._dispatch(sub, now=now)
+            else:
+                self.stats.pending_dropped_stale += 1
+        return results
+
+    # ------------------------------------------------------------------ internals
+
+    def _dispatch(self, sub: _Pending, *, now: float) -> bool:
+        chips = []
+        dets = []
+        for d in sub.detections:
+            try:
+                chips.append(self._cropper.prepare(sub.image_rgb, d))
+                dets.append(d)
+            except CropError:
+                self.stats.crop_errors += 1
+        if not chips:
+            return False
+        assert self._shm is not None
+        n, s = len(chips), self.chip_size_px
+        view = np.ndarray((self.max_faces, s, s, 3), dtype=np.uint8, buffer=self._shm.buf)
+        view[:n] = np.stack(chips)
+        del view  # release the buffer export before anything else touches the block
+        self._job_id += 1
+        try:
+            self._conn.send(("job", self._job_id, n, s))
+        except (OSError, BrokenPipeError, ValueError) as exc:
+            self.error = f"cannot reach the embedder process: {exc}"
+            return False
+        self._in_flight = (self._job_id, _Pending(sub.image_rgb, tuple(dets), sub.seq, sub.t_rx), now)
+        self.stats.dispatched += 1
+        return True
+
+    def _drain(self) -> list[EmbedResult]:
+        out: list[EmbedResult] = []
+        if self._conn is None:
+            return out
+        try:
+            while self._conn.poll(0):
+                msg = self._conn.recv()
+                kind = msg[0]
+                if kind == "ready":
+                    _, self.embedder_id, self.dim, chip = msg
+                    if chip != self.chip_size_px:
+                        self.error = f"child chip size {chip} != expected {self.chip_size_px}"
+                    self._ready = True
+                elif kind == "error":
+                    self.error = msg[1]
+                elif kind in ("result", "job_error"):
+                    job_id = msg[1]
+                    if self._in_flight is None or self._in_flight[0] != job_id:
+                        continue
+                    _, sub, t_sub = self._in_flight
+                    self._in_flight = None
+                    if kind == "job_error":
+                        self.stats.job_errors += 1
+                        continue
+                    embs, compute_ms = msg[2], float(msg[3])
+                    self.stats.results += 1
+                    self.stats.compute_ms.append(compute_ms)
+                    out.append(
+                        EmbedResult(
+                            seq=sub.seq,
+                            t_rx=sub.t_rx,
+                            detections=sub.detections,
+                            embeddings=np.asarray(embs, dtype=np.float32),
+                            t_submitted=t_sub,
+                            t_result=self.clock.now(),
+                            compute_ms=compute_ms,
+                        )
+                    )
+        except (EOFError, OSError) as exc:
+            self.error = self.error or f"embedder process connection lost: {exc!r}"
+        lost = self.error is None or self.error.startswith("embedder process connection lost")
+        if lost and self._proc is not None and not self._proc.is_alive():
+            self.error = f"embedder process exited (code {self._proc.exitcode})"
+        return out
+
+    def __repr__(self) -> str:
+        return f"EmbedderWorker(spec={self.spec!r}, ready={self._ready}, busy={self.busy}, error={self.error!r})"

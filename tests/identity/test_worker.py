@@ -1,0 +1,193 @@
+"""The embedder process: same embeddings as in-process, latest-wins hand-off, a 10 Hz
+control-like loop keeps transmitting while dlib runs, typed start-up errors, a dead child."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+from igate.clock import FakeClock, SystemClock
+from igate.config import IdentityConfig
+from igate.identity.embedder import EmbedderSpec, EmbedderWorkerError
+from igate.identity.enrol import Template
+from igate.identity.gate import SchmittGate
+from igate.identity.live import LiveIdentity
+from igate.identity.worker import EmbedderWorker
+from igate.perception.types import FaceDetection
+
+from identity_helpers import largest_face, load_bgr
+
+WAIT_S = 60.0  # generous bound for a loaded 2-core machine; normal results take ~0.1-0.3 s
+
+
+def wait_results(worker, *, n=1, timeout_s=WAIT_S):
+    got = []
+    deadline = time.monotonic() + timeout_s
+    while len(got) < n:
+        got += worker.poll()
+        if time.monotonic() > deadline:
+            raise AssertionError(f"only {len(got)}/{n} results within {timeout_s} s; stats {worker.stats}")
+        time.sleep(0.005)
+    return got
+
+
+def with_time(det: FaceDetection, *, seq: int, t_rx: float) -> FaceDetection:
+    return FaceDetection(det.box_norm, det.keypoints_norm, det.score, seq, t_rx, det.image_w_px, det.image_h_px)
+
+
+@pytest.fixture(scope="module")
+def face(shared_data, face_detector):
+    img = load_bgr(shared_data / "images" / "google_samples" / "thumbs_up.jpg")
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB), largest_face(face_detector, img)
+
+
+@pytest.fixture(scope="module")
+def dlib_worker():
+    w = EmbedderWorker(EmbedderSpec(), max_faces=2, max_crop_age_s=0.35, clock=SystemClock())
+    w.start(wait=True, timeout_s=WAIT_S)
+    yield w
+    w.close()
+    assert w._proc is None
+
+
+def test_worker_embeddings_equal_in_process_ones(dlib_worker, dlib_embedder, face):
+    rgb, det = face
+    assert dlib_worker.embedder_id == dlib_embedder.embedder_id and dlib_worker.dim == 128
+    now = dlib_worker.clock.now()
+    assert dlib_worker.submit(rgb, [with_time(det, seq=7, t_rx=now)]) == "dispatched"
+    (res,) = wait_results(dlib_worker)
+    assert res.seq == 7 and res.t_rx == now and res.embeddings.shape == (1, 128)
+    np.testing.assert_allclose(res.embeddings[0], dlib_embedder.embed(rgb, det), atol=1e-6)
+    assert res.compute_ms > 0 and res.t_result >= res.t_submitted
+
+
+def test_latest_wins_while_busy(dlib_worker, face):
+    rgb, det = face
+    dlib_worker.poll()
+    s0 = dlib_worker.stats.pending_replaced
+    now = dlib_worker.clock.now()
+    outcomes = [dlib_worker.submit(rgb, [with_time(det, seq=100 + i, t_rx=now)]) for i in range(5)]
+    assert outcomes[0] == "dispatched" and outcomes[1:] == ["pending"] * 4
+    assert dlib_worker.stats.pending_replaced - s0 == 3
+    first = wait_results(dlib_worker)
+    assert [r.seq for r in first] == [100]
+    # the pending one (the latest, seq 104) went out when the first result was polled,
+    # unless it went stale meanwhile on a badly loaded machine
+    if dlib_worker.busy:
+        (second,) = wait_results(dlib_worker)
+        assert second.seq == 104
+    else:
+        assert dlib_worker.stats.pending_dropped_stale >= 1
+
+
+def test_select_faces_keeps_the_largest_fresh_ones():
+    w = EmbedderWorker(EmbedderSpec(), max_faces=2, max_crop_age_s=0.35, clock=FakeClock())
+    kp = np.full((6, 2), 0.5)
+    mk = lambda side, t: FaceDetection((0.1, 0.1, side, side), kp, 0.9, 1, t, 640, 480)  # noqa: E731
+    dets = [mk(0.1, 10.0), mk(0.3, 10.0), mk(0.5, 9.0), mk(0.2, 10.0)]  # the biggest is stale
+    chosen = w.select_faces(dets, now=10.2)
+    assert [d.box_norm[2] for d in chosen] == [0.3, 0.2]
+    assert w.stats.faces_stale == 1 and w.stats.faces_beyond_max == 1
+    assert w.submit(np.zeros((480, 640, 3), np.uint8), dets) == "unhealthy"  # not started
+
+
+def test_control_loop_keeps_transmitting_while_dlib_embeds(dlib_worker, face):
+    """A 10 Hz RC-like loop on the main thread (submit + poll + one UDP datagram per tick)
+    while the child embeds 2 faces per job back to back.  Counts, not speed: the receiver
+    sees one datagram per tick, and we count *late ticks* (starting more than half a
+    period after their deadline).  Measured here: 0/19 late with the worker process;
+    5/13 late (38%) with the same dlib calls on a thread, which holds the GIL ~100 ms
+    per face.  The bound (<= 20% late) is loose for a loaded 2-core machine."""
+    rgb, det = face
+    clock = dlib_worker.clock
+    dlib_worker.poll()
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.bind(("127.0.0.1", 0))
+    rx.setblocking(False)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    two_faces = lambda t, seq: [with_time(det, seq=seq, t_rx=t), with_time(det, seq=seq, t_rx=t)]  # noqa: E731
+    period_s = 0.1
+    ticks = late = results = faces_embedded = 0
+    next_tick = clock.now()
+    try:
+        while results < 8 and ticks < 600:
+            now = clock.now()
+            late += now - next_tick > period_s / 2
+            dlib_worker.submit(rgb, two_faces(now, ticks))
+            for r in dlib_worker.poll():
+                results += 1
+                faces_embedded += len(r.embeddings)
+            tx.sendto(b"rc 0 0 0 0", rx.getsockname())
+            ticks += 1
+            next_tick += period_s
+            clock.sleep(max(0.0, next_tick - clock.now()))
+        received = 0
+        deadline = time.monotonic() + 2.0
+        while received < ticks and time.monotonic() < deadline:
+            try:
+                rx.recv(64)
+                received += 1
+            except BlockingIOError:
+                time.sleep(0.001)
+    finally:
+        rx.close()
+        tx.close()
+    assert results >= 8 and faces_embedded >= 16
+    assert received == ticks
+    assert dlib_worker.stats.dispatched >= 8
+    assert late <= 0.2 * ticks, (late, ticks, dlib_worker.stats)
+
+
+def test_live_identity_opens_for_the_same_person(dlib_worker, dlib_embedder, shared_data, face_detector, face):
+    img = load_bgr(shared_data / "images" / "google_samples" / "pointing_up.jpg")
+    e = dlib_embedder.embed(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), largest_face(face_detector, img))
+    tpl = Template.from_embeddings(e[None], embedder_id=dlib_embedder.embedder_id)
+    gate = SchmittGate.from_config(IdentityConfig(max_crop_age_s=30.0))  # freshness tested in test_gate
+    live = LiveIdentity(dlib_worker, tpl, gate, clock=dlib_worker.clock)
+    dlib_worker.poll()
+    while dlib_worker.busy:
+        dlib_worker.poll()
+        time.sleep(0.005)
+    rgb, det = face
+    state = live.step(rgb, [with_time(det, seq=1, t_rx=dlib_worker.clock.now())])
+    assert not state.authorized and state.n_faces == 1
+    deadline = time.monotonic() + WAIT_S
+    while state.score is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+        state = live.step(None, [])
+    assert state.authorized and state.score >= 0.95 and state.detection_age_s >= 0.0
+
+
+def test_startup_error_in_the_child_is_a_typed_error(tmp_path):
+    bad = tmp_path / "corrupt.onnx"
+    bad.write_bytes(b"\x00garbage" * 64)
+    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(bad)))
+    try:
+        with pytest.raises(EmbedderWorkerError, match="not a loadable ONNX model"):
+            w.start(wait=True, timeout_s=WAIT_S)
+    finally:
+        w.close()
+
+
+def test_a_dead_child_makes_the_worker_unhealthy_without_raising(tmp_path, face):
+    from test_onnx_embedder import tiny_model
+
+    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(tiny_model(tmp_path / "t.onnx"))))
+    w.start(wait=True, timeout_s=WAIT_S)
+    try:
+        rgb, det = face
+        assert w.dim == 8 and w.healthy
+        assert w.submit(rgb, [with_time(det, seq=1, t_rx=w.clock.now())]) == "dispatched"
+        wait_results(w)
+        os.kill(w._proc.pid, signal.SIGKILL)
+        w._proc.join(10)
+        assert w.poll() == [] and not w.healthy and "exited" in (w.error or "")
+        assert w.submit(rgb, [with_time(det, seq=2, t_rx=w.clock.now())]) == "unhealthy"
+    finally:
+        w.close()
