@@ -102,3 +102,89 @@ def audit(
     from igate.analysis.audit import main_audit
 
     raise typer.Exit(main_audit(claims, runs))
+
+
+@eval_app.command("faces")
+def eval_faces(
+    positives: Annotated[list[str], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")],
+    negatives: Annotated[list[str], typer.Option("--negatives", help="impostor images: a folder, image files or a video (repeatable)")],
+    enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video (default: the head of the positives)")] = None,
+    out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, DET plot, histogram)")] = "eval-faces",
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="embedding cache (by image hash and embedder)")] = ".igate-cache",
+    workers: Annotated[Optional[int], typer.Option(help="embedding worker processes (default: up to 2)")] = None,
+    frame_step: Annotated[int, typer.Option("--frame-step", help="use every Nth frame of videos")] = 1,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Face verification: genuine/impostor scores, EER, FNMR at fixed FMR, Table IV, hysteresis cost, DET."""
+    from igate.identity.evaluate import evaluate_faces
+
+    cfg = resolve(config, set_)
+    rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
+                         workers=workers, frame_step=frame_step)
+    paths = rep.write(out)
+    typer.echo(f"EER {rep.eer} at threshold {rep.eer_threshold}; deployed tau_on {rep.tau_on}")
+    for p in paths or []:
+        typer.echo(str(p))
+
+
+@app.command("calibrate-gate")
+def calibrate_gate_cmd(
+    operator: Annotated[list[str], typer.Option("--operator", help="the operator's images or video (repeatable)")],
+    impostors: Annotated[list[str], typer.Option("--impostors", help="impostor images (repeatable)")],
+    target_fmr: Annotated[float, typer.Option("--target-fmr", help="false-match rate to choose tau_on for")] = 1e-3,
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir")] = ".igate-cache",
+    frame_step: Annotated[int, typer.Option("--frame-step")] = 1,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Choose the selected embedder's tau_on for a target FMR and report the FNMR there."""
+    import json
+
+    from igate.identity.calibrate import calibrate_gate
+
+    cfg = resolve(config, set_)
+    cal, _ = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
+                            frame_step=frame_step)
+    typer.echo(json.dumps(cal.to_dict(), indent=2))
+    typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
+
+
+@app.command("enrol")
+def enrol_cmd(
+    source: Annotated[str, typer.Argument(help="webcam[:N] or a video FILE (the drone path enrols at fly start-up)")],
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Try enrolment: collect N accepted face crops and report quality (the template is never saved)."""
+    from igate.clock import FakeClock, SYSTEM_CLOCK
+    from igate.identity.embedder import EmbedderSpec
+    from igate.identity.enrol import enrol
+    from igate.perception.faces import FaceDetector
+    from igate.runtime.fly import _parse_camera, iter_frames
+
+    cfg = resolve(config, set_)
+    kind, cam = _parse_camera(source)
+    if kind == "drone":
+        raise typer.BadParameter("enrolment from the drone happens in 'igate fly'; give webcam[:N] or a FILE")
+    if kind == "webcam":
+        from igate.camera.webcam import WebcamSource
+
+        clock = SYSTEM_CLOCK
+        src = WebcamSource(cam, clock=clock)
+    else:
+        from igate.camera.file import VideoFileSource
+
+        clock = FakeClock(start_s=0.0)
+        src = VideoFileSource(cam, clock=clock)
+    src.start()
+    ident = cfg.identity
+    try:
+        with FaceDetector.from_config(cfg.perception) as det:
+            tpl = enrol(iter_frames(src, clock=clock, limit_s=ident.enrol_timeout_s), det,
+                        EmbedderSpec.from_config(ident).build(), n=ident.enrol_n,
+                        min_face_px=ident.enrol_min_face_px, min_score=ident.enrol_min_score,
+                        min_sharpness=ident.enrol_min_sharpness, timeout_s=ident.enrol_timeout_s, clock=clock)
+    finally:
+        src.close()
+    typer.echo(f"enrolled {ident.enrol_n} crops with {tpl.embedder_id} (dim {tpl.dim}); the template stays in memory only")
