@@ -10,7 +10,7 @@ import pytest
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "igate.cli.main", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "igate", *args], capture_output=True, text=True, timeout=120
     )
 
 
@@ -33,6 +33,14 @@ def test_every_command_has_help() -> None:
         r = run(name, "--help")
         assert r.returncode == 0, (name, r.stderr)
         assert "Usage" in r.stdout
+
+
+def test_usage_errors_are_clean() -> None:
+    r = run("no-such-command")
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr and "No such command" in r.stderr
+    r = run("fly", "--bogus-option")
+    assert r.returncode == 2 and "Traceback" not in r.stderr
 
 
 def test_config_show_prints_resolved_toml() -> None:

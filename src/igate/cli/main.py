@@ -73,15 +73,13 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except typer.Exit as e:  # pragma: no cover - typer raises this for --help in some paths
         return int(e.exit_code or 0)
-    except Exception as e:  # click usage errors
-        import click
-
-        if isinstance(e, click.exceptions.Abort):
+    except Exception as e:  # usage errors from typer's (vendored) click
+        if type(e).__name__ == "Abort":
             typer.echo("igate: aborted", err=True)
             return 130
-        if isinstance(e, click.ClickException):
+        if hasattr(e, "show") and hasattr(e, "exit_code"):
             e.show()
-            return e.exit_code
+            return int(e.exit_code)
         raise
     return 0
 
@@ -90,5 +88,3 @@ def entry() -> None:  # pragma: no cover
     sys.exit(main())
 
 
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
