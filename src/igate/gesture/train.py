@@ -1,0 +1,148 @@
+"""Train the SVM from sessions and save its artifact (``igate train`` calls this).
+
+Protocol (paper §III-B): features of the chosen variant, stratified 75/25 split at seed
+42, ``StandardScaler + SVC(rbf, C=10, gamma="scale")`` fitted on the 75%, accuracy on
+the 25%.  The saved model is the one fitted on the 75% (the one whose held-out accuracy
+is reported).  Before saving, the numpy predictor is checked against scikit-learn on
+every training and held-out row; any disagreement aborts (:class:`TrainError`).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from igate.gesture.artifact import hash_training_data, save_artifact
+from igate.gesture.dataset import DatasetError, Session
+from igate.gesture.features import FEATURE_DIMS, FeatureError, features_matrix
+from igate.gesture.labels import GESTURES
+from igate.gesture.svm import SvmError, SvmModel, parse_gamma, train_svm
+
+
+class TrainError(ValueError):
+    """Training data or options that cannot produce a model."""
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    path: Path
+    sha256: str
+    heldout_accuracy: float
+    n_train: int
+    n_test: int
+    feature_variant: str
+    class_counts: dict[str, int]
+    metadata: dict[str, Any]
+    model: SvmModel
+
+
+def session_features(session: Session, *, feature_variant: str, mirror_left: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """(X, y) of one session under ``feature_variant``."""
+    if feature_variant not in FEATURE_DIMS:
+        raise TrainError(f"unknown feature variant {feature_variant!r}; expected one of {', '.join(FEATURE_DIMS)}")
+    if feature_variant != "kinivi2d" and not session.has_depth:
+        raise TrainError(
+            f"session {session.name!r} has no z (2-D data, e.g. a kinivi import): only feature variant 'kinivi2d' applies"
+        )
+    try:
+        X = features_matrix(feature_variant, session.landmarks, session.handedness, mirror_left, image_wh_px=session.image_wh_px)
+    except FeatureError as e:
+        raise TrainError(f"session {session.name!r}: {e}") from None
+    return X, session.labels.copy()
+
+
+def train_from_sessions(
+    sessions: Sequence[Session],
+    out_path: str | os.PathLike[str],
+    *,
+    feature_variant: str = "image",
+    mirror_left: bool = False,
+    C: float = 10.0,
+    gamma: str | float = "scale",
+    test_fraction: float = 0.25,
+    seed: int = 42,
+    extra_metadata: Mapping[str, Any] | None = None,
+) -> TrainResult:
+    from sklearn.model_selection import train_test_split  # noqa: PLC0415
+
+    if not sessions:
+        raise TrainError("no sessions given: nothing to train on")
+    if not 0.0 < test_fraction < 1.0:
+        raise TrainError(f"test_fraction: expected 0 < f < 1, got {test_fraction!r}")
+    Xs, ys = [], []
+    for s in sessions:
+        X, y = session_features(s, feature_variant=feature_variant, mirror_left=mirror_left)
+        Xs.append(X)
+        ys.append(y)
+    X = np.concatenate(Xs)
+    y = np.concatenate(ys)
+    counts = {g: int(np.sum(y == g)) for g in GESTURES if np.any(y == g)}
+    too_few = {g: c for g, c in counts.items() if c < 2}
+    if len(counts) < 2 or too_few:
+        raise TrainError(f"need >= 2 classes with >= 2 samples each for a stratified split; got counts {counts}")
+    try:
+        X_tr, X_te, y_tr, y_te = train_test_split(X, y, test_size=test_fraction, random_state=seed, stratify=y)
+    except ValueError as e:
+        raise TrainError(f"stratified split failed: {e}") from None
+    try:
+        pipe = train_svm(X_tr, y_tr, C=C, gamma=parse_gamma(gamma))
+    except SvmError as e:
+        raise TrainError(str(e)) from None
+    model = SvmModel.from_pipeline(pipe)
+    for name, Xp in (("training", X_tr), ("held-out", X_te)):
+        ours, theirs = model.predict(Xp), pipe.predict(Xp)
+        if not np.array_equal(ours, theirs):
+            bad = int(np.sum(ours != theirs))
+            raise TrainError(f"numpy predictor disagrees with scikit-learn on {bad} {name} rows; not saving")
+    acc = float(np.mean(model.predict(X_te) == y_te))
+    meta: dict[str, Any] = {
+        "feature_variant": feature_variant,
+        "mirror_left": bool(mirror_left),
+        "training_data_sha256": hash_training_data(X, y),
+        "sessions": [s.name for s in sessions],
+        "n_samples": int(X.shape[0]),
+        "n_train": int(X_tr.shape[0]),
+        "n_test": int(X_te.shape[0]),
+        "class_counts": counts,
+        "heldout_accuracy": acc,
+        "split": {"kind": "stratified", "test_fraction": float(test_fraction), "seed": int(seed)},
+        "svm": {"kernel": "rbf", "C": float(C), "gamma": gamma if isinstance(gamma, str) else float(gamma), "gamma_resolved": model.params.gamma},
+        "coords": "2-D (x, y) only" if feature_variant == "kinivi2d" else "3-D (x, y, z)",
+    }
+    if feature_variant == "kinivi2d":
+        meta["image_wh_px"] = list(sessions[0].image_wh_px)
+    meta.update(extra_metadata or {})
+    digest = save_artifact(out_path, model, metadata=meta)
+    return TrainResult(
+        path=Path(out_path), sha256=digest, heldout_accuracy=acc, n_train=int(X_tr.shape[0]), n_test=int(X_te.shape[0]),
+        feature_variant=feature_variant, class_counts=counts, metadata=meta, model=model,
+    )
+
+
+def train_from_config(sessions: Sequence[Session], out_path: str | os.PathLike[str], cfg: Any) -> TrainResult:
+    """:func:`train_from_sessions` with a :class:`igate.config.GestureConfig`."""
+    return train_from_sessions(
+        sessions, out_path, feature_variant=cfg.feature_variant, mirror_left=cfg.mirror_left, C=cfg.svm_C,
+        gamma=cfg.svm_gamma, test_fraction=cfg.test_fraction, seed=cfg.split_seed,
+    )
+
+
+def load_sessions(paths: Sequence[str | os.PathLike[str]]) -> list[Session]:
+    """Load session files (``.npz``) or kinivi ``keypoint.csv`` files by extension."""
+    from igate.gesture.dataset import load_session  # noqa: PLC0415
+    from igate.gesture.importers import import_kinivi_csv  # noqa: PLC0415
+
+    out = []
+    for p in paths:
+        p = Path(p)
+        if p.suffix == ".csv":
+            out.append(import_kinivi_csv(p))
+        elif p.suffix == ".npz":
+            out.append(load_session(p))
+        else:
+            raise DatasetError(f"{str(p)!r}: expected a session .npz or a kinivi keypoint .csv")
+    return out

@@ -1,0 +1,159 @@
+"""MediaPipe Hands (legacy ``mp.solutions.hands``) → typed :class:`HandReading` s.
+
+Tracking and time
+-----------------
+The legacy API takes no timestamp: each ``process()`` call advances a simulated
+33.3 ms.  MediaPipe 0.10.14's ``hand_landmark_tracking_cpu`` graph has no
+time-dependent filter (no landmark smoothing calculator); its only memory is the
+previous call's hand rectangle, used as the next call's region of interest
+(``use_prev_landmarks``), with palm detection re-run whenever fewer than
+``max_num_hands`` hands are tracked.  So irregular spacing (throttling, dropped
+frames, a slow consumer) cannot corrupt a filter; its only risk is a stale ROI after
+a long gap, when the hand may have moved out of it.  Policy:
+
+* tracking mode always (``static_image_mode=False``), so steady video costs one
+  landmark pass per frame instead of palm detection + landmarks;
+* if the frame's ``t_rx`` is more than ``retrack_gap_s`` after the previously
+  processed frame's (or goes backwards: a new stream), the graph is reset so the call
+  re-detects from scratch instead of trusting a stale ROI.  The default 0.5 s is
+  ~7 hand-stage calls at the deployed 15 Hz: a hand moving at 1 m/s at 1 m range
+  crosses ~40% of the Tello's 82.6° field of view in that time.
+
+``tests/perception/test_hands.py`` feeds a real video with randomly dropped frames and
+checks hands are still found.
+
+Handedness is MediaPipe's label on the un-mirrored camera image (MediaPipe assumes a
+mirrored selfie view, so the label is the anatomical opposite; it is used only as a
+consistent tag, e.g. for ``mirror_left``).
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any
+
+import numpy as np
+
+from igate.perception._mp import PerceptionError, frame_rgb, solutions
+from igate.perception.types import Frame, HandReading
+
+__all__ = ["HandDetector", "PerceptionError", "hand_reading_from_landmarks"]
+
+
+def hand_reading_from_landmarks(
+    landmarks_norm: np.ndarray, *, handedness: str, score: float, seq: int, t_rx: float
+) -> HandReading:
+    """Build a :class:`HandReading` (landmark box = min/max of x, y over the 21 points)."""
+    lm = np.asarray(landmarks_norm, dtype=np.float64)
+    if lm.shape != (21, 3):
+        raise PerceptionError(f"landmarks_norm: expected shape (21, 3), got {lm.shape}")
+    box = (float(lm[:, 0].min()), float(lm[:, 1].min()), float(lm[:, 0].max()), float(lm[:, 1].max()))
+    return HandReading(
+        landmarks_norm=lm, handedness=handedness, score=float(score), box_norm=box, seq=int(seq), t_rx=float(t_rx)
+    )
+
+
+class HandDetector:
+    """One MediaPipe Hands graph.  Not thread-safe across calls by design; a lock guards misuse.
+
+    ``detect(frame)`` returns up to ``max_num_hands`` readings (most confident first as
+    MediaPipe orders them).  ``resets`` counts graph resets from the gap policy.
+    """
+
+    def __init__(
+        self,
+        *,
+        max_num_hands: int = 1,
+        model_complexity: int = 1,
+        min_detection_confidence: float = 0.5,
+        min_tracking_confidence: float = 0.5,
+        static_image_mode: bool = False,
+        retrack_gap_s: float = 0.5,
+    ) -> None:
+        if model_complexity not in (0, 1):
+            raise PerceptionError(f"model_complexity: expected 0 or 1, got {model_complexity!r}")
+        if not 1 <= int(max_num_hands) <= 4:
+            raise PerceptionError(f"max_num_hands: expected 1..4, got {max_num_hands!r}")
+        if not retrack_gap_s > 0:
+            raise PerceptionError(f"retrack_gap_s: expected > 0 s, got {retrack_gap_s!r}")
+        self.max_num_hands = int(max_num_hands)
+        self.static_image_mode = bool(static_image_mode)
+        self.retrack_gap_s = float(retrack_gap_s)
+        self._hands: Any = solutions().hands.Hands(
+            static_image_mode=self.static_image_mode,
+            max_num_hands=self.max_num_hands,
+            model_complexity=int(model_complexity),
+            min_detection_confidence=float(min_detection_confidence),
+            min_tracking_confidence=float(min_tracking_confidence),
+        )
+        self._lock = threading.Lock()
+        self._last_t_rx: float | None = None
+        self.resets = 0
+
+    @classmethod
+    def from_config(cls, cfg: Any) -> "HandDetector":
+        """From a :class:`igate.config.PerceptionConfig`."""
+        return cls(
+            max_num_hands=cfg.max_num_hands,
+            model_complexity=cfg.hand_model_complexity,
+            min_detection_confidence=cfg.min_hand_detection_confidence,
+            min_tracking_confidence=cfg.min_hand_tracking_confidence,
+            retrack_gap_s=getattr(cfg, "hand_retrack_gap_s", 0.5),
+        )
+
+    def reset(self) -> None:
+        """Forget the tracked ROI: the next call runs palm detection."""
+        with self._lock:
+            self._reset_locked()
+
+    def _reset_locked(self) -> None:
+        if self._hands is None:
+            raise PerceptionError("HandDetector is closed")
+        self._hands.reset()
+        self._last_t_rx = None
+        self.resets += 1
+
+    def detect(self, frame: Frame) -> list[HandReading]:
+        rgb = frame_rgb(frame)
+        with self._lock:
+            if self._hands is None:
+                raise PerceptionError("HandDetector is closed")
+            if not self.static_image_mode and self._last_t_rx is not None:
+                gap_s = frame.t_rx - self._last_t_rx
+                if gap_s > self.retrack_gap_s or gap_s < 0:
+                    self._reset_locked()
+            result = self._hands.process(rgb)
+            self._last_t_rx = frame.t_rx
+        return self._readings(result, frame)
+
+    def detect_image(self, image_bgr: np.ndarray, *, seq: int = 0, t_rx: float = 0.0) -> list[HandReading]:
+        """Convenience for stills: wraps the image in a Frame (use a static detector for unrelated photos)."""
+        return self.detect(Frame(seq=seq, image_bgr=image_bgr, t_rx=t_rx, t_decoded=t_rx, decode_ms=0.0))
+
+    @staticmethod
+    def _readings(result: Any, frame: Frame) -> list[HandReading]:
+        if not result.multi_hand_landmarks:
+            return []
+        out: list[HandReading] = []
+        handed = result.multi_handedness or []
+        for i, lms in enumerate(result.multi_hand_landmarks):
+            arr = np.array([(p.x, p.y, p.z) for p in lms.landmark], dtype=np.float64)
+            if i < len(handed) and handed[i].classification:
+                cls = handed[i].classification[0]
+                label, score = str(cls.label), float(cls.score)
+            else:  # pragma: no cover - MediaPipe always pairs them
+                label, score = "Right", 0.0
+            out.append(hand_reading_from_landmarks(arr, handedness=label, score=score, seq=frame.seq, t_rx=frame.t_rx))
+        return out
+
+    def close(self) -> None:
+        with self._lock:
+            if self._hands is not None:
+                self._hands.close()
+                self._hands = None
+
+    def __enter__(self) -> "HandDetector":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
