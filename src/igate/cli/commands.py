@@ -188,3 +188,93 @@ def enrol_cmd(
     finally:
         src.close()
     typer.echo(f"enrolled {ident.enrol_n} crops with {tpl.embedder_id} (dim {tpl.dim}); the template stays in memory only")
+
+
+dataset_app = typer.Typer(help="Gesture datasets: import other projects' formats.", no_args_is_help=True)
+app.add_typer(dataset_app, name="dataset")
+
+
+@dataset_app.command("import")
+def dataset_import(
+    csv: Annotated[str, typer.Argument(help="a Kazuhito00/kinivi keypoint.csv (x, y only, wrist-relative, max-scaled, mirrored)")],
+    out: Annotated[str, typer.Option(help="session file to write (.npz)")],
+    labels: Annotated[Optional[str], typer.Option(help="label CSV (default: keypoint_classifier_label.csv beside the CSV)")] = None,
+    session_id: Annotated[Optional[str], typer.Option("--session-id")] = None,
+) -> None:
+    """Import a kinivi keypoint.csv as a session (labels mapped to IGate's vocabulary; trains a 2-D model)."""
+    from igate.gesture.dataset import save_session
+    from igate.gesture.importers import import_kinivi_csv
+
+    sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id)
+    path = save_session(out, sess)
+    typer.echo(f"{path}: {len(sess.labels)} samples")
+
+
+@app.command("train")
+def train(
+    sessions: Annotated[list[str], typer.Argument(help="session files (.npz) or kinivi keypoint.csv files")],
+    out: Annotated[str, typer.Option(help="artifact to write (.npz, with a .sha256 beside it)")] = "gesture-svm.npz",
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Fit the RBF-SVM (C 10, gamma 'scale', stratified 75/25 at seed 42) and save the artifact."""
+    from igate.gesture.train import load_sessions, train_from_config
+
+    cfg = resolve(config, set_)
+    loaded = load_sessions(sessions)
+    variant = cfg.gesture.feature_variant
+    if loaded and not any(s.has_depth for s in loaded) and variant != "kinivi2d":
+        typer.echo("igate: sessions carry x, y only: training the 2-D kinivi2d variant", err=True)
+        from dataclasses import replace
+
+        cfg = replace(cfg, gesture=replace(cfg.gesture, feature_variant="kinivi2d"))
+    res = train_from_config(loaded, out, cfg.gesture)
+    typer.echo(f"{res.path}  sha256 {res.sha256}")
+    typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
+               f"variant {res.feature_variant})")
+
+
+@app.command("capture")
+def capture(
+    source: Annotated[str, typer.Argument(help="webcam[:N] or a video FILE")],
+    out: Annotated[str, typer.Option(help="session file to write (.npz)")],
+    per_class: Annotated[Optional[int], typer.Option("--per-class", help="frames per class (default gesture.samples_per_class)")] = None,
+    background: Annotated[str, typer.Option(help="session metadata: background")] = "unknown",
+    illumination: Annotated[str, typer.Option(help="session metadata: illumination")] = "unknown",
+    notes: Annotated[str, typer.Option(help="session metadata: free notes")] = "",
+    headless: Annotated[bool, typer.Option("--headless", help="no preview window")] = False,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Record a gesture session: cue each class, keep N frames with a hand per class (no-hand frames dropped)."""
+    from igate.clock import SYSTEM_CLOCK, FakeClock
+    from igate.gesture.capture import capture_session, video_frames, webcam_frames
+    from igate.perception.hands import HandDetector
+    from igate.runtime.fly import _parse_camera
+
+    cfg = resolve(config, set_)
+    kind, cam = _parse_camera(source)
+    if kind == "drone":
+        raise typer.BadParameter("capture from the drone: record with 'igate fly --record-video', or use webcam/FILE")
+    if kind == "webcam":
+        clock = SYSTEM_CLOCK
+        frames = webcam_frames(cam, clock=clock)
+    else:
+        clock = FakeClock(start_s=0.0)
+        frames = video_frames(cam)
+    show = None
+    if not headless:
+        import cv2
+
+        def show(img) -> bool:
+            cv2.imshow("igate capture", img)
+            return (cv2.waitKey(1) & 0xFF) == ord("q")
+
+    with HandDetector.from_config(cfg.perception) as det:
+        rep = capture_session(frames, out, detector=det, clock=clock,
+                              n_per_class=per_class or cfg.gesture.samples_per_class,
+                              meta={"background": background, "illumination": illumination, "notes": notes},
+                              show=show)
+    typer.echo(f"usable samples per class: {rep.usable}; dropped (no hand): {rep.dropped_no_hand}")
+    if rep.session_path is not None:
+        typer.echo(str(rep.session_path))

@@ -45,6 +45,8 @@ is idempotent.  Nothing happens in ``__del__``.
 
 from __future__ import annotations
 
+from igate.errors import UserError
+
 import collections
 import ipaddress
 import logging
@@ -79,7 +81,7 @@ _HEIGHT_TOL_CM = 5  # "h unchanged": the Tello reports h in 10 cm steps on some 
 # --------------------------------------------------------------------------- errors
 
 
-class LinkError(RuntimeError):
+class LinkError(UserError, RuntimeError):
     """The link failed (setup, socket, protocol); the message says what and why."""
 
 

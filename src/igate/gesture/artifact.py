@@ -41,6 +41,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from igate.errors import UserError
 from igate.gesture.features import FEATURE_DIMS
 from igate.gesture.svm import SvmError, SvmModel, SvmParams
 
@@ -49,7 +50,7 @@ _PARAM_KEYS = ("scaler_mean", "scaler_scale", "support_vectors", "dual_coef", "i
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
 
 
-class ArtifactError(ValueError):
+class ArtifactError(UserError, ValueError):
     """An SVM artifact that cannot be used: missing, corrupt, a pickle, or not the expected one."""
 
 

@@ -27,6 +27,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
+from igate.errors import UserError
 from igate.clock import Clock
 from igate.gesture.dataset import DatasetError, Session, SessionWriter
 from igate.gesture.labels import GESTURES, check_label
@@ -34,7 +35,7 @@ from igate.perception import overlay
 from igate.perception.types import Frame
 
 
-class CaptureError(RuntimeError):
+class CaptureError(UserError, RuntimeError):
     """Capture could not produce a session (no usable sample, bad source or arguments)."""
 
 

@@ -35,6 +35,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from igate.errors import UserError
 from igate.gesture.labels import GESTURES
 
 SCHEMA_VERSION = 1
@@ -43,7 +44,7 @@ HANDEDNESS_VALUES = ("Left", "Right", "Unknown")
 META_KEYS_DOCUMENTED = ("background", "illumination", "notes")
 
 
-class DatasetError(ValueError):
+class DatasetError(UserError, ValueError):
     """A session file or session object that does not follow the format."""
 
 

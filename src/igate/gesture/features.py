@@ -25,6 +25,7 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
+from igate.errors import UserError
 
 N_LANDMARKS = 21
 WRIST = 0
@@ -42,7 +43,7 @@ Variant = Literal["image", "scale_invariant", "kinivi2d"]
 _MIN_PALM_LENGTH = 1e-3
 
 
-class FeatureError(ValueError):
+class FeatureError(UserError, ValueError):
     """Landmarks or a feature variant that cannot be turned into features."""
 
 

@@ -13,12 +13,14 @@ for the SVM whatever static pose the training data cued.
 
 from __future__ import annotations
 
+from igate.errors import UserError
+
 GESTURES: tuple[str, ...] = ("CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK")
 NONE: str = "none"
 ALL_LABELS: tuple[str, ...] = GESTURES + (NONE,)
 
 
-class LabelError(ValueError):
+class LabelError(UserError, ValueError):
     """A label outside the vocabulary."""
 
 

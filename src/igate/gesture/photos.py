@@ -16,6 +16,8 @@ ATTRIBUTION.md there) so the product never needs the shared test-data folder.
 
 from __future__ import annotations
 
+from igate.errors import UserError
+
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,7 +33,7 @@ from igate.perception.types import Frame
 ASSET_DIR = Path(__file__).resolve().parent.parent / "assets" / "hands"
 
 
-class PhotoError(ValueError):
+class PhotoError(UserError, ValueError):
     pass
 
 

@@ -16,6 +16,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from igate.errors import UserError
 from igate.gesture.artifact import hash_training_data, save_artifact
 from igate.gesture.dataset import DatasetError, Session
 from igate.gesture.features import FEATURE_DIMS, FeatureError, features_matrix
@@ -23,7 +24,7 @@ from igate.gesture.labels import GESTURES
 from igate.gesture.svm import SvmError, SvmModel, parse_gamma, train_svm
 
 
-class TrainError(ValueError):
+class TrainError(UserError, ValueError):
     """Training data or options that cannot produce a model."""
 
 

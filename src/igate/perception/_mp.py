@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from igate.errors import UserError
+
 import numpy as np
 
 from igate.perception.types import Frame
 
 
-class PerceptionError(ValueError):
+class PerceptionError(UserError, ValueError):
     """A frame (or image) the detectors cannot process; names the input and what was expected."""
 
 

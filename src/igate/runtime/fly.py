@@ -331,11 +331,10 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
     if opts.drone == "emulator":
         emulator = opts.emulator
         if emulator is None:
-            from igate.emulator import start_default_emulator
-
-            emulator = start_default_emulator(clock=clock)
-        overrides = dict(drone_ip=emulator.host, local_ip="127.0.0.1", command_port=emulator.command_port,
-                         state_port=emulator.state_port, video_port=emulator.video_port)
+            emulator = start_local_emulator(clock=clock)
+        overrides = dict(drone_ip=emulator.ip, local_ip="127.0.0.1",
+                         command_port=emulator.command_address[1],
+                         state_port=emulator.drone.state_port, video_port=emulator.drone.video_port)
     if opts.drone_ip:
         overrides["drone_ip"] = opts.drone_ip
     if opts.local_ip:
@@ -352,6 +351,27 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
             emulator.stop()
         raise FlyError(f"cannot connect to the drone: {e}") from None
     return link, emulator
+
+
+def free_udp_port(ip: str = "127.0.0.1") -> int:
+    """A currently free UDP port on ``ip`` (for a loopback emulator's state/video)."""
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind((ip, 0))
+        return int(s.getsockname()[1])
+
+
+def start_local_emulator(*, clock: Clock = SYSTEM_CLOCK, ip: str = "127.0.0.2", **kw: Any):
+    """An emulator on loopback ``ip`` with an ephemeral command port and free
+    state/video ports on 127.0.0.1 (so several can run side by side)."""
+    from igate.emulator.server import Emulator
+
+    kw.setdefault("state_port", free_udp_port())
+    kw.setdefault("video_port", free_udp_port())
+    emu = Emulator(ip=ip, command_port=0, clock=clock, **kw)
+    emu.start()
+    return emu
 
 
 def _narrator(cfg: Config, run: Any, clock: Clock):
