@@ -134,6 +134,14 @@ def test_parse_command_rejects_garbage(data):
         parse_command(data)
 
 
+def test_numpy_integers_are_accepted():
+    import numpy as np
+
+    assert format_command("rc", np.int64(-5), np.int32(0), 0, np.int16(13)) == "rc -5 0 0 13"
+    with pytest.raises(UnknownCommandError):
+        format_command("rc", np.float64(1.0), 0, 0, 0)
+
+
 def test_parse_command_tolerates_padding():
     assert parse_command(b"rc  0 0  0 5\r\n\x00") == Command("rc", (0, 0, 0, 5))
 
