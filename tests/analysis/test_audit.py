@@ -11,7 +11,7 @@ import yaml
 
 from igate.analysis.audit import audit, evaluate, main_audit
 from igate.analysis.claims import ClaimsError, builtin_claims_path, load_claims, parse_claims
-from igate.analysis.metrics import METRICS, RunView
+from igate.analysis.metrics import DEMO_METRICS, METRICS, RunView
 from igate.runlog import RunLogError, load_run
 
 _spec = importlib.util.spec_from_file_location("_golden_tools", Path(__file__).parent / "golden" / "tools.py")
@@ -37,7 +37,7 @@ def test_shipped_golden_claims_reproduce():
 
 def test_golden_claims_cover_every_registered_metric():
     used = {c.metric for c in load_claims(GOLDEN_CLAIMS).claims}
-    assert used == set(METRICS)
+    assert used == set(METRICS) - DEMO_METRICS  # those are pinned in test_demo_metrics.py
 
 
 # --------------------------------------------------------------------------- one perturbation per metric
@@ -110,7 +110,7 @@ MUTATIONS = {
 
 
 def test_every_metric_has_a_mutation():
-    assert set(MUTATIONS) == set(METRICS)
+    assert set(MUTATIONS) == set(METRICS) - DEMO_METRICS
 
 
 @pytest.mark.parametrize("metric", sorted(MUTATIONS))

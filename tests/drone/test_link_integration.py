@@ -51,8 +51,8 @@ def fly_rc(link: TelloLink, duration_s: float, **axes) -> None:
     link.rc.hover()
 
 
-def collect_frames(link: TelloLink, n: int, timeout_s: float):
-    got, last = [], None
+def collect_frames(link: TelloLink, n: int, timeout_s: float, *, after_seq: int | None = None):
+    got, last = [], after_seq
     end = time.monotonic() + timeout_s
     while len(got) < n and time.monotonic() < end:
         fr = link.get_frame(newer_than_seq=last, timeout_s=0.5)
@@ -126,7 +126,7 @@ def test_video_stall_trips_the_watchdog_and_frames_resume():
         last_seq, last_counter = before[-1][0], before[-1][1]
         emu.stall_video(6.0)
         assert wait_until(lambda: link.video_reconnects >= 1, 5.0)
-        after = collect_frames(link, 10, timeout_s=15.0)
+        after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq)
         # frames resume: newer seqs, newer pictures (counter advanced past the stall)
         assert len(after) == 10
         assert after[0][0] > last_seq and after[-1][1] > last_counter

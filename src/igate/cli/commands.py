@@ -278,3 +278,36 @@ def capture(
     typer.echo(f"usable samples per class: {rep.usable}; dropped (no hand): {rep.dropped_no_hand}")
     if rep.session_path is not None:
         typer.echo(str(rep.session_path))
+
+
+@app.command("demo")
+def demo(
+    headless: Annotated[bool, typer.Option("--headless/--window", help="no overlay window (the default)")] = True,
+    seed: Annotated[int, typer.Option(help="seed recorded in the manifest")] = 0,
+    speed: Annotated[float, typer.Option(help="emulator time scale (only 1.0 is supported yet)")] = 1.0,
+    out: Annotated[Optional[str], typer.Option(help="runs directory (default run.runs_dir)")] = None,
+    classifier: Annotated[str, typer.Option(help="rule, or svm (trained first on the bundled hand photos)")] = "rule",
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """The whole system against the emulator, no hardware: enrol, follow, gestures, a bystander,
+    the search sweep and the battery failsafe; success is decided by 'igate audit' over the run."""
+    from igate.demo.run import DemoOptions, run_demo
+
+    cfg = resolve(config, set_)
+    rc = run_demo(cfg, DemoOptions(headless=headless, seed=seed, speed=speed, out=out, classifier=classifier),
+                  progress=_progress)
+    raise typer.Exit(rc)
+
+
+@app.command("emulator", context_settings={"allow_extra_args": True, "ignore_unknown_options": True})
+def emulator(ctx: typer.Context) -> None:
+    """Run the protocol-faithful Tello emulator in the foreground (Ctrl-C stops it).
+
+    Options are those of 'python -m igate.emulator' (--ip, --command-port, --state-port,
+    --video-port, --fps, --idr-interval-s, --battery-pct, --duration, --log-dir, --seed,
+    --reply-loss, --state-loss, --video-burst); 'igate emulator -- --help' lists them.
+    """
+    from igate.emulator.__main__ import main as emu_main
+
+    raise typer.Exit(emu_main(list(ctx.args)))

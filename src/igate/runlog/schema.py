@@ -94,6 +94,8 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("face_ms", "float", "ms", "face detection cost (empty unless faces_ran)"),
         _c("n_faces", "int", "", "faces detected (empty unless faces_ran)"),
         _c("face_area_frac", "float", "", "largest face box area / frame area"),
+        _c("face_cx", "float", "", "centre x of the largest face box, normalised (0 left, 1 right)"),
+        _c("face_cy", "float", "", "centre y of the largest face box, normalised (0 top, 1 bottom)"),
         _c("embed_submitted", "int", "", "crops handed to the embedder process from this frame"),
         _c("similarity", "float", "", "S_t: highest cosine applied to the gate on this frame (empty if none)"),
         _c("detection_age_ms", "float", "ms", "age of the detection whose score was applied (t_apply - t_rx)"),

@@ -384,6 +384,12 @@ def _narrator(cfg: Config, run: Any, clock: Clock):
         return None
 
 
+def _airborne(link: Any) -> bool:
+    """From telemetry: height above 10 cm (a landed Tello reports h 0, tof 10)."""
+    st = link.state.latest() if link.state is not None else None
+    return st is not None and st.state.h > 10
+
+
 def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, perception: Any,
               narrator: Any, source: Any, clock: Clock) -> None:
     summary: dict[str, Any] = {"t_end": clock.now()}
@@ -392,9 +398,9 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
             try:
                 if session is not None and not session.landing_done(timeout_s=0.0):
                     session.landing_done(timeout_s=25.0)
-                else:
+                elif _airborne(link):
                     link.land()
-                run.write("events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
+                    run.write("events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
             except Exception as e:
                 log.error("land at shutdown failed: %s", e)
                 run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})

@@ -316,7 +316,9 @@ class FlightSession:
             self._face_count = len(faces)
             if faces:
                 self._face_seen_t = frame.t_rx
-                row["face_area_frac"] = max(f.area_frac for f in faces)
+                big = max(faces, key=lambda f: f.area_frac)
+                row["face_area_frac"] = big.area_frac
+                row["face_cx"], row["face_cy"] = big.centre_norm
         gate = self._identity_step(frame.image_bgr if faces else None, faces, row, now)
         row["authorized"] = gate.authorized
         row["gate_reason"] = gate.reason

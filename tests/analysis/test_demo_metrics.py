@@ -1,0 +1,134 @@
+"""The demo's metrics: the emulator's own logs (wire, true pose) and the follow standoff.
+
+A small run is written here row by row; every expected figure is worked out by
+hand in the comments, not by the code under test.  Each metric also gets a
+perturbation that must change its figure.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from igate.analysis.metrics import DEMO_METRICS, Filter, RunView, figure
+from igate.runlog import RunWriter, load_run
+from igate.runlog.manifest import build_manifest
+
+
+def _dec(t, mode, auth, gesture="none", lr=0, fb=0, ud=0, yaw=0, battery=80.0):
+    return {"t": t, "source": "frame", "mode": mode, "prev_mode": mode, "candidate_mode": mode,
+            "reason": "x", "cmd_lr": lr, "cmd_fb": fb, "cmd_ud": ud, "cmd_yaw": yaw,
+            "authorized": auth, "gesture": gesture, "battery_pct": battery, "failsafe_threshold_pct": 15.0}
+
+
+def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = None,
+             unauth_at: float | None = None, area_scale: float = 1.0, fly_up_after_failsafe: bool = False) -> Path:
+    w = RunWriter.create(tmp / "runs", name="demo-mini")
+    w.write_manifest(build_manifest(config={"control": {"follow_target_area_frac": 0.075}}))
+    # Decisions: 1.0-1.2 s GESTURE LEFT authorized (roll -65), 1.3 s GESTURE LEFT with a_t
+    # false (zero command: the arbiter's invariant), 2.0-2.2 GESTURE UP authorized,
+    # 3.0 BATTERY_FAILSAFE at 15 %.
+    decs = [_dec(0.5, "FACE_FOLLOW", True, fb=10)]
+    decs += [_dec(t, "GESTURE", True, "LEFT", lr=-65) for t in (1.0, 1.1, 1.2)]
+    decs += [_dec(1.3, "GESTURE", False, "LEFT")]
+    decs += [_dec(t, "GESTURE", True, "UP", ud=65) for t in (2.0, 2.1, 2.2)]
+    decs += [_dec(2.5, "HOVER", True), _dec(3.0, "BATTERY_FAILSAFE", False, battery=15.0)]
+    if unauth_at is not None:  # a GESTURE decision with a non-zero command while a_t is false
+        decs.append(_dec(unauth_at, "GESTURE", False, "LEFT", lr=-65))
+    decs.sort(key=lambda d: d["t"])
+    for d in decs:
+        w.write("decisions", d)
+    # RC transmissions at 10 Hz carrying the setpoint of the latest decision.
+    for i in range(36):
+        t_sent = 0.5 + 0.1 * i + 0.01
+        dec = max((d for d in decs if d["t"] <= t_sent), key=lambda d: d["t"])
+        w.write("commands", {"t_sent": t_sent, "channel": "rc", "rc_index": i, "t_setpoint": dec["t"],
+                             "text": f"rc {dec['cmd_lr']} {dec['cmd_fb']} {dec['cmd_ud']} {dec['cmd_yaw']}",
+                             "outcome": "no_reply_expected"})
+    # Frames with faces: areas 0.0675, 0.075, 0.0825 -> ratios 0.9, 1.0, 1.1 (median 1.0).
+    for k, a in enumerate((0.0675, 0.075, 0.0825)):
+        w.write("frames", {"seq": k, "consumed_index": k, "t_rx": 0.4 + 0.01 * k, "faces_ran": True,
+                           "face_area_frac": a * area_scale})
+    w.write_summary({})
+    w.close()
+    emu = w.path / "emulator"
+    emu.mkdir()
+    # The wire: the emulator receives each transmission 1 ms after it was sent.
+    wire = []
+    for i in range(36):
+        t_sent = 0.5 + 0.1 * i + 0.01
+        dec = max((d for d in decs if d["t"] <= t_sent), key=lambda d: d["t"])
+        wire.append({"t": t_sent + 0.001, "a": dec["cmd_lr"], "b": dec["cmd_fb"], "c": dec["cmd_ud"],
+                     "d": dec["cmd_yaw"]})
+    wire += wire_extra or []
+    (emu / "rc.jsonl").write_text("".join(json.dumps(r) + "\n" for r in wire))
+    # True pose at 10 Hz, yaw 0 (facing north): LEFT moves west (-x), UP climbs.
+    poses = []
+    for i in range(80):  # 0.5 .. 8.4 s
+        t = 0.5 + 0.1 * i
+        x = -0.5 * max(0.0, min(t, 1.7) - 1.0)      # 1.0 -> 1.7 s: 0.35 m west
+        z = 0.8 + 0.4 * max(0.0, min(t, 2.7) - 2.0)  # 2.0 -> 2.7 s: 0.28 m up
+        if t >= 3.2:  # landed by 3.2 s
+            z = 0.8 if (fly_up_after_failsafe and t >= 5.0) else 0.0
+        poses.append({"t": t, "x_m": x + (pose_shift_m if 1.0 < t < 2.0 else 0.0), "y_m": 0.0, "z_m": z,
+                      "yaw_deg": 0.0})
+    (emu / "pose.jsonl").write_text("".join(json.dumps(r) + "\n" for r in poses))
+    return w.path
+
+
+def fig(path: Path, metric: str, statistic: str, **flt):
+    return figure(metric, [RunView(load_run(path))], statistic, Filter.parse(flt or None))
+
+
+def test_hand_computed_figures(tmp_path: Path) -> None:
+    run = make_run(tmp_path)
+    # No non-zero datagram was computed by an unauthorized GESTURE decision.
+    assert fig(run, "wire_nonzero_gesture_while_unauthorized", "count") == (0.0, 0)
+    # Non-zero datagrams: every send at or after 0.5 s carries FACE_FOLLOW fb 10 (0.51,
+    # 0.61 .. 0.91: 5), LEFT (1.01, 1.11, 1.21: 3), UP (2.01 .. 2.41: 5) -> 13; the
+    # zero setpoints of 1.3 (a_t false), 2.5 (HOVER) and 3.0 (failsafe) are not counted.
+    assert fig(run, "wire_nonzero_rc", "count")[0] == 13
+    # LEFT episode 1.0-1.2 s: pose at 1.0 (x 0) and at 1.7 (x -0.35): 0.35 m to the left;
+    # UP episode 2.0-2.2 s: pose at 2.0 (z 0.8) and 2.7 (z 1.08): 0.28 m up.
+    assert fig(run, "gesture_displacement_m", "count")[0] == 2
+    assert fig(run, "gesture_displacement_m", "min")[0] == pytest.approx(0.28, abs=1e-6)
+    assert fig(run, "gesture_displacement_m", "max")[0] == pytest.approx(0.35, abs=1e-6)
+    # From 3.0 + 4 s settle: landed, height 0.
+    assert fig(run, "height_after_failsafe_m", "max")[0] == 0.0
+    assert fig(run, "follow_area_ratio", "median")[0] == pytest.approx(1.0)
+    assert fig(run, "follow_area_ratio", "min")[0] == pytest.approx(0.9)
+
+
+@pytest.mark.parametrize("metric, statistic, kwargs, expect", [
+    # an unauthorized GESTURE decision at 1.35 s with roll -65: the sends at 1.41 .. 1.91
+    # carry it (6 datagrams) until the UP decision at 2.0 s
+    ("wire_nonzero_gesture_while_unauthorized", "count", {"unauth_at": 1.35}, 6.0),
+    ("wire_nonzero_rc", "count", {"wire_extra": [{"t": 3.5, "a": 0, "b": 0, "c": 40, "d": 0}]}, 14.0),
+    # the LEFT episode's end pose moved 0.5 m east: -0.35 + 0.5 -> the aircraft went 0.15 m right
+    ("gesture_displacement_m", "min", {"pose_shift_m": 0.5}, -0.15),
+    ("height_after_failsafe_m", "max", {"fly_up_after_failsafe": True}, 0.8),
+    ("follow_area_ratio", "median", {"area_scale": 1.5}, 1.5),
+])
+def test_each_perturbation_changes_its_figure(tmp_path: Path, metric, statistic, kwargs, expect) -> None:
+    base = fig(make_run(tmp_path / "a"), metric, statistic)[0]
+    got = fig(make_run(tmp_path / "b", **kwargs), metric, statistic)[0]
+    assert got != base
+    assert got == pytest.approx(expect, abs=1e-6)
+
+
+def test_every_demo_metric_is_pinned_here() -> None:
+    import inspect
+
+    src = inspect.getsource(test_each_perturbation_changes_its_figure)
+    assert all(f'"{m}"' in src for m in DEMO_METRICS)
+
+
+def test_missing_emulator_log_is_a_clear_error(tmp_path: Path) -> None:
+    from igate.analysis.metrics import MetricError
+
+    run = make_run(tmp_path)
+    (run / "emulator" / "rc.jsonl").unlink()
+    with pytest.raises(MetricError, match="emulator/rc.jsonl: missing"):
+        fig(run, "wire_nonzero_rc", "count")
