@@ -1,0 +1,106 @@
+"""`igate demo` end to end (the project's end-to-end test), plus the issue's
+closed-loop checks measured on the same run: the emulator over UDP, real H.264,
+real MediaPipe, the dlib embedder process, the gate, the arbiter, the RC loop.
+
+One run (~2.5 min) is shared by every test here; success of the demo itself is
+decided by its own audit (exit status 0), the other tests re-measure specific
+behaviours from the run directory and the emulator's own logs.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def demo_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
+    out = tmp_path_factory.mktemp("demo")
+    proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    runs = [p for p in out.iterdir() if p.is_dir()]
+    assert len(runs) == 1, (proc.stdout[-2000:], proc.stderr[-4000:])
+    return proc, runs[0]
+
+
+def _t0(run: Path) -> float:
+    return float(pd.read_csv(run / "decisions.csv")["t"].min())
+
+
+def test_demo_passes_its_audit(demo_run) -> None:
+    proc, run = demo_run
+    assert proc.returncode == 0, proc.stderr[-6000:]
+    assert "audit: PASS" in proc.stderr and "check: PASS" in proc.stderr
+    assert (run / "report" / "report.md").exists()
+    assert (run / "emulator" / "rc.jsonl").exists()
+
+
+def test_face_following_converges_within_20_s(demo_run) -> None:
+    _, run = demo_run
+    trials = pd.read_csv(run / "trials.csv").set_index("trial_id")
+    a = trials.loc["follow", "t_start"]
+    f = pd.read_csv(run / "frames.csv")
+    ff = f[(f.faces_ran == 1) & (f.t_rx >= a) & (f.t_rx <= a + 20.0)].copy()
+    ok = ((ff.face_area_frac / 0.075 - 1).abs() <= 0.15) & ((ff.face_cx - 0.5).abs() <= 0.05) & \
+         ((ff.face_cy - 0.5).abs() <= 0.05)
+    # a 3 s stretch of consecutive face detections all inside the tolerance
+    best, start = 0.0, None
+    for t, good in zip(ff.t_rx, ok):
+        if good:
+            start = t if start is None else start
+            best = max(best, t - start)
+        else:
+            start = None
+    assert best >= 3.0, f"longest in-tolerance stretch {best:.2f} s"
+
+
+def test_search_sweep_from_emulator_yaw(demo_run) -> None:
+    _, run = demo_run
+    d = pd.read_csv(run / "decisions.csv")
+    search = d[d["mode"] == "SEARCH"]
+    assert len(search)
+    t_a = search.t.min()
+    after = d[d.t > search.t.max()]
+    t_b = after.t.min()
+    assert t_b - t_a == pytest.approx(28.0, abs=0.5)
+    assert after.iloc[0]["mode"] == "HOVER"
+    poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]
+    yaw = [p["yaw_deg"] for p in poses if t_a <= p["t"] <= t_b + 0.3]
+    unwrapped = [yaw[0]]
+    for y in yaw[1:]:
+        dy = (y - unwrapped[-1] + 180.0) % 360.0 - 180.0
+        unwrapped.append(unwrapped[-1] + dy)
+    coverage = max(unwrapped) - min(unwrapped)
+    assert 330.0 <= coverage <= 400.0, coverage
+
+
+def test_pointing_gestures_move_toward_the_finger(demo_run) -> None:
+    _, run = demo_run
+    from igate.analysis.metrics import RunView, figure
+    from igate.runlog import load_run
+
+    view = RunView(load_run(run))
+    for g in ("UP", "LEFT", "RIGHT", "DOWN"):
+        value, n = figure("gesture_displacement_m", [view], "min", params={"gesture": g})
+        assert n >= 1 and value > 0.05, (g, value, n)
+
+
+def test_low_battery_lands_and_stays_down(demo_run) -> None:
+    _, run = demo_run
+    d = pd.read_csv(run / "decisions.csv")
+    fs = d[d["mode"] == "BATTERY_FAILSAFE"]
+    assert len(fs) and fs.battery_pct.max() <= 15
+    assert (d[d.t >= fs.t.min()]["mode"] == "BATTERY_FAILSAFE").all()  # irreversible
+    emu_cmds = [json.loads(x) for x in (run / "emulator" / "commands.jsonl").read_text().splitlines()]
+    takeoffs = [c for c in emu_cmds if c["text"] == "takeoff" and c["outcome"] == "executed"]
+    assert len(takeoffs) == 1 and takeoffs[0]["t"] < fs.t.min()
+    poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]
+    assert all(p["z_m"] < 0.01 for p in poses if p["t"] > fs.t.min() + 4.0)
