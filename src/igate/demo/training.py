@@ -1,0 +1,59 @@
+"""``igate demo --classifier svm``: train the RBF-SVM on real hand photos first.
+
+Training data are MediaPipe landmarks extracted from the bundled real photographs
+(``igate/assets/hands``) — the pointing hand cut out of ``pointing_up.jpg`` and the
+V-sign of ``victory.jpg`` — under rotations, scales and positions on a 960×720
+canvas (views of real photos; no coordinate is jittered synthetically).
+
+Vocabulary: the pointing hand rotated gives UP / LEFT / DOWN / RIGHT (what the demo's
+scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbowen
+convention).  No bundled photo shows an open palm, so this demo model has no
+CENTER class — six classes, and the artifact's metadata says so.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+# rotation (deg, counter-clockwise on screen) -> label, per photo
+POINTING = {0.0: "UP", 90.0: "LEFT", 180.0: "DOWN", 270.0: "RIGHT"}
+VICTORY = {0.0: "FORWARD", 180.0: "BACK"}
+JITTER_DEG = (-12.0, 0.0, 12.0)  # small real rotations of the same photos
+SCALES = (0.45, 0.55)  # photo height / canvas height
+POSITIONS = ((0.35, 0.5), (0.65, 0.5))
+
+
+def demo_training_session():
+    """A :class:`igate.gesture.dataset.Session` of landmarks from the bundled photos."""
+    from igate.demo.scene import hand_cutout
+    from igate.gesture.dataset import Session
+    from igate.gesture.photos import bundled_hand_photos, landmarks_from_images
+
+    import cv2
+
+    victory = cv2.imread(str(bundled_hand_photos()["victory"]), cv2.IMREAD_COLOR)
+    lms, labels, hands = [], [], []
+    for image, table in ((hand_cutout(), POINTING), (victory, VICTORY)):
+        for base, label in table.items():
+            views = landmarks_from_images([image], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
+                                          canvas_wh_px=(960, 720), positions_norm=POSITIONS)
+            for v in views:
+                lms.append(v.landmarks_norm)
+                labels.append(label)
+                hands.append(v.handedness)
+    n = len(labels)
+    return Session(landmarks=np.asarray(lms, dtype=float), labels=np.asarray(labels), seq=np.arange(n),
+                   t_s=np.arange(n, dtype=float), image_w_px=960, image_h_px=720, handedness=np.asarray(hands),
+                   meta={"background": "plain canvas", "illumination": "photo", "session_id": "demo-photos",
+                         "notes": "MediaPipe landmarks of the bundled real hand photos (rotations, scales, "
+                                  "positions); no CENTER class"})
+
+
+def train_demo_svm(out_path: str | Path):
+    """Train and save the demo SVM; returns the artifact path."""
+    from igate.gesture.train import train_from_sessions
+
+    res = train_from_sessions([demo_training_session()], out_path, feature_variant="image")
+    return res.path
