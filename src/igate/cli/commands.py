@@ -236,7 +236,7 @@ def train(
 
 @app.command("capture")
 def capture(
-    source: Annotated[str, typer.Argument(help="webcam[:N] or a video FILE")],
+    source: Annotated[str, typer.Argument(help="drone (the Tello at link.drone_ip), webcam[:N] or a video FILE")],
     out: Annotated[str, typer.Option(help="session file to write (.npz)")],
     per_class: Annotated[Optional[int], typer.Option("--per-class", help="frames per class (default gesture.samples_per_class)")] = None,
     background: Annotated[str, typer.Option(help="session metadata: background")] = "unknown",
@@ -254,9 +254,19 @@ def capture(
 
     cfg = resolve(config, set_)
     kind, cam = _parse_camera(source)
+    link = None
     if kind == "drone":
-        raise typer.BadParameter("capture from the drone: record with 'igate fly --record-video', or use webcam/FILE")
-    if kind == "webcam":
+        # The drone's own camera over the real link (a Tello at link.drone_ip; for the
+        # emulator run 'igate emulator' and pass --set link.drone_ip=...); no takeoff.
+        from igate.drone.link import TelloLink
+        from igate.runtime.fly import iter_frames, _LinkSource
+
+        clock = SYSTEM_CLOCK
+        link = TelloLink.from_config(cfg, clock=clock)
+        link.connect()
+        link.streamon()
+        frames = iter_frames(_LinkSource(link), clock=clock)
+    elif kind == "webcam":
         clock = SYSTEM_CLOCK
         frames = webcam_frames(cam, clock=clock)
     else:
@@ -270,11 +280,16 @@ def capture(
             cv2.imshow("igate capture", img)
             return (cv2.waitKey(1) & 0xFF) == ord("q")
 
-    with HandDetector.from_config(cfg.perception) as det:
-        rep = capture_session(frames, out, detector=det, clock=clock,
-                              n_per_class=per_class or cfg.gesture.samples_per_class,
-                              meta={"background": background, "illumination": illumination, "notes": notes},
-                              show=show)
+    try:
+        with HandDetector.from_config(cfg.perception) as det:
+            rep = capture_session(frames, out, detector=det, clock=clock,
+                                  n_per_class=per_class or cfg.gesture.samples_per_class,
+                                  meta={"background": background, "illumination": illumination, "notes": notes,
+                                        "source": source},
+                                  show=show)
+    finally:
+        if link is not None:
+            link.close()
     typer.echo(f"usable samples per class: {rep.usable}; dropped (no hand): {rep.dropped_no_hand}")
     if rep.session_path is not None:
         typer.echo(str(rep.session_path))
