@@ -3,7 +3,7 @@
 Both sides of the link use this module: the host link (``igate.drone.link``)
 formats commands and parses replies and state; the emulator
 (``igate.emulator``) parses commands and formats state.  Facts and sources:
-``../shared/notes/tello-protocol.md`` (sections 1 and 2).
+the team's Tello protocol notes (SDK 2.0 guide, client code; sections 1 and 2).
 
 Contract
 --------
@@ -474,13 +474,18 @@ def parse_reply(data: bytes) -> Reply:
         lo = float(m.group("lo"))
         hi_s = m.group("hi")
         unit = m.group("unit") or None
+        hi = float(hi_s) if hi_s is not None else lo
+        if not (math.isfinite(lo) and math.isfinite(hi)):  # 309+ digits overflow float (found by fuzzing)
+            raise ProtocolError(f"reply {_show(text)} has a number too large to be a Tello value")
         if hi_s is not None:
-            hi = float(hi_s)
             return Reply("value", text, value=(lo + hi) / 2.0, unit=unit, range=(lo, hi))
         return Reply("value", text, value=lo, unit=unit)
     if _FIELDS_RE.match(text):
         parts = [p.split(":", 1) for p in text.rstrip(";").split(";")]
-        return Reply("value", text, fields={k: float(v) for k, v in parts})
+        fields = {k: float(v) for k, v in parts}
+        if not all(math.isfinite(v) for v in fields.values()):
+            raise ProtocolError(f"reply {_show(text)} has a number too large to be a Tello value")
+        return Reply("value", text, fields=fields)
     if _BARE_TOKEN_RE.match(text):
         return Reply("value", text)
     raise ProtocolError(
