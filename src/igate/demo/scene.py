@@ -195,12 +195,12 @@ class DemoScript:
                 self._enter("follow", "  following")
                 self._open("follow", cue="standoff", expected="")
         elif self.phase == "follow":
-            if age >= self._dur(20.0):
+            if age >= self._dur(15.0):
                 self._enter("gestures", "step 3: the operator's gestures (UP, LEFT, RIGHT, DOWN)")
                 self._queue = []
                 for g in ("UP", "LEFT", "RIGHT", "DOWN"):
                     self._queue.append((2.0, g, f"gesture-{g}"))
-                    self._queue.append((5.0, "rest", ""))
+                    self._queue.append((4.0, "rest", ""))
                 self._next_gesture()
         elif self.phase == "gestures":
             if now - self._t_item >= self._dur(self._queue[0][0]):
@@ -217,9 +217,9 @@ class DemoScript:
         elif self.phase == "bystander":
             if age >= self._dur(3.0) and not self.hand.visible:
                 self._place_hand("UP")
-            if self.hand.visible and age >= self._dur(6.0) and self.hand.image is self.hands["UP"]:
+            if self.hand.visible and age >= self._dur(5.5) and self.hand.image is self.hands["UP"]:
                 self._place_hand("LEFT")
-            if age >= self._dur(10.0):
+            if age >= self._dur(8.0):
                 self.hand.visible = False
                 self.bystander.visible = False
                 self._close()
