@@ -76,6 +76,16 @@ log = logging.getLogger(__name__)
 _POLL_S = 0.05  # reply-wait granularity while a motion verifier watches telemetry (2 state packets)
 _GROUND_TOF_CM = 30  # a landed Tello reports tof 10 cm; 30 leaves room for a soft floor
 _HEIGHT_TOL_CM = 5  # "h unchanged": the Tello reports h in 10 cm steps on some firmware, ours in cm
+# A duplicated reply follows its original within tens of ms (the emulator's fault: 50 ms);
+# the next command waits out this guard after the previous reply, draining, so a
+# duplicate cannot be taken for its answer (found by tests/faults: a duplicated
+# takeoff 'ok' completed the following 'land' while the aircraft was at 0.77 m).
+_DUPLICATE_GUARD_S = 0.1
+# A takeoff/land 'ok' must be matched by telemetry: state received more than this
+# after the ok (3 packets at 10 Hz) that still contradicts it marks the ok as stale.
+_OK_CONFIRM_S = 0.3
+# ... unless telemetry is silent: after this long with no state after the ok, the ok stands.
+_OK_TRUST_S = 1.0
 
 
 # --------------------------------------------------------------------------- errors
@@ -262,7 +272,12 @@ class TelloLink:
         self._stop = threading.Event()
         self._rehandshake_requested = threading.Event()
         self._t_last_rehandshake = -1e9
+        self._t_last_reply = -1e9
         self.commands: collections.deque[CommandRecord] = collections.deque(maxlen=100_000)
+        # Taps set before connect()/streamon() (igate fly): every telemetry sample, and every
+        # video access unit (``VideoReceiver.on_access_unit``), from the receive threads.
+        self.state_tap: Callable[[StateSample], None] | None = None
+        self.video_tap: Callable[..., None] | None = None
         # counters
         self.link_rehandshakes = 0
         self.stale_replies = 0
@@ -322,6 +337,7 @@ class TelloLink:
             self._sock = s
             self.state = StateListener(local_ip=self.local_ip, port=self.state_port, clock=self._clock,
                                        source_ip=self.drone_ip)
+            self.state.on_sample = self.state_tap
             try:
                 self.state.start()
             except Exception as e:
@@ -383,13 +399,20 @@ class TelloLink:
         if s is not None:
             s.sendto(text.encode("ascii"), (self.drone_ip, self.command_port))
 
-    def _drain(self, sock: socket.socket) -> None:
+    def _drain(self, sock: socket.socket, *, for_s: float = 0.0) -> None:
+        """Discard what is queued; with ``for_s`` > 0 also what arrives within ``for_s``."""
+        end = self._clock.now() + for_s
         sock.setblocking(False)
         try:
             while True:
                 try:
+                    wait = end - self._clock.now()
+                    if wait > 0:
+                        sock.settimeout(wait)
+                    else:
+                        sock.setblocking(False)
                     data, addr = sock.recvfrom(2048)
-                except (BlockingIOError, InterruptedError):
+                except (BlockingIOError, InterruptedError, socket.timeout):
                     break
                 if addr != (self.drone_ip, self.command_port):
                     self.foreign_replies += 1
@@ -411,7 +434,7 @@ class TelloLink:
                   verifier: _MotionVerifier | None = None) -> tuple[Reply | None, str | None]:
         """Drain, send once, wait for a fitting reply (or a telemetry verdict).  Caller holds the lock."""
         sock = self._require_sock()
-        self._drain(sock)
+        self._drain(sock, for_s=self._t_last_reply + _DUPLICATE_GUARD_S - self._clock.now())
         t_sent = self._clock.now()
         if verifier is not None:
             verifier.t_send = t_sent
@@ -420,9 +443,27 @@ class TelloLink:
         except OSError as e:
             raise LinkError(f"cannot send {text!r} to {self.drone_ip}:{self.command_port}: {e.strerror or e}") from None
         deadline = t_sent + timeout_s
+        pending_ok: tuple[Reply, float] | None = None  # a takeoff/land 'ok' awaiting telemetry
         while True:
             now = self._clock.now()
             remaining = deadline - now
+            if pending_ok is not None:
+                ok_reply, t_ok = pending_ok
+                sample = self.state.latest() if self.state is not None else None
+                fresh = sample is not None and sample.t_rx > t_ok
+                if fresh and verifier is not None and verifier._done_now(sample.state):  # type: ignore[union-attr]
+                    self._t_last_reply = now
+                    self.commands.append(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
+                    return ok_reply, None
+                if fresh and sample.t_rx > t_ok + _OK_CONFIRM_S:  # type: ignore[union-attr]
+                    self.stale_replies += 1
+                    log.warning("link: %r to %r contradicted by telemetry (h=%d cm); skipped as stale",
+                                ok_reply.text, text, sample.state.h)  # type: ignore[union-attr]
+                    pending_ok = None
+                elif not fresh and (now - t_ok > _OK_TRUST_S or remaining <= 0):
+                    self._t_last_reply = now
+                    self.commands.append(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
+                    return ok_reply, None
             if verifier is not None and self.state is not None:
                 verdict = verifier.update(self.state.latest())
                 if verdict is not None:
@@ -453,6 +494,12 @@ class TelloLink:
                 self.stale_replies += 1
                 log.info("link: reply %r does not fit %r; skipped as stale", reply.text, text)
                 continue
+            if verifier is not None and reply.ok and pending_ok is None:
+                pending_ok = (reply, self._clock.now())  # confirmed (or refuted) by telemetry above
+                continue
+            if verifier is not None and reply.ok:
+                continue  # a second ok while one awaits telemetry: a duplicate
+            self._t_last_reply = self._clock.now()
             self.commands.append(CommandRecord(t_sent, text, attempt, reply.kind, reply.text, self._clock.now()))
             return reply, None
 
@@ -583,6 +630,7 @@ class TelloLink:
                 source_ip=self.drone_ip, watchdog_s=self.video_watchdog_s,
                 idle_close_s=self.video_idle_close_s, on_stall=self.request_rehandshake,
             )
+            self.video.on_access_unit = self.video_tap
         try:
             self.video.start()
         except Exception as e:

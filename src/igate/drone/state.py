@@ -49,6 +49,10 @@ class StateListener:
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        # Called with every good sample from the receive path (the listener's thread), after
+        # it is stored: the run log writes one telemetry row per packet this way, where
+        # polling latest() would miss a packet whenever two arrive between two polls.
+        self.on_sample: Callable[[StateSample], None] | None = None
 
     # ---- logic
 
@@ -68,6 +72,12 @@ class StateListener:
             self._latest = sample
             self.packets += 1
             self._cond.notify_all()
+        cb = self.on_sample
+        if cb is not None:
+            try:
+                cb(sample)
+            except Exception:  # a logging callback must never kill telemetry
+                log.exception("state: on_sample callback failed")
         return sample
 
     def latest(self) -> StateSample | None:

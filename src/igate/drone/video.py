@@ -445,6 +445,11 @@ class VideoReceiver:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()  # serialises the logic against watchdog calls from tests
+        # Raw-video tap (``igate fly --record-video``): called from the receive path with every
+        # access unit as reassembled, the seqs of the frames it decoded to (empty if none) and
+        # the decoder's open count (a watchdog reopen changes it), so a recording can be
+        # decoded again to the same frames with the same seqs.
+        self.on_access_unit: Callable[[AccessUnit, tuple[int, ...], int], None] | None = None
 
     # ---- logic (clock passed in)
 
@@ -455,11 +460,20 @@ class VideoReceiver:
     def _publish(self, aus: list[AccessUnit]) -> None:
         for au in aus:
             self.access_units += 1
+            opens = self.decoder.opens
+            seqs: list[int] = []
             for img in self.decoder.decode(au):
                 self._seq += 1
+                seqs.append(self._seq)
                 t_dec = self._clock.now()
                 self.buffer.put(Frame(self._seq, img.image_bgr, au.t_rx, t_dec, img.decode_ms))
                 self._t_last_frame = t_dec
+            tap = self.on_access_unit
+            if tap is not None:
+                try:
+                    tap(au, tuple(seqs), opens)
+                except Exception:  # recording must never stop the stream
+                    log.exception("video: on_access_unit tap failed")
 
     def process_datagram(self, data: bytes, now: float, *, source_ip: str | None = None) -> None:
         if self.source_ip is not None and source_ip is not None and source_ip != self.source_ip:

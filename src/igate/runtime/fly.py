@@ -13,6 +13,13 @@ Start-up order (nothing arms until every step has passed):
 
 Ctrl-C lands (the loop is interrupted, a ``land`` is sent, then everything is
 closed with bounded joins).  The template lives only inside the identity step.
+
+Operator interface: the overlay window (:mod:`igate.runtime.overlay_window`; not
+with ``--headless``) and its keys (:mod:`igate.runtime.keys`: land, emergency, quit,
+failsafe re-arm, take off).  ``--record-video`` keeps the raw H.264 with its index
+(:mod:`igate.runtime.recorder`) for ``igate replay``; ``--protocol cued-holds`` and
+``--trials FILE`` run trial protocols (:mod:`igate.runtime.protocols`).  Telemetry
+is logged per packet from the listener thread (``TelloLink.state_tap``).
 """
 
 from __future__ import annotations
@@ -51,6 +58,10 @@ class FlyOptions:
     prereg: str | None = None
     enrol_from: str | None = None  # a video file to enrol from (default: the camera)
     max_duration_s: float | None = None
+    protocol: str | None = None  # None | "cued-holds"
+    trials: str | None = None  # a YAML trial script
+    rearm_step_pct: float = 1.0  # the re-arm key lowers the battery threshold by this
+    holds_rounds: int = 6  # cued holds: rounds of every class once (6 x 7 = 42 holds)
     drone_ip: str | None = None
     local_ip: str | None = None
     emulator: Any = None  # an already running emulator (demo/tests)
@@ -175,6 +186,21 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
         raise FlyError("--camera drone needs a drone: use --drone tello|emulator, or --camera webcam/FILE")
     deterministic = kind == "file" and not opts.realtime and opts.drone == "none"
     clock: Clock = FakeClock(start_s=0.0) if deterministic else SYSTEM_CLOCK
+    if opts.protocol not in (None, "cued-holds"):
+        raise FlyError(f"--protocol {opts.protocol!r}: expected 'cued-holds' (other trial scripts: --trials FILE)")
+    if opts.protocol == "cued-holds" and opts.drone != "none" and not opts.hover_lock:
+        raise FlyError("--protocol cued-holds in flight needs --hover-lock: a sustained directional command "
+                       "translates ~3.9 m in 6 s, so the paper held the transmitted RC at zero")
+    if opts.record_video and kind == "webcam":
+        raise FlyError("--record-video keeps the drone's raw H.264 (or references a video file); "
+                       "a webcam has no H.264 stream to keep")
+    if not opts.rearm_step_pct > 0:
+        raise FlyError(f"--rearm-step {opts.rearm_step_pct!r}: expected a positive percentage")
+    script = None
+    if opts.trials:
+        from igate.runtime.protocols import load_trial_script
+
+        script = load_trial_script(opts.trials)
 
     # 1. classifier, validated before anything else starts
     name = opts.classifier or cfg.gesture.classifier
@@ -196,6 +222,13 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
         emb_info["model_path"] = p
         emb_info["model_sha256"] = sha256_file(p)
 
+    recording: dict[str, Any] | None = None
+    if opts.record_video:
+        from igate.runtime.recorder import VIDEO_FILE, file_recording_info
+
+        recording = (file_recording_info(cam) if kind == "file"
+                     else {"kind": "drone", "file": VIDEO_FILE, "index": "video_index.csv"})
+
     # 2. run directory + manifest, before arming
     run = RunWriter.create(cfg.run.runs_dir)
     perception = None
@@ -205,6 +238,9 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
     narrator = None
     source = None
     session = None
+    recorder = None
+    window = None
+    holds = None
     try:
         run.write_manifest(build_manifest(
             config=cfg.to_dict(), command_line=opts.command_line,
@@ -212,13 +248,23 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             classifier=clf_info, embedder=emb_info, prereg_sha256=prereg_sha,
             biometric_video=opts.record_video,
             extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
-                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic}},
+                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
+                           "protocol": opts.protocol, "trials": opts.trials},
+                   "recording": recording},
         ))
         say(f"run directory {run.path}")
 
         # 3. link / source
+        from igate.runtime.session import TelemetryLogger
+
+        telemetry = TelemetryLogger(run)
+        if recording is not None and recording["kind"] == "drone":
+            from igate.runtime.recorder import VideoRecorder
+
+            recorder = VideoRecorder(run)
         if opts.drone in ("tello", "emulator"):
-            link, emulator = _connect(cfg, opts, clock=clock, say=say)
+            link, emulator = _connect(cfg, opts, clock=clock, say=say, state_tap=telemetry,
+                                      video_tap=recorder)
         if kind == "drone":
             source = _LinkSource(link)
         elif kind == "webcam":
@@ -258,7 +304,7 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             source.start()
 
         identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock,
-                                sync=deterministic)
+                                sync=deterministic, sink=lambda row: run.write("embeds", row))
         perception = build_perception(cfg)
 
         narrator = _narrator(cfg, run, clock)
@@ -271,10 +317,31 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             # Hover lock sits at the transmit boundary only: zeros go on the wire,
             # the logged command is what the arbiter computed.
             rc.suppress_transmit(True)
+        from igate.runtime.overlay_window import OverlayModel, OverlayWindow
+
+        view = OverlayModel(hover_lock=opts.hover_lock)
+        if not opts.headless:
+            window = OverlayWindow()  # no display: a clear error before arming
+        protocols: list[Any] = []
+        if opts.protocol == "cued-holds":
+            from igate.gesture.labels import GESTURES
+            from igate.runtime.protocols import CuedHoldProtocol
+
+            holds = CuedHoldProtocol(seed=cfg.run.seed, classes=_vocabulary(classifier, GESTURES),
+                                     rounds=opts.holds_rounds, say=say)
+            protocols.append(holds)
+        if script is not None:
+            from igate.runtime.protocols import ScriptedTrials
+
+            protocols.append(ScriptedTrials(script))
+        ui = _OperatorUi(view=view, window=window, protocols=protocols, holds=holds,
+                         rearm_step_pct=opts.rearm_step_pct)
         session = FlightSession(
             cfg, clock=clock, source=source, perception=perception, classifier=classifier,
             classifier_name=name, run=run, identity=identity, rc=rc, drive_rc=link is None,
             link=link, narrator=narrator, expect_telemetry=link is not None,
+            telemetry_logger=telemetry if link is not None else None,
+            on_frame=ui.on_frame, on_step=ui.on_step,
         )
         rc._on_record = session.on_rc_record  # one commands row per transmission
         if session_hook is not None:
@@ -285,16 +352,82 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             say("taking off")
             run.write("events", {"t": clock.now(), "kind": "takeoff", "detail": ""})
             link.takeoff()
-        say("flying: Ctrl-C lands")
+        say("flying: Ctrl-C lands" + ("" if opts.headless else "; " + _keys_help()))
+        for p in protocols:
+            p.start(run, session.t_start)
         try:
-            session.run_loop(max_duration_s=opts.max_duration_s)
+            session.run_loop(max_duration_s=opts.max_duration_s,
+                             until=(lambda: holds.done(clock.now())) if holds is not None else None)
         except KeyboardInterrupt:
             say("Ctrl-C: landing")
             run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "Ctrl-C"})
         return run.path
     finally:
+        if holds is not None:
+            try:
+                from igate.runtime.protocols import HOLDS_FILE
+
+                holds.write_holds_csv(run.path / HOLDS_FILE)
+            except Exception as e:
+                log.warning("could not write the hold records: %s", e)
+        if window is not None:
+            window.close()
+        if session is not None:
+            session.action_done(timeout_s=25.0)
         _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
                   perception=perception, narrator=narrator, source=source, clock=clock)
+        if recorder is not None:
+            recorder.close()
+
+
+def _vocabulary(classifier: Any, default: tuple[str, ...]) -> tuple[str, ...]:
+    """The classes a classifier decodes (each is cued on its own vocabulary), else all seven."""
+    for obj in (classifier, getattr(classifier, "model", None)):
+        c = getattr(obj, "classes", None)
+        if c is not None and len(c):
+            return tuple(str(x) for x in c)
+    return default
+
+
+def _keys_help() -> str:
+    from igate.runtime.keys import HELP_TEXT
+
+    return HELP_TEXT
+
+
+class _OperatorUi:
+    """The session's per-frame and per-step callbacks: overlay, keys, protocols."""
+
+    def __init__(self, *, view: Any, window: Any, protocols: list[Any], holds: Any, rearm_step_pct: float) -> None:
+        self.view = view
+        self.window = window
+        self.protocols = protocols
+        self.holds = holds
+        self.rearm_step_pct = rearm_step_pct
+        self._shown_seq: int | None = None
+
+    def on_frame(self, read: Any, pr: Any, info: Any, gate: Any, decision: Any) -> None:
+        self.view.update(read, pr, gate, decision)
+        if self.holds is not None:
+            pred = info.prediction.label if info.prediction is not None else None
+            self.holds.on_frame(seq=read.frame.seq, t_rx=read.frame.t_rx, hands_ran=pr.hands.ran,
+                                hand=pr.hand, prediction=pred)
+
+    def on_step(self, session: Any, now: float) -> None:
+        from igate.runtime.keys import apply_key
+
+        cue = None
+        for p in self.protocols:
+            p.on_step(session.run, now)
+            cue = cue or p.cue_text(now)
+        self.view.cue = cue
+        if self.window is not None:
+            if self.view.seq != self._shown_seq:
+                key = self.window.show(self.view)
+                self._shown_seq = self.view.seq
+            else:
+                key = self.window.poll_key()
+            apply_key(session, key, rearm_step_pct=self.rearm_step_pct)
 
 
 def build_perception(cfg: Config):
@@ -323,7 +456,8 @@ class _LinkSource:
         pass
 
 
-def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None]):
+def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None],
+             state_tap: Any = None, video_tap: Any = None):
     from igate.drone.link import LinkError, TelloLink
 
     emulator = None
@@ -340,6 +474,8 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
     if opts.local_ip:
         overrides["local_ip"] = opts.local_ip
     link = TelloLink.from_config(cfg, clock=clock, **overrides)
+    link.state_tap = state_tap  # every telemetry packet, from the first one
+    link.video_tap = video_tap  # --record-video: every access unit, from streamon
     try:
         say(f"connecting to the Tello at {link.drone_ip}")
         link.connect()

@@ -21,7 +21,16 @@ Contract (issue 6):
 
 Every consumed frame writes a ``frames`` row and a ``decisions`` row; every
 arbiter tick without a frame writes a ``decisions`` row; every RC transmission
-and SDK command a ``commands`` row; every new telemetry packet a ``telemetry`` row.
+and SDK command a ``commands`` row; every received telemetry packet a
+``telemetry`` row (written by :class:`TelemetryLogger` from the listener's own
+thread, so two packets arriving between two loop iterations both appear); every
+embedding score applied to the gate an ``embeds`` row (scores only), keyed by the
+identity step it was applied on, so ``igate replay`` can apply it on the same step.
+
+Operator actions (keys, :mod:`igate.runtime.keys`) go through :meth:`request_land`,
+:meth:`emergency`, :meth:`rearm_failsafe`, :meth:`request_takeoff` and :meth:`stop`;
+none of them blocks the loop (land/takeoff run on their own thread; emergency is
+two datagrams).
 """
 
 from __future__ import annotations
@@ -48,6 +57,36 @@ from igate.perception.types import FaceDetection
 from igate.runlog.writer import RunWriter
 
 log = logging.getLogger(__name__)
+
+
+def telemetry_row(sample: Any) -> dict[str, Any]:
+    """The ``telemetry`` row of one StateSample."""
+    s = sample.state
+    return {
+        "t_rx": sample.t_rx, "battery_pct": s.bat, "height_cm": s.h, "tof_cm": s.tof,
+        "baro_m": s.baro, "yaw_deg": s.yaw, "pitch_deg": s.pitch, "roll_deg": s.roll,
+        "vgx": s.vgx, "vgy": s.vgy, "vgz": s.vgz, "templ_c": s.templ, "temph_c": s.temph,
+        "motor_time_s": s.time, "agx": s.agx, "agy": s.agy, "agz": s.agz, "mid": s.mid,
+    }
+
+
+class TelemetryLogger:
+    """One ``telemetry`` row per received state packet (the StateListener's ``on_sample``).
+
+    Installed as ``TelloLink.state_tap`` before ``connect()`` so even the first packet
+    (the one ``connect`` waits for) is logged; called from the listener thread
+    (``RunWriter`` is thread-safe).
+    """
+
+    def __init__(self, run: RunWriter) -> None:
+        self.run = run
+        self.rows = 0
+        self._lock = threading.Lock()
+
+    def __call__(self, sample: Any) -> None:
+        self.run.write("telemetry", telemetry_row(sample))
+        with self._lock:
+            self.rows += 1
 
 
 class FrameSource(Protocol):
@@ -94,6 +133,10 @@ class FlightSession:
         narrator: Any = None,
         on_frame: Callable[[FrameRead, PerceptionResult, GestureStepInfo, GateState, Decision], None] | None = None,
         expect_telemetry: bool = True,
+        telemetry_logger: TelemetryLogger | None = None,
+        telemetry_fn: Callable[[], tuple[float | None, float | None, bool]] | None = None,
+        setpoint_time: Callable[[], float] | None = None,
+        on_step: Callable[["FlightSession", float], None] | None = None,
     ) -> None:
         self.cfg = cfg
         self.clock = clock
@@ -108,9 +151,26 @@ class FlightSession:
         self.link = link
         self.narrator = narrator
         self.on_frame = on_frame
+        # on_step(session, now): called once per loop iteration (keys, window, protocols).
+        self.on_step = on_step
         self.counters = SessionCounters()
         self.period_s = 1.0 / cfg.control.rc_rate_hz
-        self._state = ArbiterState.from_config(clock.now(), cfg.control, expect_telemetry=expect_telemetry)
+        # Per-packet telemetry (TelemetryLogger) when given; else the loop polls latest().
+        self.telemetry_logger = telemetry_logger
+        # Replay substitutes the recorded (battery, telemetry t_rx, airborne) and setpoint times.
+        self._telemetry_fn = telemetry_fn
+        self._setpoint_time = setpoint_time or clock.now
+        self.t_start = clock.now()
+        self._state = ArbiterState.from_config(self.t_start, cfg.control, expect_telemetry=expect_telemetry)
+        # The arming time is what a replay must start its arbiter at.
+        run.write("events", {"t": self.t_start, "kind": "session_start",
+                             "detail": f"expect_telemetry={int(bool(expect_telemetry))}"})
+        self._step_index = 0
+        self._airborne_seen: bool = False
+        self._tel_used: float | None = None
+        self._action_lock = threading.Lock()
+        self._action_thread: threading.Thread | None = None
+        self.quit_requested = False
         self._last_seq: int | None = None
         self._last_pred: GesturePrediction | None = None
         self._hand_seen_t: float | None = None
@@ -155,17 +215,14 @@ class FlightSession:
         link = self.link
         if link is None:
             return
-        st = link.state.latest() if link.state is not None else None
-        if st is not None and st.t_rx != self._last_telemetry_t:
-            self._last_telemetry_t = st.t_rx
-            s = st.state
-            self.counters.telemetry_rows += 1
-            self.run.write("telemetry", {
-                "t_rx": st.t_rx, "battery_pct": s.bat, "height_cm": s.h, "tof_cm": s.tof,
-                "baro_m": s.baro, "yaw_deg": s.yaw, "pitch_deg": s.pitch, "roll_deg": s.roll,
-                "vgx": s.vgx, "vgy": s.vgy, "vgz": s.vgz, "templ_c": s.templ, "temph_c": s.temph,
-                "motor_time_s": s.time, "agx": s.agx, "agy": s.agy, "agz": s.agz, "mid": s.mid,
-            })
+        if self.telemetry_logger is not None:
+            self.counters.telemetry_rows = self.telemetry_logger.rows
+        else:
+            st = link.state.latest() if link.state is not None else None
+            if st is not None and st.t_rx != self._last_telemetry_t:
+                self._last_telemetry_t = st.t_rx
+                self.counters.telemetry_rows += 1
+                self.run.write("telemetry", telemetry_row(st))
         cmds = list(link.commands)
         for rec in cmds[self._sdk_logged:]:
             self.run.write("commands", {
@@ -185,6 +242,8 @@ class FlightSession:
     # ------------------------------------------------------------------ one step
 
     def _telemetry(self) -> tuple[float | None, float | None, bool]:
+        if self._telemetry_fn is not None:
+            return self._telemetry_fn()
         link = self.link
         if link is None or link.state is None:
             return None, None, False
@@ -195,6 +254,8 @@ class FlightSession:
 
     def _inputs(self, gate: GateState) -> ArbiterInputs:
         battery, t_tel, airborne = self._telemetry()
+        self._tel_used = t_tel
+        self._airborne_seen = bool(airborne)
         p = self._last_pred
         gesture = NO_GESTURE
         gesture_t = None
@@ -216,8 +277,12 @@ class FlightSession:
 
     def _decide(self, gate: GateState, now: float, *, source: str, frame_read: FrameRead | None) -> Decision:
         inputs = self._inputs(gate)
-        decision, self._state = arbitrate(inputs, self._state, now, self.cfg.control)
-        t_setpoint = self.clock.now()
+        with self._action_lock:  # an operator re-arm replaces the state between ticks only
+            decision, self._state = arbitrate(inputs, self._state, now, self.cfg.control)
+        # A tick's setpoint time is its evaluation time (no perception precedes it; the
+        # arbiter takes microseconds), so the logged t is the arbiter's now and a replay
+        # re-evaluates the tick at exactly that time.
+        t_setpoint = now if source == "tick" else self._setpoint_time()
         cmd = decision.command
         self.rc.set_setpoint(roll=cmd.roll, pitch=cmd.pitch, throttle=cmd.throttle, yaw=cmd.yaw,
                              t_setpoint=t_setpoint)
@@ -235,6 +300,7 @@ class FlightSession:
             "cmd_lr": cmd.roll, "cmd_fb": cmd.pitch, "cmd_ud": cmd.throttle, "cmd_yaw": cmd.yaw,
             "authorized": decision.authorized_now, "gesture": decision.gesture,
             "battery_pct": decision.battery_pct, "failsafe_threshold_pct": decision.battery_failsafe_pct,
+            "telemetry_t_rx": self._tel_used, "airborne": self._airborne_seen,
         })
         if decision.land:
             self._land(decision, now)
@@ -332,12 +398,16 @@ class FlightSession:
                        row: dict[str, Any], now: float) -> GateState:
         ident = self.identity
         if ident is None:
+            self._step_index += 1
             gate = GateState(authorized=False, score=None, n_faces=len(faces), n_fresh=0,
                              detection_age_s=None, reason="no_identity", below_run=0,
                              last_scored_t_rx=None, changed=False)
             self.last_gate = gate
             return gate
-        gate, info = ident.step(image_bgr, faces, now=now)
+        step = self._step_index
+        self._step_index += 1
+        gate, info = ident.step(image_bgr, faces, now=now, step_index=step,
+                                seq=row.get("seq"))
         if info.submitted:
             self.counters.embed_submissions += 1
         self.counters.embed_results += info.results
@@ -362,6 +432,98 @@ class FlightSession:
         self.counters.ticks_without_frame += 1
         gate = self._identity_step(None, (), {}, now)
         return self._decide(gate, now, source="tick", frame_read=None)
+
+    # ------------------------------------------------------------------ operator actions
+
+    @property
+    def arbiter_state(self) -> ArbiterState:
+        return self._state
+
+    def _run_action(self, name: str, fn: Callable[[], None]) -> bool:
+        """Run a blocking link action on its own thread (one at a time); False if busy."""
+        t = self._action_thread
+        if t is not None and t.is_alive():
+            self.run.write("events", {"t": self.clock.now(), "kind": "key_ignored",
+                                      "detail": f"{name}: another operator action is still running"})
+            return False
+
+        def go() -> None:
+            try:
+                fn()
+            except Exception as e:
+                log.error("operator %s failed: %s", name, e)
+                self.run.write("events", {"t": self.clock.now(), "kind": "error", "detail": f"{name} failed: {e}"})
+
+        self._action_thread = threading.Thread(target=go, name=f"igate-{name}", daemon=True)
+        self._action_thread.start()
+        return True
+
+    def request_land(self, *, why: str = "operator") -> bool:
+        """Land now (on a thread; the loop keeps logging).  No-op without a drone."""
+        self.run.write("events", {"t": self.clock.now(), "kind": "land", "detail": why})
+        if self.link is None:
+            return False
+
+        def land() -> None:
+            self.link.land()
+            self.run.write("events", {"t": self.clock.now(), "kind": "landed", "detail": why})
+
+        return self._run_action("land", land)
+
+    def emergency(self) -> None:
+        """Motors off: TelloLink.emergency never blocks (two datagrams, no reply awaited)."""
+        self.run.write("events", {"t": self.clock.now(), "kind": "emergency", "detail": "operator"})
+        if self.link is not None:
+            try:
+                self.link.emergency()
+            except Exception as e:  # a closed link: nothing left to stop
+                log.error("emergency failed: %s", e)
+                self.run.write("events", {"t": self.clock.now(), "kind": "error", "detail": f"emergency failed: {e}"})
+
+    def rearm_failsafe(self, *, new_threshold_pct: float) -> float:
+        """Operator re-arm (never automatic): a new arming with a LOWER battery threshold.
+
+        Raises ``FailsafeRearmError`` unless 0 <= new < current.  Afterwards a failsafe
+        can land the aircraft again (the landing latch of this session is cleared).
+        """
+        from igate.control.arbiter import rearm_failsafe
+
+        now = self.clock.now()
+        with self._action_lock:
+            old = self._state.battery_failsafe_pct
+            self._state = rearm_failsafe(self._state, new_threshold_pct=new_threshold_pct,
+                                         now_s=max(now, self._state.last_tick_s or now))
+        if self._landing_thread is not None and not self._landing_thread.is_alive():
+            self._landing_thread = None
+            self._landed_after_failsafe = False
+        self.run.write("events", {"t": now, "kind": "failsafe_rearm",
+                                  "detail": f"battery threshold {old:g}% -> {new_threshold_pct:g}%"})
+        return float(new_threshold_pct)
+
+    def request_takeoff(self) -> bool:
+        """Take off again (operator key), only when no failsafe is latched."""
+        st = self._state
+        if self.link is None:
+            return False
+        if st.battery_latched or st.link_lost_cause is not None:
+            self.run.write("events", {"t": self.clock.now(), "kind": "key_ignored",
+                                      "detail": "takeoff refused: a failsafe is latched (re-arm first)"})
+            return False
+        self.run.write("events", {"t": self.clock.now(), "kind": "takeoff", "detail": "operator"})
+        return self._run_action("takeoff", self.link.takeoff)
+
+    def request_quit(self) -> None:
+        """End the loop; run_fly's shutdown lands the aircraft."""
+        self.quit_requested = True
+        self.run.write("events", {"t": self.clock.now(), "kind": "quit", "detail": "operator"})
+        self._stop.set()
+
+    def action_done(self, *, timeout_s: float) -> bool:
+        t = self._action_thread
+        if t is None:
+            return True
+        t.join(timeout=timeout_s)
+        return not t.is_alive()
 
     # ------------------------------------------------------------------ the loop
 
@@ -398,6 +560,8 @@ class FlightSession:
             if self.drive_rc:
                 self._drive_rc(now)
             self._log_link(now)
+            if self.on_step is not None:
+                self.on_step(self, now)
 
     def _drive_rc(self, now: float) -> None:
         pacer = getattr(self, "_rc_deadline", None)
@@ -413,6 +577,16 @@ class FlightSession:
             return True
         t.join(timeout=timeout_s)
         return not t.is_alive()
+
+
+@dataclass(frozen=True)
+class _Best:
+    """The best recently scored face (for the follow target): its box centre and score."""
+
+    t_rx: float
+    score: float
+    cx: float
+    cy: float
 
 
 @dataclass
@@ -436,20 +610,24 @@ class IdentityStep:
     """
 
     def __init__(self, worker: Any, template: Any, gate: SchmittGate, *, clock: Clock,
-                 sync: bool = False, sync_timeout_s: float = 10.0) -> None:
+                 sync: bool = False, sync_timeout_s: float = 10.0,
+                 sink: Callable[[dict[str, Any]], None] | None = None) -> None:
         self.worker = worker
         self.template = template
         self.gate = gate
         self.clock = clock
         self.sync = sync
         self.sync_timeout_s = sync_timeout_s
-        self._best: tuple[FaceDetection, float] | None = None
+        self.sink = sink  # embeds rows (scores and boxes only)
+        self._best: _Best | None = None
         self.tau_on = gate.tau_on if hasattr(gate, "tau_on") else None
+        self._step: tuple[int, float, int | None] = (0, 0.0, None)
 
     def _collect(self) -> tuple[list[ScoredCrop], int, float | None]:
         scored: list[ScoredCrop] = []
         n = 0
         embed_ms = None
+        step, now, seq = self._step
         for res in self.worker.poll():
             n += 1
             embed_ms = res.compute_ms
@@ -457,13 +635,24 @@ class IdentityStep:
                 continue
             cos = np.atleast_1d(self.template.cosine(res.embeddings))
             for det, s in zip(res.detections, cos):
-                scored.append(ScoredCrop(score=float(s), t_rx=det.t_rx, seq=det.seq))
-                if self._best is None or det.t_rx > self._best[0].t_rx or s > self._best[1]:
-                    self._best = (det, float(s))
+                cx, cy = det.centre_norm
+                self._apply(scored, score=float(s), t_rx=det.t_rx, seq=det.seq, cx=cx, cy=cy)
+                if self.sink is not None:
+                    self.sink({"step_index": step, "t_apply": now, "seq_applied": seq, "det_seq": det.seq,
+                               "det_t_rx": det.t_rx, "det_cx": cx, "det_cy": cy,
+                               "det_area_frac": det.area_frac, "score": float(s),
+                               "compute_ms": res.compute_ms})
         return scored, n, embed_ms
 
-    def step(self, image_bgr: np.ndarray | None, faces: tuple[FaceDetection, ...], *, now: float
-             ) -> tuple[GateState, IdentityStepInfo]:
+    def _apply(self, scored: list[ScoredCrop], *, score: float, t_rx: float, seq: int, cx: float, cy: float) -> None:
+        scored.append(ScoredCrop(score=score, t_rx=t_rx, seq=seq))
+        b = self._best
+        if b is None or t_rx > b.t_rx or score > b.score:
+            self._best = _Best(t_rx=t_rx, score=score, cx=cx, cy=cy)
+
+    def step(self, image_bgr: np.ndarray | None, faces: tuple[FaceDetection, ...], *, now: float,
+             step_index: int = 0, seq: int | None = None) -> tuple[GateState, IdentityStepInfo]:
+        self._step = (step_index, now, seq)
         info = IdentityStepInfo()
         if faces and image_bgr is not None:
             rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
@@ -497,7 +686,7 @@ class IdentityStep:
             return None
         if self._best is None:
             return max(faces, key=lambda f: f.area_frac) if len(faces) == 1 else None
-        bx, by = self._best[0].centre_norm
+        bx, by = self._best.cx, self._best.cy
         best = min(faces, key=lambda f: (f.centre_norm[0] - bx) ** 2 + (f.centre_norm[1] - by) ** 2)
         dx = best.centre_norm[0] - bx
         dy = best.centre_norm[1] - by
