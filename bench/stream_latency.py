@@ -19,8 +19,9 @@ processes on one Linux host.  Also reported: our frame age at hand-out
 (now − t_rx of the last datagram), decode cost, and the RC sender's send jitter
 while all this runs (the GIL note in ``igate.drone.rc``).
 
-Usage: ``python -m bench.stream_latency [--seconds 20]``; writes
-``bench/results/stream_latency.json`` and ``.md``.
+Usage: ``python -m bench.stream_latency [--seconds 20] [--quick] [--json-out PATH]``; without
+``--json-out`` writes ``bench/results/stream_latency.json`` and ``.md`` (``python -m bench``
+passes ``--json-out`` and folds the figures into the combined results).
 """
 
 from __future__ import annotations
@@ -83,7 +84,11 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.stream_latency")
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--warmup", type=float, default=2.0)
+    ap.add_argument("--quick", action="store_true", help="8 s instead of --seconds")
+    ap.add_argument("--json-out", default=None, help="write the JSON here (and no .md) instead of bench/results/")
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seconds = 8.0
 
     from djitellopy.tello import BackgroundFrameRead
 
@@ -227,6 +232,13 @@ def main(argv: list[str] | None = None) -> int:
             "ours_median_le_quarter_of_djitellopy": lo["median_ms"] <= lt["median_ms"] / 4.0,
             "ours_p95_le_tenth_of_djitellopy": lo["p95_ms"] <= lt["p95_ms"] / 10.0,
         }
+    result["bench"] = "stream_latency"
+    result["quick"] = bool(args.quick)
+    if args.json_out:
+        Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json_out).write_text(json.dumps(result, indent=2) + "\n")
+        print(json.dumps({k: result[k] for k in ("ours", "djitellopy_BackgroundFrameRead", "targets") if k in result}))
+        return 0
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "stream_latency.json").write_text(json.dumps(result, indent=2) + "\n")
     md = [

@@ -1,0 +1,175 @@
+"""The Markdown table of a combined benchmark result (``python -m bench``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+PAPER_HOST = "Intel i7-9750H (paper)"
+
+
+def _g(d: Any, path: str) -> Any:
+    cur = d
+    for k in path.split("."):
+        if not isinstance(cur, dict) or k not in cur:
+            return None
+        cur = cur[k]
+    return cur
+
+
+def _f(v: Any, nd: int = 1) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, bool):
+        return "yes" if v else "**no**"
+    if isinstance(v, float):
+        if abs(v) < 0.1 and v != 0:
+            return f"{v:.3f}"
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def _met(v: Any, lim: float, *, le: bool = True) -> str:
+    if v is None:
+        return "–"
+    ok = v <= lim if le else v >= lim
+    return "met" if ok else "**missed**"
+
+
+def render(c: dict[str, Any], *, json_name: str) -> str:
+    b = {k: v.get("result") for k, v in c["benches"].items()}
+    e2e = b.get("e2e") or {}
+    dflt = _g(e2e, "conditions.gil_default") or {}
+    short = _g(e2e, "conditions.gil_short") or {}
+    st = _g(b.get("stages"), "stages") or {}
+    sl = b.get("stream_latency") or {}
+    peer = b.get("peer") or {}
+    svm = b.get("svm_predict") or {}
+    h = c["host"]
+    L: list[str] = []
+    L += [f"# IGate benchmarks — {h['hostname']}, {c['started_utc']}" + (" (quick smoke run)" if c.get("quick") else ""), ""]
+    L += [f"Host: {h['cpu']} ({h['cpus']} logical CPUs), Python {h['python']}. "
+          f"Load average (1/5/15 min) before {', '.join(f'{x:.2f}' for x in c['loadavg_before'])}, "
+          f"after {', '.join(f'{x:.2f}' for x in c['loadavg_after'])} — the machine was shared with other work, "
+          f"so figures are noisy. Raw figures: `{json_name}`. Total {c['total_s']:.0f} s.", ""]
+    exits = {k: v["exit"] for k, v in c["benches"].items()}
+    if any(v != 0 for v in exits.values()):
+        L += [f"**Benchmarks that did not finish cleanly:** {', '.join(f'{k} ({v})' for k, v in exits.items() if v != 0)}", ""]
+    L += ["Medians and ratios are from one run; side-by-side figures were measured in the same process run "
+          "(interleaved windows or blocks). The emulator runs in a separate process but on the same 2 cores "
+          "(a real Tello encodes on its own hardware), so host figures include its load "
+          f"(emulator encode-to-last-datagram median {_f(_g(dflt, 'emulator_encode_to_last_datagram.median_ms'))} ms).", ""]
+
+    L += ["## End to end (bench/e2e.py)", "",
+          f"`run_fly` on the emulator's 30 fps 960x720 stream, full pipeline, aircraft airborne, operator + a real "
+          f"hand in view; {e2e.get('pairs')} pairs of {e2e.get('window_s')} s windows alternating the GIL switch "
+          f"interval (default {_f(_g(dflt, 'gil_switch_interval_s'), 3)} s vs short {_f(_g(short, 'gil_switch_interval_s'), 3)} s). "
+          "Definitions (igate/runlog/schema.py): camera-to-command = t_setpoint − t_rx (last datagram of the frame); "
+          "frame age = t_consume − t_rx; transmit wait = t_sent − t_setpoint; RC jitter = |t_send_i − (t_0 + i·100 ms)|.", "",
+          "| figure | ours, default GIL | ours, short GIL | paper (i7-9750H) | target | default / short |",
+          "|---|---|---|---|---|---|"]
+
+    def row(label: str, path: str, paper: str, lim: float | None, *, le: bool = True) -> None:
+        a, s_ = _g(dflt, path), _g(short, path)
+        tgt = "–" if lim is None else (f"≤ {lim:g}" if le else f"≥ {lim:g}")
+        met = "–" if lim is None else f"{_met(a, lim, le=le)} / {_met(s_, lim, le=le)}"
+        L.append(f"| {label} | {_f(a)} | {_f(s_)} | {paper} | {tgt} | {met} |")
+
+    row("camera-to-command median, ms", "camera_to_command.median_ms", "18.6", 15)
+    row("camera-to-command p95, ms", "camera_to_command.p95_ms", "55.2", 40)
+    row("camera-to-command p99, ms", "camera_to_command.p99_ms", "–", None)
+    row("  … on hand frames, median ms", "camera_to_command_by_stage.hands.median_ms", "–", None)
+    row("  … on face frames, median ms", "camera_to_command_by_stage.faces.median_ms", "–", None)
+    row("  … on frames with neither, median ms", "camera_to_command_by_stage.none.median_ms", "–", None)
+    row("sustained (consumed) fps", "consumed_fps", "22.3", 29.0, le=False)
+    row("emulator sent fps", "emulator_sent_fps", "–", None)
+    row("dropped frames (buffer overwrites)", "dropped_frames", "–", None)
+    row("backlog: frame-age slope, ms/s", "backlog_slope_ms_per_s", "–", 0.5)
+    row("frame age median, ms", "frame_age.median_ms", "4.0", 5)
+    row("frame age p95, ms", "frame_age.p95_ms", "30.5", None)
+    row("frame age p99, ms", "frame_age.p99_ms", "–", None)
+    row("transmit wait median, ms", "transmit_wait.median_ms", "–", None)
+    row("transmit wait p95, ms", "transmit_wait.p95_ms", "–", None)
+    row("transmit wait p99, ms", "transmit_wait.p99_ms", "–", None)
+    row("RC jitter median, ms", "rc_jitter.median_ms", "–", None)
+    row("RC jitter p95, ms", "rc_jitter.p95_ms", "–", None)
+    row("RC jitter p99, ms", "rc_jitter.p99_ms", "–", 5)
+    row("RC |interval − 100 ms| p99, ms", "rc_interval_abs_error.p99_ms", "–", None)
+    row("largest gap between decisions, ms", "decision_gap.max_ms", "–", 100)
+    row("gate updates per s", "gate_updates_per_s", "–", None)
+    L += ["", f"Modes in the windows: default {dflt.get('modes')}, short {short.get('modes')}. "
+          f"Run directory: `{e2e.get('run_dir')}` (temporary).", ""]
+
+    L += ["## Per stage, conditioned on execution", "",
+          "Isolated: bench/stages.py on one frame sequence of the e2e scene (real x264 → datagrams → reassembly → PyAV). "
+          "In pipeline: the e2e run's frames table (default-GIL windows), only rows where the stage ran.", "",
+          "| stage | isolated median ms | isolated p95 ms | in pipeline median ms | paper (i7-9750H) | target |",
+          "|---|---|---|---|---|---|"]
+
+    def srow(label: str, key: str, pipe: str | None, paper: str, target: str = "–") -> None:
+        L.append(f"| {label} | {_f(_g(st, key + '.median_ms'), 2)} | {_f(_g(st, key + '.p95_ms'), 2)} | "
+                 f"{_f(_g(dflt, 'stages.' + pipe + '.median_ms'), 2) if pipe else '–'} | {paper} | {target} |")
+
+    srow("decode (+BGR)", "decode", "decode", "–")
+    srow("hand landmarks (MediaPipe Hands)", "hand_landmarks", "hands", "24.4–26.7")
+    srow("face detection (MediaPipe)", "face_detection", "faces", "–")
+    srow("alignment (dlib 5-point, 150 px chip)", "alignment_dlib", None, "–")
+    srow("embedding, dlib, in the worker process (per face)", "embedding_dlib_worker", "embedding_job",
+         "–", f"≤ 110 (isolated: {_met(_g(st, 'embedding_dlib_worker.median_ms'), 110)}; in pipeline: "
+         f"{_met(_g(dflt, 'stages.embedding_job.median_ms'), 110)})")
+    srow("embedding, MobileFaceNet-architecture ONNX, 1 thread", "embedding_onnx_mobilefacenet_1thread", None, "9.0–13.0")
+    srow("embedding, same, 2 threads", "embedding_onnx_mobilefacenet_2threads", None, "9.0–13.0")
+    srow("alignment for ONNX (112 px similarity)", "alignment_arcface", None, "–")
+    srow("rule", "rule", "rule", "0.07")
+    srow("SVM (features + numpy RBF-SVM)", "svm", None, "0.84", f"≤ 0.1 ({_met(_g(st, 'svm.median_ms'), 0.1)})")
+    L += ["", f"SVM: {b.get('stages', {}) and b['stages'].get('svm_support_vectors')} support vectors (notbowen, 42-D). "
+          f"ONNX network: {_f(_g(b.get('stages'), 'onnx_params'))} parameters, random weights (timing only).", ""]
+
+    L += ["## Side by side (same run)", "",
+          "| comparison | ours | peer | ours / peer | definition |", "|---|---|---|---|---|"]
+    lo, lt = _g(sl, "ours.latency") or {}, _g(sl, "djitellopy_BackgroundFrameRead.latency") or {}
+    if lo.get("n") and lt.get("n"):
+        L.append(f"| stream latency median, ms (vs djitellopy BackgroundFrameRead) | {_f(lo.get('median_ms'))} | "
+                 f"{_f(lt.get('median_ms'))} | {_f(lo['median_ms'] / lt['median_ms'], 2)} | emulator encode start → frame "
+                 "handed to the consumer, in-image counter, same fanned-out stream |")
+        L.append(f"| stream latency p95, ms | {_f(lo.get('p95_ms'))} | {_f(lt.get('p95_ms'))} | "
+                 f"{_f(lo['p95_ms'] / lt['p95_ms'], 2)} | targets: median ≤ 10 ms, ≤ ¼ and p95 ≤ 1/10 of djitellopy: "
+                 f"{_g(sl, 'targets')} |")
+    for key, label in (("notbowen", "notbowen 42-D, 129 SVs"), ("probe_63d_2800", "63-D, 2800 SVs (worst case)")):
+        r = svm.get(key) or {}
+        if r:
+            o, t = _g(r, "numpy_predict_one.median_ms"), _g(r, "sklearn_predict.median_ms")
+            L.append(f"| SVM one-sample predict median, ms ({label}) | {_f(o, 4)} | {_f(t, 4)} (scikit-learn) | "
+                     f"{_f(o / t if o and t else None, 3)} | numpy predictor vs `SVC.predict(x[None])`, identical labels |")
+    if peer:
+        L.append(f"| host cost per frame mean, ms (vs kinivi/Kazuhito00 pipeline) | {_f(_g(peer, 'ours.mean_ms'))} | "
+                 f"{_f(_g(peer, 'peer.mean_ms'))} | {_f(peer.get('ratio_mean_ours_over_peer'), 2)} | same "
+                 f"{peer.get('frames')} decoded frames; peer: Hands every frame + keypoint norm + MLP(20,10); "
+                 "ours: Hands every 2nd + rule, faces every 4th + alignment (embedding in its own process) |")
+        L.append(f"| host cost per frame median, ms | {_f(_g(peer, 'ours.cost_per_frame.median_ms'))} | "
+                 f"{_f(_g(peer, 'peer.cost_per_frame.median_ms'))} | {_f(peer.get('ratio_median_ours_over_peer'), 2)} | |")
+        L.append(f"| classifier one-sample median, ms | {_f(_g(peer, 'classifier_one_sample.igate_numpy_svm_predict_one.median_ms'), 4)} (SVM) | "
+                 f"{_f(_g(peer, 'classifier_one_sample.sklearn_mlp_predict_proba.median_ms'), 4)} (MLP) | "
+                 f"{_f(_g(peer, 'classifier_one_sample.ratio_median_svm_over_mlp'), 3)} | same notbowen rows |")
+    L += ["", f"Our frame age at hand-out in the stream-latency run: {_g(sl, 'ours.frame_age_at_handout')}; "
+          f"our decode there: {_g(sl, 'ours.decode')}.", ""]
+
+    sc = _g(b.get("scaling"), "faces") or []
+    if sc:
+        L += ["## Scaling with faces in view (bench/scaling.py)", "",
+              "One session on the ground (the layout must stay in view), scene switched to 1, 2, 4, 8 faces. "
+              "Cost per frame = decode + hands + faces + classifier as logged (stages that did not run cost 0). "
+              "Gate updates = frames on which a fresh similarity was applied, per second. On time = largest gap "
+              "between decisions ≤ 100 ms and p99 |RC interval − 100 ms| ≤ 10 ms.", "",
+              "| faces | detected | cost/frame mean ms | face detection median ms | c2c median ms | fps | "
+              "embed job median ms | gate updates/s | max decision gap ms | RC p99 jitter ms | on time |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+        for r in sc:
+            L.append(f"| {r['faces_in_view']} | {_f(r['faces_detected_median'], 0)} | {_f(_g(r, 'cost_per_frame.mean_ms'))} | "
+                     f"{_f(_g(r, 'faces_stage.median_ms'))} | {_f(_g(r, 'camera_to_command.median_ms'))} | "
+                     f"{_f(r['consumed_fps'])} | {_f(_g(r, 'embedding_job.median_ms'))} | {_f(r['gate_updates_per_s'])} | "
+                     f"{_f(_g(r, 'decision_gap.max_ms'))} | {_f(_g(r, 'rc_jitter.p99_ms'))} | {_f(r['loop_on_time'])} |")
+        L += ["", "Embedding policy under test: at most the 2 largest fresh faces per job, one job in flight, a "
+              "depth-1 pending slot (latest wins), so the job cost is bounded by 2 descriptors whatever the face "
+              "count and the loop never waits for a job; whether the loop stayed on time is the last column, "
+              "measured, not assumed (on a machine loaded by other work, the nice +5 embedder process starves first).", ""]
+    return "\n".join(L) + "\n"

@@ -1,0 +1,112 @@
+"""Scaling with the number of faces in view: 1, 2, 4, 8 (not a test).
+
+One ``run_fly`` session on the emulator (child process), **without takeoff** (the
+aircraft stays on the ground so the layout stays exactly in view: in flight, face
+following moves the camera and pushes edge faces out of the 39 deg field; the host
+pipeline, the gate and the 10 Hz RC loop run the same either way); the scene is
+switched to the operator plus 0, 1, 3, 7 bystanders (``bench/_scenes.py``: crops of the
+registry's public-domain portraits at life size; MediaPipe finds exactly n faces on
+each layout).  Per face count, from the run directory: host cost per consumed frame
+(decode + hands + faces + classifier, as logged), camera-to-command, consumed fps, the
+gate's update rate (frames on which a fresh similarity was applied, per second), the
+embedder's job time, and whether the 10 Hz loop stays on time (RC jitter, the largest
+gap between arbiter decisions).
+
+The embedding policy under test (``igate.identity.worker``): at most the 2 largest
+fresh faces per job, one job in flight, a depth-1 pending slot (latest wins): with
+8 faces a job costs ~2 dlib descriptors, so the gate updates at about half the rate,
+while nothing on the loop's thread waits for it.
+
+    python -m bench.scaling [--quick] [--json-out PATH]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+import numpy as np
+
+from bench._common import host_info, run_session, sleep_until, stats_ms, write_json
+from bench._runstats import load, window_figures
+
+FACE_COUNTS = (1, 2, 4, 8)
+
+
+def cost_per_frame_ms(run: Any, t0: float, t1: float) -> dict[str, Any]:
+    """Mean and median host cost of one consumed frame (stages that did not run cost 0)."""
+    rows = [f for f in run.tables["frames"] if t0 <= f["t_consume"] < t1]
+    costs = [sum((f.get(k) or 0.0) for k in ("decode_ms", "hand_ms", "face_ms", "rule_ms", "svm_ms")) for f in rows]
+    s = stats_ms(costs)
+    return {"mean_ms": round(float(np.mean(costs)), 3) if costs else None, **s}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = argparse.ArgumentParser(prog="python -m bench.scaling")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--window-s", type=float, default=None)
+    ap.add_argument("--json-out", default=None)
+    args = ap.parse_args(argv)
+    window_s = args.window_s or (4.0 if args.quick else 12.0)
+    settle_s = 1.5  # after a scene switch: the detector and the gate see the new scene
+    windows: list[tuple[int, float, float]] = []
+
+    def controller(session: Any, emu: Any) -> None:
+        sleep_until(time.monotonic() + 2.0, session._stop)
+        for n in FACE_COUNTS:
+            emu.send(f"faces {n}")
+            t0 = time.monotonic() + settle_s
+            t1 = t0 + window_s
+            sleep_until(t1, session._stop)
+            windows.append((n, t0, t1))
+
+    budget_s = 2.0 + len(FACE_COUNTS) * (window_s + settle_s) + 20.0
+    t_start = time.monotonic()
+    run_dir, emu = run_session(scene={"kind": "faces", "n": 1}, controller=controller, max_duration_s=budget_s,
+                               takeoff=False)
+    wall_s = time.monotonic() - t_start
+    run = load(run_dir)
+    emu_frames = emu.frame_log()
+    per_n = []
+    for n, t0, t1 in windows:
+        fig = window_figures(run, t0, t1, emu_frames=emu_frames)
+        per_n.append({
+            "faces_in_view": n,
+            "faces_detected_median": fig["n_faces_median"],
+            "cost_per_frame": cost_per_frame_ms(run, t0, t1),
+            "camera_to_command": fig["camera_to_command"],
+            "consumed_fps": fig["consumed_fps"],
+            "dropped_frames": fig["dropped_frames"],
+            "frame_age": fig["frame_age"],
+            "faces_stage": fig["stages"]["faces"],
+            "embedding_job": fig["stages"]["embedding_job"],
+            "gate_updates_per_s": fig["gate_updates_per_s"],
+            "authorized_frac": fig["authorized_frac"],
+            "rc_jitter": fig["rc_jitter"],
+            "rc_interval_abs_error": fig["rc_interval_abs_error"],
+            "decision_gap": fig["decision_gap"],
+            "modes": fig["modes"],
+            "loop_on_time": bool(fig["decision_gap"].get("max_ms", 1e9) <= 100.0
+                                 and fig["rc_interval_abs_error"].get("p99_ms", 1e9) <= 10.0),
+        })
+    result = {
+        "bench": "scaling", "quick": args.quick, "window_s": window_s, "wall_s": round(wall_s, 1),
+        "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
+        "loop_on_time_definition": "largest gap between arbiter decisions <= 100 ms and p99 |RC interval - 100 ms| <= 10 ms",
+        "faces": per_n,
+    }
+    write_json(args.json_out, result)
+    for r in per_n:
+        print(f"n={r['faces_in_view']} (detected {r['faces_detected_median']}): cost/frame mean "
+              f"{r['cost_per_frame']['mean_ms']} ms, c2c median {r['camera_to_command'].get('median_ms')} ms, "
+              f"fps {r['consumed_fps']}, gate {r['gate_updates_per_s']}/s, embed job median "
+              f"{r['embedding_job'].get('median_ms')} ms, max decision gap {r['decision_gap'].get('max_ms')} ms, "
+              f"on time {r['loop_on_time']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
