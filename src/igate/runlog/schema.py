@@ -33,7 +33,8 @@ TIME_DEFINITIONS: dict[str, str] = {
     "frame_age_ms": "t_consume - t_rx",
     "camera_to_command_ms": "t_setpoint - t_rx, for the frame whose perception produced the setpoint",
     "transmit_wait_ms": "t_sent - t_setpoint",
-    "rc_jitter_ms": "|t_send_i - (t_0 + i * 100 ms)| for the i-th RC transmission of the run",
+    "rc_jitter_ms": "|t_send_i - (t_0 + i * 100 ms)|, i the sender's 100 ms grid slot of the transmission "
+    "(t_0 the first slot; slots skipped while a blocking takeoff/land pauses the sender are not sent)",
     "every_nth": "'every 2nd/4th frame' counts consumed frames (consumed_index), not received ones",
     "throttled_stages": "a throttled stage contributes a latency sample only on frames where it ran",
     "dedup": "frames are deduplicated by sequence number before any rate is computed",
@@ -129,7 +130,7 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("t_sent", "float", "s", "transmit time"),
         _c("channel", "str", "", "rc | sdk"),
         _c("text", "str", "", "the datagram as sent (the transmitted rc, after TTL and hover lock)"),
-        _c("rc_index", "int", "", "i: index of this RC transmission (rc only)"),
+        _c("rc_index", "int", "", "i: the 100 ms grid slot of this RC transmission (rc only; see rc_jitter_ms)"),
         _c("t_setpoint", "float", "s", "compute time of the setpoint sent (rc only)"),
         _c("transmit_wait_ms", "float", "ms", "t_sent - t_setpoint (rc only)"),
         _c("rc_jitter_ms", "float", "ms", "|t_sent - (t_0 + i * period)| (rc only)"),

@@ -194,11 +194,14 @@ class FlightSession:
     def on_rc_record(self, rec: RcSendRecord) -> None:
         """RC sender callback (any thread): one ``commands`` row per transmission."""
         self.counters.rc_sends += 1
-        i = self.counters.rc_sends - 1
-        t0 = self._rc_t0 if hasattr(self, "_rc_t0") else None
+        # Jitter is measured against the sender's 100 ms deadline grid t_0 + i * period:
+        # i is the grid slot of this send (slots skipped while the sender is paused for a
+        # blocking takeoff/land are not sent, and do not shift later sends' jitter).
+        deadline = rec.t_sent - rec.late_s
+        t0 = getattr(self, "_rc_t0", None)
         if t0 is None:
-            self._rc_t0 = rec.t_sent
-            t0 = rec.t_sent
+            self._rc_t0 = t0 = deadline
+        i = int(round((deadline - t0) / self.period_s))
         jitter_ms = abs(rec.t_sent - (t0 + i * self.period_s)) * 1000.0
         a, b, c, d = rec.sent
         la, lb, lc, ld = rec.commanded
