@@ -131,3 +131,15 @@ def test_real_evaluation_with_two_worker_processes(shared_data, tmp_path):
     assert rep.n_enrol == 20 and rep.counts["impostor_scored"] >= 18
     assert rep.at_deployed["fmr"]["k"] == 0 and rep.hysteresis["impostor_frames_authorized"]["gate"]["k"] == 0
     assert rep.table_iv[3]["frr"] <= 0.2
+
+
+def test_repeated_items_are_embedded_once_and_fanned_out(shared_data, tmp_path):
+    """A probe listed twice (e.g. a video that is both enrolment source and a sweep mark)
+    is computed once and every slot gets it, in order (it used to be dropped)."""
+    video = shared_data / "videos" / "gesture_recognizer_test_video.mp4"
+    items = collect_items(video, frame_step=64)  # frames 0, 64, 128, 192
+    probes, counters = embed_items(items + items[::-1], EmbedderSpec(), cache_dir=None, workers=1, progress=False)
+    assert counters == {"cached": 0, "computed": 4}
+    assert [p.item for p in probes] == items + items[::-1]
+    for a, b in zip(probes[:4], probes[4:][::-1]):
+        assert np.array_equal(a.faces.embeddings, b.faces.embeddings)

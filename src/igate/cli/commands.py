@@ -29,12 +29,18 @@ def fly(
     enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="video file to enrol the operator from")] = None,
     duration: Annotated[Optional[float], typer.Option(help="stop after this many seconds")] = None,
     drone_ip: Annotated[Optional[str], typer.Option("--drone-ip", help="override link.drone_ip")] = None,
+    record_video: Annotated[bool, typer.Option("--record-video", help="keep the raw H.264 + seq/t_rx index for igate replay (biometric data: faces)")] = False,
+    protocol: Annotated[Optional[str], typer.Option(help="cued-holds: the cued-hold protocol (42 holds; in flight with --hover-lock)")] = None,
+    trials: Annotated[Optional[str], typer.Option(help="YAML trial script: [{id, kind, cue, start_s, end_s, expected}], times from arming")] = None,
+    rearm_step: Annotated[float, typer.Option("--rearm-step", help="the re-arm key lowers the battery failsafe threshold by this many %")] = 1.0,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
     """Fly: connect, enrol the operator, take off, and control by gesture until Ctrl-C (which lands).
 
     Every stage is logged per frame into a new run directory under run.runs_dir.
+    Keys in the overlay window: l land, space/e emergency, q quit (lands),
+    r re-arm the failsafe at a lower threshold, t take off.
     """
     from igate.runtime.fly import FlyOptions, run_fly
 
@@ -42,9 +48,36 @@ def fly(
     opts = FlyOptions(drone=drone, camera=camera, classifier=classifier, model_path=model,
                       model_sha256=model_sha256, no_takeoff=no_takeoff, hover_lock=hover_lock,
                       headless=headless, realtime=realtime, prereg=prereg, enrol_from=enrol_from,
-                      max_duration_s=duration, drone_ip=drone_ip)
+                      max_duration_s=duration, drone_ip=drone_ip, record_video=record_video,
+                      protocol=protocol, trials=trials, rearm_step_pct=rearm_step)
     path = run_fly(cfg, opts, progress=_progress)
     typer.echo(str(path))
+
+
+@app.command("replay")
+def replay(
+    run: Annotated[str, typer.Argument(help="a run directory flown with --record-video")],
+    set_: SetOpt = None,
+    reembed: Annotated[bool, typer.Option("--reembed", help="re-enrol and re-embed every detection instead of applying the recorded scores")] = False,
+    runs_dir: Annotated[Optional[str], typer.Option("--runs-dir", help="where the new run directory goes (default: run.runs_dir)")] = None,
+) -> None:
+    """Rerun perception -> gate -> arbiter on a recorded run under changed parameters (--set key=value).
+
+    Writes a new run directory (manifest: replay_of, overrides) and prints the paired
+    ablation figures, recorded vs replayed.  Unchanged parameters reproduce the
+    recorded decisions exactly.
+    """
+    from igate.runlog import load_run
+    from igate.runtime.replay import ablation_figures, compare_decisions, figures_table, replay_run, write_figures
+
+    res = replay_run(run, list(set_ or []), runs_dir=runs_dir, reembed=reembed, progress=_progress)
+    before, after = ablation_figures(run), ablation_figures(res.path)
+    write_figures(res.path / "ablation.json", {"recorded": before, "replay": after})
+    diffs = compare_decisions(load_run(run).tables["decisions"], load_run(res.path).tables["decisions"])
+    typer.echo(figures_table(before, after))
+    typer.echo(f"decisions: {res.decisions} replayed, "
+               + ("identical to the recording" if not diffs else f"{len(diffs)}+ differ (first: {diffs[0]})"))
+    typer.echo(str(res.path))
 
 
 eval_app = typer.Typer(help="Offline evaluations: the gesture classifier and the face gate.", no_args_is_help=True)
@@ -109,21 +142,28 @@ def eval_faces(
     positives: Annotated[list[str], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")],
     negatives: Annotated[list[str], typer.Option("--negatives", help="impostor images: a folder, image files or a video (repeatable)")],
     enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video (default: the head of the positives)")] = None,
-    out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, DET plot, histogram)")] = "eval-faces",
+    background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames (folder/video, repeatable): the background population")] = None,
+    sweep: Annotated[Optional[str], typer.Option("--sweep", help="cued distance sweep: a folder of marks named by distance (0.5m/, 1.5m.mp4), a CSV (distance_m,path[,frame_start,frame_end|t_start,t_end]) or a run directory with distance cues")] = None,
+    run: Annotated[Optional[list[str]], typer.Option("--run", help="a recorded run directory with the operator present (repeatable): per-frame vs gate FRR")] = None,
+    subjects: Annotated[bool, typer.Option("--subjects/--no-subjects", help="folder names label subjects: bootstrap over subjects")] = False,
+    out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, DET plot, histogram, sweep plot)")] = "eval-faces",
     cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="embedding cache (by image hash and embedder)")] = ".igate-cache",
     workers: Annotated[Optional[int], typer.Option(help="embedding worker processes (default: up to 2)")] = None,
     frame_step: Annotated[int, typer.Option("--frame-step", help="use every Nth frame of videos")] = 1,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Face verification: genuine/impostor scores, EER, FNMR at fixed FMR, Table IV, hysteresis cost, DET."""
+    """Face verification: EER, FNMR at fixed FMR, Table IV, hysteresis cost, DET; optionally the
+    background population, the distance sweep (envelope, standoff), recorded runs, a subject bootstrap."""
     from igate.identity.evaluate import evaluate_faces
 
     cfg = resolve(config, set_)
     rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
-                         workers=workers, frame_step=frame_step)
+                         workers=workers, frame_step=frame_step, background=background or None,
+                         sweep=sweep, runs=run or (), subjects=subjects)
     paths = rep.write(out)
-    typer.echo(f"EER {rep.eer} at threshold {rep.eer_threshold}; deployed tau_on {rep.tau_on}")
+    for line in rep.summary_lines():
+        typer.echo(line)
     for p in paths or []:
         typer.echo(str(p))
 
@@ -133,21 +173,26 @@ def calibrate_gate_cmd(
     operator: Annotated[list[str], typer.Option("--operator", help="the operator's images or video (repeatable)")],
     impostors: Annotated[list[str], typer.Option("--impostors", help="impostor images (repeatable)")],
     target_fmr: Annotated[float, typer.Option("--target-fmr", help="false-match rate to choose tau_on for")] = 1e-3,
+    sweep: Annotated[Optional[str], typer.Option("--sweep", help="a cued distance sweep (see 'eval faces --sweep'): also report the envelope and the standoff rho* corresponds to")] = None,
+    background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames for the background population (with --sweep)")] = None,
     cache_dir: Annotated[Optional[str], typer.Option("--cache-dir")] = ".igate-cache",
     frame_step: Annotated[int, typer.Option("--frame-step")] = 1,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Choose the selected embedder's tau_on for a target FMR and report the FNMR there."""
+    """Choose the selected embedder's tau_on for a target FMR and report the FNMR there
+    (and, with --sweep, the authorization envelope and the standoff calibration)."""
     import json
 
     from igate.identity.calibrate import calibrate_gate
 
     cfg = resolve(config, set_)
-    cal, _ = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
-                            frame_step=frame_step)
+    cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
+                              frame_step=frame_step, sweep=sweep, background=background or None)
     typer.echo(json.dumps(cal.to_dict(), indent=2))
     typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
+    if rep.sweep is not None:
+        typer.echo(json.dumps({"envelope_m": rep.sweep["envelope_m"], "standoff": rep.sweep["standoff"]}, indent=2))
 
 
 @app.command("enrol")

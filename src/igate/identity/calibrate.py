@@ -91,14 +91,21 @@ def calibrate_gate(
     workers: int | None = None,
     frame_step: int = 1,
     progress: bool = True,
+    sweep: str | Path | None = None,
+    background: str | Path | Sequence[str | Path] | None = None,
 ) -> tuple[GateCalibration, Any]:
     """Enrol on the head of the operator's images/video, score the rest and the
-    impostors, choose tau_on -> (calibration, the FaceEvalReport at the current config)."""
+    impostors, choose tau_on -> (calibration, the FaceEvalReport at the current config).
+
+    With ``sweep`` (and optionally ``background``) the report also carries the
+    envelope and the standoff calibration (:mod:`igate.identity.sweep`) at the current
+    thresholds and ``control.follow_target_area_frac`` (``cfg`` a whole Config)."""
     from igate.config import IdentityConfig
 
     ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
     report = evaluate_faces(
-        operator, impostors, cfg=ident, cache_dir=cache_dir, workers=workers, frame_step=frame_step, progress=progress
+        operator, impostors, cfg=cfg if cfg is not None else ident, cache_dir=cache_dir, workers=workers,
+        frame_step=frame_step, progress=progress, sweep=sweep, background=background,
     )
     tau_on, tau_off = ident.thresholds()
     cal = calibrate_tau_on(report.genuine, report.impostor, target_fmr=target_fmr, gap=tau_on - tau_off)

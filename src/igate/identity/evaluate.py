@@ -27,8 +27,17 @@ still images at ``still_period_s`` apart (0.25 s: about the paper's face-detecti
 rate, faces every 4th of ~15 consumed frames/s).  An FTA probe is a frame with no
 scored crop.  At the EER threshold the gate uses tau_off = tau_EER - (tau_on - tau_off).
 
-Not done here (left for later, see the report): the background population and the
-standoff-sweep (Fig. 3) analyses, and reading recorded runs as a source.
+Optional sections (``evaluate_faces`` keywords, ``igate eval faces`` options):
+
+* ``background`` -- person-free frames -> the background population
+  (:mod:`igate.identity.background`) and the share of genuine/impostor scores in it;
+* ``sweep`` -- a cued distance sweep -> per-mark authorization, box size, background
+  share, the envelope and the standoff calibration (:mod:`igate.identity.sweep`, Fig. 3);
+* ``runs`` -- recorded runs with the operator present -> per-frame vs through-the-gate
+  FRR from the logged scores (:mod:`igate.identity.run_eval`);
+* ``subjects`` -- folder names label subjects -> a bootstrap over subjects
+  (:mod:`igate.identity.bootstrap`).
+Their Table IV rows are appended to ``table_iv``.
 """
 
 from __future__ import annotations
@@ -216,13 +225,20 @@ def embed_items(
     keys = [_image_key(it, hashes) for it in items]
     results: list[Probe | None] = [None] * len(items)
     missing: list[int] = []
+    # The same image/frame may appear more than once (e.g. a video that is both the
+    # enrolment source and a sweep mark): compute it once, then fan out to every slot.
+    twins: dict[str, list[int]] = {}
     for i, (it, key) in enumerate(zip(items, keys)):
+        if key in twins:
+            twins[key].append(i)
+            continue
+        twins[key] = [i]
         hit = cache.get(key, embedder_id=embedder_id, crop=spec.crop, detector_id=detector_id) if cache is not None else None
         if hit is not None:
             results[i] = Probe(it, hit)
         else:
             missing.append(i)
-    counters = {"cached": len(items) - len(missing), "computed": 0}
+    counters = {"cached": len(twins) - len(missing), "computed": 0}
     # tasks: images in chunks; a video's missing frames split across the workers
     tasks: list[tuple[str, list[tuple[int, int | None]]]] = []
     by_video: dict[str, list[tuple[int, int | None]]] = {}
@@ -281,6 +297,13 @@ def embed_items(
                         bar.advance(job, len(done))
     if cache is not None:
         cache.close()
+    for key, slots in twins.items():
+        first = results[slots[0]]
+        for i in slots[1:]:
+            results[i] = None if first is None else Probe(items[i], first.faces, first.error)
+    if any(p is None for p in results):  # a worker returned fewer frames than asked (e.g. a short video)
+        lost = [items[i].label for i, p in enumerate(results) if p is None]
+        raise EvaluationError(f"could not read {len(lost)} probe(s), e.g. {lost[:3]}")
     return [p for p in results if p is not None], counters
 
 
@@ -382,6 +405,10 @@ class FaceEvalReport:
     hysteresis: dict[str, Any]
     eer_growth: list[dict[str, Any]]
     cache: dict[str, int]
+    background: dict[str, Any] | None = None
+    sweep: dict[str, Any] | None = None
+    runs: list[dict[str, Any]] = field(default_factory=list)
+    bootstrap: dict[str, Any] | None = None
     genuine: list[float] = field(repr=False, default_factory=list)
     impostor: list[float] = field(repr=False, default_factory=list)
     labels: dict[str, list[str]] = field(repr=False, default_factory=dict)
@@ -390,6 +417,30 @@ class FaceEvalReport:
         d = asdict(self)
         d.pop("labels")
         return d
+
+    def summary_lines(self) -> list[str]:
+        """A few human-readable lines (the CLI prints them)."""
+        pct = lambda x: "n/a" if x is None else f"{100 * x:.2f}%"  # noqa: E731
+        out = [f"{self.embedder_id}: EER {pct(self.eer)} at threshold {self.eer_threshold:.4f}; "
+               f"deployed tau_on {self.tau_on:.4f}: FMR {pct(self.at_deployed['fmr']['rate'])}, "
+               f"FNMR {pct(self.at_deployed['fnmr']['rate'])}"]
+        if self.background is not None:
+            b = self.background
+            out.append(f"background: {b['n_scores']} detections on {b['n_frames']} person-free frames"
+                       + (f", mean {b['mean']:.3f} sd {b['sd']:.3f}" if b.get("sd") is not None else f" ({b.get('note')})"))
+        if self.sweep is not None:
+            env, st = self.sweep["envelope_m"], self.sweep["standoff"]
+            out.append("sweep: envelope " + (f"{env[0]:g}-{env[1]:g} m" if env else "empty")
+                       + (f"; rho*={st['target_area_frac']:g} <-> {st['standoff_m']:.2f} m"
+                          f" (median sqrt(rho)*d {st['median_sqrt_rho_d_m']:.3f} m)" if st.get("standoff_m") else ""))
+        for r in self.runs:
+            out.append(f"run {Path(r['run']).name}: FRR per frame {pct(r['frr_per_frame']['rate'])}, "
+                       f"through the gate {pct(r['frr_gate_logged']['rate'])} ({r['n_scored']} scored frames)")
+        if self.bootstrap is not None:
+            bs = self.bootstrap
+            out.append(f"subject bootstrap ({bs['n_subjects']['impostor']} impostor subjects): EER CI95 "
+                       f"[{pct(bs['eer']['ci'][0])}, {pct(bs['eer']['ci'][1])}]")
+        return out
 
     def write(self, out_dir: str | Path, *, plots: bool = True) -> list[Path]:
         """report.json, scores.csv, table_iv.md and (plots) det.png, hist.png, eer_growth.png."""
@@ -407,6 +458,13 @@ class FaceEvalReport:
             frr = "n/a" if r["frr"] is None else f"{100 * r['frr']:.1f}"
             lines.append(f"| {r['condition']} | {r['frames']} | {frr} |")
         files[2].write_text("\n".join(lines) + "\n")
+        if self.sweep is not None:
+            from igate.identity.sweep import SweepReport, plot_sweep
+
+            sw = SweepReport(**self.sweep)
+            files.append(sw.write_csv(out / "sweep.csv"))
+            if plots:
+                files.append(plot_sweep(sw, out / "sweep.png"))
         if plots and self.genuine and self.impostor:
             files += plot_report(self, out)
         return files
@@ -521,14 +579,26 @@ def evaluate_faces(
     frame_step: int = 1,
     progress: bool = True,
     still_period_s: float = 0.25,
+    background: str | Path | Sequence[str | Path] | None = None,
+    background_z: float = 1.96,
+    sweep: str | Path | None = None,
+    sweep_min_rate: float = 0.8,
+    sweep_max_fta: float = 0.5,
+    runs: Sequence[str | Path] = (),
+    subjects: bool = False,
+    n_boot: int = 1000,
 ) -> FaceEvalReport:
     """Evaluate the configured embedder on operator positives vs impostor negatives.
 
-    ``cfg``: an IdentityConfig (or Config); default: the paper's defaults (dlib).
+    ``cfg``: an IdentityConfig or a whole Config (the sweep's rho* comes from its
+    ``control.follow_target_area_frac``); default: the paper's defaults (dlib).
+    ``background``/``sweep``/``runs``/``subjects``: the optional sections of the module
+    docstring.
     """
-    from igate.config import IdentityConfig
+    from igate.config import ControlConfig, IdentityConfig
 
     ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
+    control = getattr(cfg, "control", None) or ControlConfig()
     spec = EmbedderSpec.from_config(ident)
     tau_on, tau_off = ident.thresholds()
     n_workers = workers if workers is not None else max(1, min(2, os.cpu_count() or 1))
@@ -536,25 +606,51 @@ def evaluate_faces(
     pos_items = collect_items(positives, frame_step=frame_step)
     neg_items = collect_items(negatives, frame_step=frame_step)
     enr_items = collect_items(enrol_source, frame_step=frame_step) if enrol_source is not None else []
+    bg_items = collect_items(background, frame_step=frame_step) if background is not None else []
+    if background is not None and not bg_items:
+        raise EvaluationError(f"background source {background}: no person-free frames found")
+    marks = []
+    if sweep is not None:
+        from igate.identity.sweep import load_sweep
+
+        marks = load_sweep(sweep, frame_step=frame_step)
+    sweep_items = [it for m in marks for it in m.items]
+    run_evals_in = [Path(r) for r in runs]
+    if run_evals_in:  # validate before the (possibly long) embedding, not after it
+        from igate.identity.run_eval import RunEvaluationError, run_thresholds
+        from igate.runlog.reader import load_run
+        from igate.runlog.writer import RunLogError
+
+        for r in run_evals_in:
+            try:
+                run_thresholds(load_run(r).manifest, r)
+            except RunLogError as exc:
+                raise RunEvaluationError(f"--run {r}: {exc}") from None
     if not pos_items or not neg_items:
         raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives")
-    all_probes, counters = embed_items(enr_items + pos_items + neg_items, spec, **common)
-    enr = all_probes[: len(enr_items)]
-    pos = all_probes[len(enr_items) : len(enr_items) + len(pos_items)]
-    neg = all_probes[len(enr_items) + len(pos_items) :]
+    groups = [enr_items, pos_items, neg_items, bg_items, sweep_items]
+    all_probes, counters = embed_items([it for g in groups for it in g], spec, **common)
+    split, at = [], 0
+    for g in groups:
+        split.append(all_probes[at : at + len(g)])
+        at += len(g)
+    enr, pos, neg, bg, sw = split
     rules = dict(min_face_px=ident.enrol_min_face_px, min_score=ident.enrol_min_score, min_sharpness=ident.enrol_min_sharpness)
     eid = _embedder_id(spec)
+    pos_roots = positives if isinstance(positives, (list, tuple)) else [positives]
     if enr:
         template, _ = build_template(enr, n=min(ident.enrol_n, len(enr)), embedder_id=eid, **rules)
     else:
         template, used = build_template(pos, n=ident.enrol_n, embedder_id=eid, **rules)
         cut = used[-1] + 1  # the genuine set starts after the enrolment head
         pos, pos_items = pos[cut:], pos_items[cut:]
-    return evaluate_scores(
+    g_scores = [probe_score(p, template) for p in pos]
+    i_scores = [probe_score(p, template) for p in neg]
+    report = evaluate_scores(
         pos_items,
-        [probe_score(p, template) for p in pos],
+        g_scores,
         neg_items,
-        [probe_score(p, template) for p in neg],
+        i_scores,
         tau_on=tau_on,
         tau_off=tau_off,
         k=ident.k,
@@ -564,6 +660,48 @@ def evaluate_faces(
         n_enrol=template.n_samples,
         cache_counts=counters,
     )
+    population = None
+    if bg_items:
+        from igate.identity.background import background_population
+
+        population = background_population(bg, template, z=background_z)
+        report.background = {
+            **population.to_dict(),
+            "share_genuine_inside": population.share_inside(report.genuine),
+            "share_impostor_inside": population.share_inside(report.impostor),
+        }
+    if marks:
+        from igate.identity.sweep import observe_marks, summarise_sweep
+
+        per_mark, at = [], 0
+        for m in marks:
+            per_mark.append(sw[at : at + len(m.items)])
+            at += len(m.items)
+        obs = observe_marks(marks, per_mark, template, still_period_s=still_period_s)
+        srep = summarise_sweep(
+            obs, tau_on=tau_on, tau_off=tau_off, k=ident.k, absence_close_s=ident.gate_absence_close_s,
+            target_area_frac=control.follow_target_area_frac, background=population,
+            min_rate=sweep_min_rate, max_fta=sweep_max_fta,
+        )
+        report.sweep = srep.to_dict()
+        report.table_iv += srep.table_iv
+    if run_evals_in:
+        from igate.identity.run_eval import evaluate_run
+
+        for r in run_evals_in:
+            extra = [("offline EER threshold", report.eer_threshold)] if report.eer_threshold is not None else []
+            rv = evaluate_run(r, extra_thresholds=extra, background=population)
+            report.runs.append(rv.to_dict())
+            report.table_iv += rv.table_iv()
+    if subjects:
+        from igate.identity.bootstrap import subject_bootstrap, subjects_from_folders
+
+        neg_roots = negatives if isinstance(negatives, (list, tuple)) else [negatives]
+        report.bootstrap = subject_bootstrap(
+            g_scores, subjects_from_folders(pos_items, pos_roots), i_scores, subjects_from_folders(neg_items, neg_roots),
+            tau_on=tau_on, n_boot=n_boot,
+        )
+    return report
 
 
 # --------------------------------------------------------------------------- figures
