@@ -101,8 +101,9 @@ class DemoScript:
     def __init__(self, scene: Scene, *, operator: Billboard, bystander: Billboard, hand: Billboard,
                  hands: dict[str, np.ndarray], clock: Any, speed: float = 1.0,
                  on_step: Callable[[Step], None] | None = None, on_done: Callable[[], None] | None = None,
-                 progress: Callable[[str], None] | None = None) -> None:
+                 progress: Callable[[str], None] | None = None, scenario: bool = True) -> None:
         self.scene = scene
+        self.scenario = scenario
         self.operator = operator
         self.bystander = bystander
         self.hand = hand
@@ -195,6 +196,8 @@ class DemoScript:
                 self._enter("follow", "  following")
                 self._open("follow", cue="standoff", expected="")
         elif self.phase == "follow":
+            if not self.scenario:
+                return  # `igate fly --drone emulator`: the operator stays; the user flies
             if age >= self._dur(15.0):
                 self._enter("gestures", "step 3: the operator's gestures (UP, LEFT, RIGHT, DOWN)")
                 self._queue = []
@@ -245,6 +248,12 @@ class DemoScript:
         else:
             self._place_hand(g)
             self._open(label, cue=g, expected="*->GESTURE")
+
+
+def fly_scene(*, clock: Any) -> tuple[Scene, DemoScript]:
+    """The world of `igate fly --drone emulator`: the operator crouches so the grounded
+    camera can enrol her, stands once the aircraft is airborne, and stays (no scenario)."""
+    return build_scene(clock=clock, scenario=False)
 
 
 def build_scene(*, clock: Any, speed: float = 1.0, **kw: Any) -> tuple[Scene, DemoScript]:

@@ -465,7 +465,11 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
     if opts.drone == "emulator":
         emulator = opts.emulator
         if emulator is None:
-            emulator = start_local_emulator(clock=clock)
+            from igate.demo.scene import fly_scene
+
+            scene, script = fly_scene(clock=clock)
+            emulator = start_local_emulator(clock=clock, scene=scene)
+            script.emulator = emulator
         overrides = dict(drone_ip=emulator.ip, local_ip="127.0.0.1",
                          command_port=emulator.command_address[1],
                          state_port=emulator.drone.state_port, video_port=emulator.drone.video_port)
