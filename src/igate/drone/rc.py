@@ -40,6 +40,7 @@ import threading
 from dataclasses import dataclass
 from typing import Callable
 
+from igate.threads import join_bounded
 from igate.clock import SYSTEM_CLOCK, Clock, SystemClock
 from igate.drone.protocol import format_command
 
@@ -297,11 +298,7 @@ class RcSender:
     def stop(self, *, join_timeout_s: float = 1.0) -> None:
         """Stop the thread (bounded join).  Never hangs."""
         self._stop.set()
-        t = self._thread
-        if t is not None:
-            t.join(timeout=join_timeout_s)
-            if t.is_alive():
-                log.warning("rc: sender thread did not stop within %.1f s", join_timeout_s)
+        join_bounded(self._thread, timeout_s=join_timeout_s, what="rc: sender thread")
         self._thread = None
         if self._saved_switch_interval is not None:
             sys.setswitchinterval(self._saved_switch_interval)

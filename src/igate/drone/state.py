@@ -17,6 +17,7 @@ import threading
 from dataclasses import dataclass
 from typing import Callable
 
+from igate.threads import join_bounded
 from igate.clock import SYSTEM_CLOCK, Clock
 from igate.drone.protocol import ProtocolError, TelloState, parse_state
 
@@ -147,11 +148,7 @@ class StateListener:
 
     def stop(self, *, join_timeout_s: float = 1.0) -> None:
         self._stop.set()
-        t = self._thread
-        if t is not None:
-            t.join(timeout=join_timeout_s)
-            if t.is_alive():
-                log.warning("state: listener thread did not stop within %.1f s", join_timeout_s)
+        join_bounded(self._thread, timeout_s=join_timeout_s, what="state: listener thread")
         self._thread = None
         if self._sock is not None:
             self._sock.close()

@@ -48,6 +48,7 @@ import av
 import numpy as np
 from av.codec.context import Flags as _CodecFlags
 
+from igate.threads import join_bounded
 from igate.clock import SYSTEM_CLOCK, Clock
 from igate.perception.types import Frame
 
@@ -585,11 +586,7 @@ class VideoReceiver:
     def stop(self, *, join_timeout_s: float = 1.0) -> None:
         """Stop the thread (bounded join) and close the socket.  Never hangs."""
         self._stop.set()
-        t = self._thread
-        if t is not None:
-            t.join(timeout=join_timeout_s)
-            if t.is_alive():
-                log.warning("video: receiver thread did not stop within %.1f s", join_timeout_s)
+        join_bounded(self._thread, timeout_s=join_timeout_s, what="video: receiver thread")
         self._thread = None
         if self._sock is not None:
             self._sock.close()
