@@ -18,6 +18,9 @@ from faults_rig import assert_no_motion_twice, executions, grounded_at_end, link
 from igate.drone.link import CommandTimeout, LinkError, MotionUnverified
 from igate.emulator import DroneBehaviour, FaultConfig
 
+# ~80 s of real-time UDP scenarios: in CI (the full suite), not in the quick loop.
+pytestmark = pytest.mark.slow
+
 FAST = dict(read_timeout_s=0.4, command_timeout_s=2.0, takeoff_timeout_s=12.0, rehandshake_after_s=30.0)
 BATTERY = 73  # distinct from sdk? (20) so a shifted reply shows
 EXPECTED = {"battery?": str(BATTERY), "sdk?": "20", "sn?": "0TQDG7BEDB0E9P"}
