@@ -391,8 +391,14 @@ class FlightSession:
         gate = self._identity_step(frame.image_bgr if faces else None, faces, row, now)
         row["authorized"] = gate.authorized
         row["gate_reason"] = gate.reason
-        self.run.write("frames", row)
         decision = self._decide(gate, now, source="frame", frame_read=read)
+        submit_deferred = getattr(self.identity, "submit_deferred", None)
+        if submit_deferred is not None:
+            late = submit_deferred()  # after the setpoint (see IdentityStep.step)
+            if late:
+                row["embed_submitted"] = late
+                self.counters.embed_submissions += 1
+        self.run.write("frames", row)
         if self.on_frame is not None:
             self.on_frame(read, pr, info, gate, decision)
         return decision
@@ -621,6 +627,7 @@ class IdentityStep:
         self.clock = clock
         self.sync = sync
         self.sync_timeout_s = sync_timeout_s
+        self._deferred: tuple[np.ndarray, tuple[FaceDetection, ...]] | None = None
         self.sink = sink  # embeds rows (scores and boxes only)
         self._best: _Best | None = None
         self.tau_on = gate.tau_on if hasattr(gate, "tau_on") else None
@@ -657,11 +664,16 @@ class IdentityStep:
              step_index: int = 0, seq: int | None = None) -> tuple[GateState, IdentityStepInfo]:
         self._step = (step_index, now, seq)
         info = IdentityStepInfo()
+        self._deferred = None
         if faces and image_bgr is not None:
-            rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
-            what = self.worker.submit(rgb, faces)
-            if what in ("dispatched", "pending"):
-                info.submitted = min(len(faces), self.worker.max_faces)
+            if self.sync:
+                info.submitted = self._submit(image_bgr, faces)
+            else:
+                # Live: hand the faces over only after this frame's setpoint is out
+                # (submit_deferred); cropping and the shared-memory copy (~1.5 ms) then
+                # stay off the camera-to-command path.  This frame's faces cannot be
+                # scored in time for its own decision anyway (~100 ms per dlib face).
+                self._deferred = (image_bgr, faces)
         scored, n, embed_ms = self._collect()
         if self.sync and info.submitted:
             deadline = time.monotonic() + self.sync_timeout_s
@@ -678,6 +690,18 @@ class IdentityStep:
         info.embed_ms = embed_ms
         gate = self.gate.update(scored, now=now, n_faces=len(faces))
         return gate, info
+
+    def _submit(self, image_bgr: np.ndarray, faces: tuple[FaceDetection, ...]) -> int:
+        rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
+        what = self.worker.submit(rgb, faces)
+        return min(len(faces), self.worker.max_faces) if what in ("dispatched", "pending") else 0
+
+    def submit_deferred(self) -> int:
+        """Submit the faces of the last live step (after its decision); returns how many."""
+        pending, self._deferred = self._deferred, None
+        if pending is None:
+            return 0
+        return self._submit(*pending)
 
     def follow_target(self, faces: tuple[FaceDetection, ...], *, now: float) -> FaceDetection | None:
         """The detection to follow: nearest to the best-scoring embedded face.
