@@ -37,7 +37,7 @@ def _t0(run: Path) -> float:
 
 def test_demo_passes_its_audit(demo_run) -> None:
     proc, run = demo_run
-    assert proc.returncode == 0, proc.stderr[-6000:]
+    assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-3000:]
     assert "audit: PASS" in proc.stderr and "check: PASS" in proc.stderr
     assert (run / "report" / "report.md").exists()
     assert (run / "emulator" / "rc.jsonl").exists()
