@@ -164,9 +164,48 @@ def iter_frames(source: Any, *, limit_s: float | None = None, clock: Clock) -> I
 # ---------------------------------------------------------------------------- the command
 
 
+class _InterruptsLand:
+    """While a session runs, SIGINT and SIGTERM both raise KeyboardInterrupt in the main
+    thread, so the loop stops and the shutdown path lands the aircraft.
+
+    SIGTERM's default action would kill the process with the aircraft airborne (it would
+    hover until the Tello's 15 s auto-land); an inherited SIG_IGN for SIGINT (a process
+    started in the background by a non-interactive shell) would make Ctrl-C do nothing.
+    Only the main thread can install handlers; elsewhere this is a no-op.
+    """
+
+    def __enter__(self) -> "_InterruptsLand":
+        import signal
+
+        self._old: dict[int, Any] = {}
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._raise)
+        return self
+
+    @staticmethod
+    def _raise(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    def __exit__(self, *exc: object) -> None:
+        import signal
+
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
 def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
             session_hook: Callable[[Any], None] | None = None) -> Path:
-    """Run a whole session; returns the run directory.  Raises FlyError before arming."""
+    """Run a whole session; returns the run directory.  Raises FlyError before arming.
+
+    SIGINT (Ctrl-C) and SIGTERM land the aircraft (see :class:`_InterruptsLand`).
+    """
+    with _InterruptsLand():
+        return _run_fly(cfg, opts, progress=progress, session_hook=session_hook)
+
+
+def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
+             session_hook: Callable[[Any], None] | None = None) -> Path:
     from igate.drone.rc import RcSender
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.enrol import enrol_from_config
@@ -359,8 +398,8 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
             session.run_loop(max_duration_s=opts.max_duration_s,
                              until=(lambda: holds.done(clock.now())) if holds is not None else None)
         except KeyboardInterrupt:
-            say("Ctrl-C: landing")
-            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "Ctrl-C"})
+            say("interrupted (Ctrl-C / SIGTERM): landing")
+            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
         return run.path
     finally:
         if holds is not None:
