@@ -217,8 +217,8 @@ def assert_telemetry_complete(rig: SessionRig, tables: dict) -> dict[str, int]:
 def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
     """No non-zero gesture command on the wire while a_t = 0.
 
-    Arbiter rows: GESTURE only with a_t = 1; any non-zero command without a_t = 1 is
-    the SEARCH sweep.  Wire rows (the emulator's rc log): each non-zero rc must be
+    Arbiter rows: a moving GESTURE only with a_t = 1; any non-zero command without a_t = 1
+    is the SEARCH sweep.  Wire rows (the emulator's rc log): each non-zero rc must be
     the command of one of the two decisions made just before it arrived (the sender
     transmits the latest setpoint), and that decision must be authorized or SEARCH.
     Returns the number of non-zero wire commands checked.
@@ -226,7 +226,9 @@ def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
     dec = tables["decisions"]
     for d in dec:
         moving = _nz(d["cmd_lr"], d["cmd_fb"], d["cmd_ud"], d["cmd_yaw"])
-        if d["mode"] == "GESTURE":
+        # A GESTURE that is releasing (0.8 s) after the gate closed holds with a zero
+        # command; what must never happen is a MOVING GESTURE without a_t = 1.
+        if d["mode"] == "GESTURE" and moving:
             assert d["authorized"] in (True, 1, "True", "1"), d
         if moving and d["authorized"] not in (True, 1, "True", "1"):
             assert d["mode"] == "SEARCH", d
