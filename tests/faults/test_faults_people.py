@@ -94,7 +94,11 @@ def test_operator_and_impostor_timeline(people) -> None:
     imp = [r for r in _window(fr, m["impostor"], m["together"], "t_rx") if r.get("similarity") is not None]
     assert imp and max(float(r["similarity"]) for r in imp) < rig.cfg.identity.dlib.tau_off
     assert after_away and not any(d["authorized"] for d in after_away)
-    assert not [d for d in after_away if d["mode"] == "GESTURE"]
+    # no gesture is obeyed once the gate has closed (a GESTURE entered while it was still
+    # open may be releasing for 0.8 s, with a zero command)
+    assert not [d for d in after_away if d["mode"] == "GESTURE"
+                and any(int(d[c]) for c in ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw"))]
+    assert not [d for d in after_away if d["mode"] == "GESTURE" and d["prev_mode"] != "GESTURE"]
     closed = [d for d in _window(dec, m["away"], m["together"]) if not d["authorized"]]
     assert closed and float(closed[0]["t"]) - m["away"] <= 2.6
     # no movement on the wire while the impostor (and its hand) was in view, except a search sweep
