@@ -77,6 +77,32 @@ def stats_ms(values_s: list[float]) -> dict:
             "max_ms": round(float(a.max()), 2)}
 
 
+def _load_step(kind: str, link):
+    """One unit of main-thread work for ``--load`` (None: idle)."""
+    if kind == "none":
+        return None
+    if kind == "python":
+        def spin() -> None:  # ~10 ms of bytecode that never releases the GIL voluntarily
+            t_end = time.perf_counter() + 0.010
+            x = 0
+            while time.perf_counter() < t_end:
+                x += 1
+        return spin
+    import cv2
+
+    from igate.perception._mp import solutions
+
+    hands = solutions().hands.Hands(static_image_mode=False, max_num_hands=1, model_complexity=1)
+
+    def hands_step() -> None:
+        fr = link.video.buffer.peek() if link.video is not None else None
+        if fr is None:
+            time.sleep(0.005)
+            return
+        hands.process(cv2.cvtColor(fr.image_bgr, cv2.COLOR_BGR2RGB))
+    return hands_step
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] == "--emulator-child":
@@ -85,6 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--warmup", type=float, default=2.0)
     ap.add_argument("--quick", action="store_true", help="8 s instead of --seconds")
+    ap.add_argument("--load", choices=("none", "hands", "python"), default="none",
+                    help="work on this process's main thread while both clients receive: none; hands = "
+                         "MediaPipe Hands on the newest frame back to back (what the application does); "
+                         "python = a pure-Python loop that holds the GIL (the worst case for any receiver "
+                         "thread)")
     ap.add_argument("--json-out", default=None, help="write the JSON here (and no .md) instead of bench/results/")
     args = ap.parse_args(argv)
     if args.quick:
@@ -116,7 +147,25 @@ def main(argv: list[str] | None = None) -> int:
                          video_port=video_port)
         link.connect()
         try:
+            stop = threading.Event()
+            t_streamon = time.monotonic()
             link.streamon()
+            times: dict[str, float] = {}
+
+            def consume_ours():
+                last = None
+                while not stop.is_set():
+                    fr = link.get_frame(newer_than_seq=last, timeout_s=0.5)
+                    if fr is None:
+                        continue
+                    last = fr.frame.seq
+                    ours.append((read_counter(fr.frame.image_bgr), fr.t_consumed, fr.age_s, fr.frame.decode_ms))
+
+            # Ours consumes from streamon on: the "session" condition counts every frame a
+            # client hands out from streamon, join transient included (the notes' 414 ms p95
+            # for FFmpeg's udp:// reader comes from frames it buffered while av.open probed).
+            t_ours = threading.Thread(target=consume_ours, daemon=True)
+            t_ours.start()
             # djitellopy's reader probes the stream in av.open(): start it once data flows.
             bfr_box: dict = {}
 
@@ -130,19 +179,9 @@ def main(argv: list[str] | None = None) -> int:
             bfr = bfr_box.get("bfr")
             if bfr is None:
                 raise RuntimeError("djitellopy BackgroundFrameRead did not open the stream")
-            stop = threading.Event()
+            times["djitellopy_opened"] = time.monotonic()
             t_start = time.monotonic() + args.warmup
             t_stop = t_start + args.seconds
-
-            def consume_ours():
-                last = None
-                while not stop.is_set():
-                    fr = link.get_frame(newer_than_seq=last, timeout_s=0.5)
-                    if fr is None:
-                        continue
-                    last = fr.frame.seq
-                    if fr.t_consumed >= t_start:
-                        ours.append((read_counter(fr.frame.image_bgr), fr.t_consumed, fr.age_s, fr.frame.decode_ms))
 
             def consume_theirs():
                 prev = None
@@ -151,19 +190,23 @@ def main(argv: list[str] | None = None) -> int:
                     if f is not prev and f is not None and f.shape[0] == 720:
                         t = time.monotonic()
                         prev = f
-                        if t >= t_start:
-                            theirs.append((read_counter(f[:, :, ::-1]), t))  # RGB -> BGR
+                        theirs.append((read_counter(f[:, :, ::-1]), t))  # RGB -> BGR
                     time.sleep(0.001)
 
-            threads = [threading.Thread(target=consume_ours, daemon=True),
-                       threading.Thread(target=consume_theirs, daemon=True)]
-            for t in threads:
-                t.start()
+            t_theirs = threading.Thread(target=consume_theirs, daemon=True)
+            t_theirs.start()
+            work = _load_step(args.load, link)
+            next_rc = 0.0
             while time.monotonic() < t_stop:
-                link.set_rc(roll=0, pitch=0, throttle=0, yaw=0, t_setpoint=time.monotonic())
-                time.sleep(0.05)
+                if time.monotonic() >= next_rc:
+                    link.set_rc(roll=0, pitch=0, throttle=0, yaw=0, t_setpoint=time.monotonic())
+                    next_rc = time.monotonic() + 0.05
+                if work is None:
+                    time.sleep(0.05)
+                else:
+                    work()
             stop.set()
-            for t in threads:
+            for t in (t_ours, t_theirs):
                 t.join(timeout=2)
             bfr.stopped = True
             rc_times = [r.t_sent for r in link.rc.records if t_start <= r.t_sent <= t_stop]
@@ -184,6 +227,11 @@ def main(argv: list[str] | None = None) -> int:
             row = json.loads(line)
             enc[int(row["counter"])] = float(row["t_encode_start"])
             sent[int(row["counter"])] = float(row["t_sent"])
+    session_ours = [t - enc[c] for c, t, _, _ in ours if c is not None and c in enc]
+    session_theirs = [t - enc[c] for c, t in theirs if c is not None and c in enc]
+    # The steady state: from `warmup` after djitellopy's reader opened, for both clients.
+    ours = [row for row in ours if t_start <= row[1] <= t_stop]
+    theirs = [row for row in theirs if t_start <= row[1] <= t_stop]
     lat_ours = [t - enc[c] for c, t, _, _ in ours if c is not None and c in enc]
     lat_theirs = [t - enc[c] for c, t in theirs if c is not None and c in enc]
     # host side only: last datagram sent -> handed to the consumer (what a client controls)
@@ -203,8 +251,15 @@ def main(argv: list[str] | None = None) -> int:
                  "loadavg_at_end": load},
         "emulator": {"fps_achieved": round(len(enc) / span, 2) if span else None,
                      "encode_start_to_last_datagram": stats_ms(emu_cost)},
+        "load": args.load,
+        "conditions": {
+            "steady": f"frames handed out from {args.warmup:g} s after djitellopy's reader opened to the end",
+            "session": "every frame each client handed out from streamon to the end (join transient included)",
+            "djitellopy_open_after_streamon_s": round(times["djitellopy_opened"] - t_streamon, 2),
+        },
         "ours": {
             "latency": stats_ms(lat_ours),
+            "latency_session": stats_ms(session_ours),
             "host_latency_last_datagram_to_consumer": stats_ms(host_ours),
             "frame_age_at_handout": stats_ms([a for _, _, a, _ in ours]),
             "decode": stats_ms([d / 1000.0 for _, _, _, d in ours]),
@@ -214,6 +269,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "djitellopy_BackgroundFrameRead": {
             "latency": stats_ms(lat_theirs),
+            "latency_session": stats_ms(session_theirs),
             "host_latency_last_datagram_to_consumer": stats_ms(host_theirs),
             "frames_consumed": len(theirs),
             "counter_unreadable": sum(1 for c, _ in theirs if c is None),
@@ -226,27 +282,39 @@ def main(argv: list[str] | None = None) -> int:
         },
     }
     lo, lt = result["ours"]["latency"], result["djitellopy_BackgroundFrameRead"]["latency"]
+    so, st = result["ours"]["latency_session"], result["djitellopy_BackgroundFrameRead"]["latency_session"]
     if lo.get("n") and lt.get("n"):
         result["targets"] = {
             "ours_median_le_10ms": lo["median_ms"] <= 10.0,
             "ours_median_le_quarter_of_djitellopy": lo["median_ms"] <= lt["median_ms"] / 4.0,
             "ours_p95_le_tenth_of_djitellopy": lo["p95_ms"] <= lt["p95_ms"] / 10.0,
         }
+    if so.get("n") and st.get("n"):
+        result["targets_session"] = {
+            "ours_median_le_10ms": so["median_ms"] <= 10.0,
+            "ours_median_le_quarter_of_djitellopy": so["median_ms"] <= st["median_ms"] / 4.0,
+            "ours_p95_le_tenth_of_djitellopy": so["p95_ms"] <= st["p95_ms"] / 10.0,
+        }
     result["bench"] = "stream_latency"
     result["quick"] = bool(args.quick)
     if args.json_out:
         Path(args.json_out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json_out).write_text(json.dumps(result, indent=2) + "\n")
-        print(json.dumps({k: result[k] for k in ("ours", "djitellopy_BackgroundFrameRead", "targets") if k in result}))
+        print(json.dumps({k: result[k] for k in ("conditions", "ours", "djitellopy_BackgroundFrameRead", "targets",
+                                                 "targets_session") if k in result}))
         return 0
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "stream_latency.json").write_text(json.dumps(result, indent=2) + "\n")
     md = [
         "# Stream latency (bench/stream_latency.py)", "",
-        f"{result['what']}; {args.seconds:.0f} s after {args.warmup:.0f} s warm-up.", "",
-        "| client | frames | median ms | p95 ms | max ms |", "|---|---|---|---|---|",
-        f"| IGate link | {lo.get('n')} | {lo.get('median_ms')} | {lo.get('p95_ms')} | {lo.get('max_ms')} |",
-        f"| djitellopy BackgroundFrameRead | {lt.get('n')} | {lt.get('median_ms')} | {lt.get('p95_ms')} | {lt.get('max_ms')} |",
+        f"{result['what']}; {args.seconds:.0f} s after {args.warmup:.0f} s warm-up; main-thread load: {args.load}.", "",
+        "| client | condition | frames | median ms | p95 ms | max ms |", "|---|---|---|---|---|---|",
+        f"| IGate link | steady | {lo.get('n')} | {lo.get('median_ms')} | {lo.get('p95_ms')} | {lo.get('max_ms')} |",
+        f"| djitellopy BackgroundFrameRead | steady | {lt.get('n')} | {lt.get('median_ms')} | {lt.get('p95_ms')} | {lt.get('max_ms')} |",
+        f"| IGate link | session | {so.get('n')} | {so.get('median_ms')} | {so.get('p95_ms')} | {so.get('max_ms')} |",
+        f"| djitellopy BackgroundFrameRead | session | {st.get('n')} | {st.get('median_ms')} | {st.get('p95_ms')} | {st.get('max_ms')} |",
+        "",
+        f"Conditions: {result['conditions']}",
         "",
         "Host side only (emulator's last datagram sent -> consumer), which is what a client controls:", "",
         "| client | median ms | p95 ms |", "|---|---|---|",
@@ -259,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
         f"Our frame age at hand-out: {result['ours']['frame_age_at_handout']}",
         f"Our decode cost (decode + BGR conversion): {result['ours']['decode']}",
         f"RC send |interval - 100 ms|: {result['rc_sender']['abs_jitter']}",
-        f"Targets: {result.get('targets')}",
+        f"Targets (steady): {result.get('targets')}",
+        f"Targets (session): {result.get('targets_session')}",
     ]
     (RESULTS / "stream_latency.md").write_text("\n".join(md) + "\n")
     print("\n".join(md))

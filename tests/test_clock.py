@@ -4,7 +4,7 @@ import threading
 
 import pytest
 
-from igate.clock import Clock, FakeClock, SystemClock
+from igate.clock import Clock, FakeClock, SystemClock, ScaledClock, is_real_time, real_seconds
 
 
 def test_fake_clock_advances_and_sleep_is_instant() -> None:
@@ -42,3 +42,48 @@ def test_system_clock_is_monotonic() -> None:
     a = c.now()
     b = c.now()
     assert b >= a
+
+
+class _RealTime:
+    """A stand-in for time.monotonic/time.sleep: sleeping advances it, nothing waits."""
+
+    def __init__(self, t: float = 500.0) -> None:
+        self.t = t
+        self.slept: list[float] = []
+
+    def monotonic(self) -> float:
+        return self.t
+
+    def sleep(self, d: float) -> None:
+        self.slept.append(d)
+        self.t += d
+
+
+@pytest.mark.parametrize("speed", [0.1, 0.5, 2.0, 4.0])
+def test_scaled_clock_runs_speed_times_real_time(speed: float) -> None:
+    rt = _RealTime()
+    c = ScaledClock(speed, monotonic=rt.monotonic, real_sleep=rt.sleep)
+    assert isinstance(c, Clock) and is_real_time(c)
+    t0 = c.now()
+    assert t0 == pytest.approx(500.0)  # anchored to the real monotonic time at creation
+    rt.t += 1.0  # one real second
+    assert c.now() - t0 == pytest.approx(speed)
+    c.sleep(1.0)  # one scaled second lasts 1/speed real seconds
+    assert rt.slept[-1] == pytest.approx(1.0 / speed)
+    assert c.now() - t0 == pytest.approx(speed + 1.0)
+    assert real_seconds(c, 0.3) == pytest.approx(0.3 / speed)
+    c.sleep(0.0)
+    c.sleep(-1.0)
+    assert len(rt.slept) == 1  # no sleep for non-positive durations
+
+
+@pytest.mark.parametrize("bad", [0.0, 0.05, 4.5, -1.0, float("nan"), float("inf")])
+def test_scaled_clock_refuses_speeds_outside_its_range(bad: float) -> None:
+    with pytest.raises(ValueError, match="time scale"):
+        ScaledClock(bad)
+
+
+def test_real_seconds_and_is_real_time_for_the_other_clocks() -> None:
+    assert real_seconds(SystemClock(), 0.25) == 0.25
+    assert real_seconds(FakeClock(), 0.25) == 0.25
+    assert is_real_time(SystemClock()) and not is_real_time(FakeClock())

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Protocol, runtime_checkable
+from typing import Callable, Protocol, runtime_checkable
 
 
 @runtime_checkable
@@ -92,3 +92,63 @@ class FakeClock:
 
 
 SYSTEM_CLOCK = SystemClock()
+
+
+class ScaledClock:
+    """Monotonic time running ``speed`` times as fast as the real clock (``igate demo --speed``).
+
+    ``now()`` is anchored to the real monotonic time at construction, so a timestamp
+    taken just after creation is close to ``time.monotonic()``, and thereafter
+    advances ``speed`` seconds per real second; ``sleep(d)`` blocks ``d / speed``
+    real seconds.  The emulator and the host share one instance, so every time
+    constant of the system (30 fps, 10 Hz RC, the 1.2 s mode hold, the 15 s
+    auto-land, the 0.35 s crop freshness) keeps its value in *scaled* seconds while
+    the wall-clock duration of a run divides by ``speed``.  What does not scale is
+    the CPU: a stage that costs 15 ms of real time costs ``15 * speed`` scaled ms,
+    so above 1.0 a slow host falls behind (the single-slot buffer drops frames) and
+    the audit says whether the run still meets its claims.  Perception stage costs
+    and the embedder's job cost in the run record stay in real milliseconds
+    (``perf_counter``); everything taken as a difference of ``now()`` (decode cost,
+    camera-to-command, frame age, transmit wait) is in scaled time.
+
+    ``monotonic`` and ``real_sleep`` are injectable so tests check the arithmetic
+    without waiting.
+    """
+
+    #: 0.1x keeps a 2-minute demo under 20 minutes; 4x gives MediaPipe ~4 real ms per
+    #: scaled 16 ms, beyond which nothing of the pipeline keeps up on a 2-core host.
+    MIN_SPEED = 0.1
+    MAX_SPEED = 4.0
+
+    def __init__(self, speed: float, *, monotonic: Callable[[], float] = time.monotonic,
+                 real_sleep: Callable[[float], None] = time.sleep) -> None:
+        speed = float(speed)
+        if not (self.MIN_SPEED <= speed <= self.MAX_SPEED):  # also refuses NaN
+            raise ValueError(f"time scale (speed) {speed!r}: expected {self.MIN_SPEED} to {self.MAX_SPEED}")
+        self.speed = speed
+        self._monotonic = monotonic
+        self._real_sleep = real_sleep
+        self._origin_real = monotonic()
+
+    def now(self) -> float:
+        return self._origin_real + (self._monotonic() - self._origin_real) * self.speed
+
+    def sleep(self, duration_s: float) -> None:
+        if duration_s > 0:
+            self._real_sleep(duration_s / self.speed)
+
+    def __repr__(self) -> str:
+        return f"ScaledClock(speed={self.speed})"
+
+
+def real_seconds(clock: Clock, duration_s: float) -> float:
+    """How long ``duration_s`` of ``clock`` time lasts in real seconds: what a real
+    blocking wait (``Event.wait``, a socket timeout) must be given."""
+    speed = getattr(clock, "speed", 1.0)
+    return duration_s / speed
+
+
+def is_real_time(clock: Clock) -> bool:
+    """True when ``clock`` follows real time (possibly scaled), so blocking primitives
+    (``Event.wait``) can stand in for ``clock.sleep``; False for a FakeClock."""
+    return isinstance(clock, (SystemClock, ScaledClock))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -9,8 +10,10 @@ import pytest
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:
+    # headless like CI, even on a developer's desktop (`demo --window` must be refused)
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
     return subprocess.run(
-        [sys.executable, "-m", "igate", *args], capture_output=True, text=True, timeout=120
+        [sys.executable, "-m", "igate", *args], capture_output=True, text=True, timeout=120, env=env
     )
 
 
@@ -55,6 +58,11 @@ def test_config_show_prints_resolved_toml() -> None:
         (("config", "show", "--set", "identity.k=zero"), "identity.k"),
         (("config", "show", "--config", "/nonexistent/c.toml"), "/nonexistent/c.toml"),
         (("config", "show", "--set", "nokey"), "section.key=value"),
+        # refused before the emulator starts: a time scale the pipeline cannot follow
+        (("demo", "--speed", "9"), "--speed 9.0: expected a time scale from 0.1 to 4.0"),
+        (("demo", "--speed", "0"), "--speed 0.0: expected a time scale"),
+        # OpenCV's Qt backend aborts the process without a display; we refuse first
+        (("demo", "--window"), "cannot open the overlay window"),
     ],
 )
 def test_user_errors_are_one_line_without_traceback(args, fragment) -> None:

@@ -152,3 +152,36 @@ def test_stalled_setpoint_producer_yields_zeros_on_the_wire_after_ttl():
         zeroed = [r for r in link.rc.records if r.ttl_zeroed]
         assert zeroed and all(r.commanded == (0, 0, 0, 30) and r.sent == (0, 0, 0, 0) for r in zeroed)
         link.land()
+
+
+def test_emulator_and_link_share_a_scaled_clock():
+    """`igate demo --speed 2`: one ScaledClock for both ends, so 30 fps, the 10 Hz RC
+    grid and the flight model keep their values in scaled seconds (counted on the
+    clock's own timestamps, not on wall time)."""
+    from igate.clock import ScaledClock
+
+    clock = ScaledClock(2.0)
+    with flight_rig(clock=clock, link_kw={"clock": clock}) as (emu, link):
+        link.streamon()
+        frames = collect_frames(link, 40, timeout_s=20.0)
+        assert len(frames) == 40
+        link.takeoff()
+        assert link.state.latest().state.h >= 20
+        t0 = clock.now()
+        yaw0 = emu.pose().yaw_deg
+        while clock.now() - t0 < 2.0:  # two scaled seconds of yaw rc 30 deg/s
+            link.set_rc(roll=0, pitch=0, throttle=0, yaw=30, t_setpoint=clock.now())
+            clock.sleep(0.05)
+        link.rc.hover()
+        dyaw = (emu.pose().yaw_deg - yaw0) % 360.0
+        link.land()
+        sends = [r.t_sent for r in link.rc.records if t0 + 0.3 <= r.t_sent <= t0 + 1.9]
+        enc = sorted(r["t_encode_start"] for r in emu.log.rows("frames"))
+    import numpy as np
+
+    # the RC grid: 10 Hz of scaled time (at 2x that is 20 sends per real second)
+    assert float(np.median(np.diff(sends))) == pytest.approx(0.1, rel=0.1)
+    # the video: 30 fps of scaled time
+    assert float(np.median(np.diff(enc))) == pytest.approx(1 / 30, rel=0.2)
+    # the flight model integrates scaled time: ~2 s at 30 deg/s (tau 0.1 s, minus lag)
+    assert 40.0 <= dyaw <= 70.0

@@ -61,3 +61,19 @@ def test_overlay_draws_skeleton_faces_and_status() -> None:
 def test_render_without_a_frame_is_an_error() -> None:
     with pytest.raises(ValueError, match="no frame"):
         render_overlay(OverlayModel())
+
+
+def test_no_display_is_a_clear_error_not_an_abort(monkeypatch) -> None:
+    """OpenCV's Qt backend SIGABRTs without a display; check_display refuses first."""
+    import igate.runtime.overlay_window as ow
+
+    monkeypatch.setattr(ow, "_DISPLAY_OK", None)
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ow.OverlayWindowError, match="no display"):
+        ow.OverlayWindow()
+    # a display that does not exist: the probe child aborts, this process does not
+    monkeypatch.setenv("DISPLAY", ":987")
+    with pytest.raises(ow.OverlayWindowError, match="use --headless"):
+        ow.check_display()
+    assert ow._DISPLAY_OK is None

@@ -342,9 +342,11 @@ def capture(
 
 @app.command("demo")
 def demo(
-    headless: Annotated[bool, typer.Option("--headless/--window", help="no overlay window (the default)")] = True,
+    headless: Annotated[bool, typer.Option("--headless/--window",
+                                           help="no overlay window (the default); --window shows igate fly's overlay (needs a display)")] = True,
     seed: Annotated[int, typer.Option(help="seed recorded in the manifest")] = 0,
-    speed: Annotated[float, typer.Option(help="emulator time scale (only 1.0 is supported yet)")] = 1.0,
+    speed: Annotated[float, typer.Option(help="time scale shared by the emulator and the host: 0.5 = half speed "
+                                              "(for a slow host), 2 = twice as fast; 0.1 to 4")] = 1.0,
     out: Annotated[Optional[str], typer.Option(help="runs directory (default run.runs_dir)")] = None,
     classifier: Annotated[str, typer.Option(help="rule, or svm (trained first on the bundled hand photos)")] = "rule",
     config: ConfigOpt = None,

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from igate.clock import SYSTEM_CLOCK
+from igate.clock import SYSTEM_CLOCK, ScaledClock
 from igate.config import Config
 from igate.errors import UserError
 
@@ -57,9 +57,19 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
 
     say = progress or (lambda m: log.info(m))
     if not opts.headless:
-        say("note: the demo runs headless (no overlay window is implemented yet)")
+        from igate.runtime.overlay_window import check_display
+
+        check_display()  # no display: a one-line error before the emulator starts
+    clock: Any = SYSTEM_CLOCK
     if opts.speed != 1.0:
-        raise DemoError("--speed other than 1.0 is not supported yet: the host pipeline runs in real time")
+        try:
+            clock = ScaledClock(opts.speed)
+        except ValueError as e:
+            raise DemoError(f"--speed {opts.speed!r}: expected a time scale from {ScaledClock.MIN_SPEED} "
+                            f"to {ScaledClock.MAX_SPEED} (1.0 = real time)") from e
+        say(f"--speed {opts.speed:g}: the emulator and the host share one clock running {opts.speed:g}x real time "
+            "(latencies in the record are in scenario time; stage costs stay in real ms)"
+            + ("; above 1 this host may fall behind, and the audit decides" if opts.speed > 1 else ""))
     runs_dir = Path(opts.out) if opts.out else Path(cfg.run.runs_dir)
     runs_dir.mkdir(parents=True, exist_ok=True)
     from dataclasses import replace
@@ -68,7 +78,6 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
     model_path = None
     if opts.classifier == "svm":
         model_path = str(_train_svm_from_bundled(runs_dir, say))
-    clock = SYSTEM_CLOCK
     holder: dict[str, Any] = {}
     done = threading.Event()
 
@@ -86,7 +95,7 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
         if s is not None:
             s.stop()
 
-    scene, script = build_scene(clock=clock, speed=opts.speed, on_step=on_step, on_done=on_done, progress=say)
+    scene, script = build_scene(clock=clock, on_step=on_step, on_done=on_done, progress=say)
     say("step 1: starting the emulator (loopback 127.0.0.2) with the operator, a bystander and a hand")
     emu = start_local_emulator(clock=clock, scene=scene)
     script.emulator = emu
@@ -99,7 +108,7 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
         run_dir = run_fly(
             cfg,
             FlyOptions(drone="emulator", camera="drone", classifier=opts.classifier, model_path=model_path,
-                       headless=True, emulator=emu, max_duration_s=opts.max_duration_s,
+                       headless=opts.headless, emulator=emu, max_duration_s=opts.max_duration_s, clock=clock,
                        command_line=["igate", "demo"]),
             progress=say, session_hook=hook,
         )

@@ -93,13 +93,15 @@ class DemoScript:
     """The scenario as a state machine called before each rendered frame.
 
     ``emulator`` gives the true pose and the battery setter; ``clock`` is the
-    shared monotonic clock (the emulator and the host run in one process);
+    shared monotonic clock (the emulator and the host run in one process; under
+    ``igate demo --speed`` a :class:`~igate.clock.ScaledClock`, so the script's
+    durations below stay in scenario seconds);
     ``on_step(step)`` is called when a step closes (the demo writes it as a trial);
     ``on_done()`` when the scenario is over.
     """
 
     def __init__(self, scene: Scene, *, operator: Billboard, bystander: Billboard, hand: Billboard,
-                 hands: dict[str, np.ndarray], clock: Any, speed: float = 1.0,
+                 hands: dict[str, np.ndarray], clock: Any,
                  on_step: Callable[[Step], None] | None = None, on_done: Callable[[], None] | None = None,
                  progress: Callable[[str], None] | None = None, scenario: bool = True) -> None:
         self.scene = scene
@@ -109,7 +111,6 @@ class DemoScript:
         self.hand = hand
         self.hands = hands
         self.clock = clock
-        self.speed = speed
         self.emulator: Any = None
         self.on_step = on_step or (lambda s: None)
         self.on_done = on_done or (lambda: None)
@@ -125,9 +126,6 @@ class DemoScript:
         self.events: list[tuple[float, str]] = []
 
     # --------------------------------------------------------------- helpers
-    def _dur(self, s: float) -> float:
-        return s / self.speed
-
     def _pose(self):
         p = self.emulator.pose
         return p() if callable(p) else p
@@ -192,13 +190,13 @@ class DemoScript:
         elif self.phase == "standing":
             # The follow step's window opens once the takeoff has completed (the climb
             # to 0.8 m takes ~1.6 s after the aircraft passes 0.5 m, plus the reply).
-            if age >= self._dur(2.5):
+            if age >= 2.5:
                 self._enter("follow", "  following")
                 self._open("follow", cue="standoff", expected="")
         elif self.phase == "follow":
             if not self.scenario:
                 return  # `igate fly --drone emulator`: the operator stays; the user flies
-            if age >= self._dur(15.0):
+            if age >= 15.0:
                 self._enter("gestures", "step 3: the operator's gestures (UP, LEFT, RIGHT, DOWN)")
                 self._queue = []
                 for g in ("UP", "LEFT", "RIGHT", "DOWN"):
@@ -206,7 +204,7 @@ class DemoScript:
                     self._queue.append((4.0, "rest", ""))
                 self._next_gesture()
         elif self.phase == "gestures":
-            if now - self._t_item >= self._dur(self._queue[0][0]):
+            if now - self._t_item >= self._queue[0][0]:
                 self._queue.pop(0)
                 if self._queue:
                     self._next_gesture()
@@ -218,23 +216,23 @@ class DemoScript:
                     self._enter("bystander", "step 4: the operator leaves; a bystander's face and hand")
                     self._open("bystander", cue="bystander", expected="")
         elif self.phase == "bystander":
-            if age >= self._dur(3.0) and not self.hand.visible:
+            if age >= 3.0 and not self.hand.visible:
                 self._place_hand("UP")
-            if self.hand.visible and age >= self._dur(5.5) and self.hand.image is self.hands["UP"]:
+            if self.hand.visible and age >= 5.5 and self.hand.image is self.hands["UP"]:
                 self._place_hand("LEFT")
-            if age >= self._dur(8.0):
+            if age >= 8.0:
                 self.hand.visible = False
                 self.bystander.visible = False
                 self._close()
                 self._enter("search", "step 5: nobody in view: the search sweep after 10 s")
                 self._open("search", cue="nobody", expected="HOVER->SEARCH")
         elif self.phase == "search":
-            if age >= self._dur(10.0 + 28.0 + 3.0):
+            if age >= 10.0 + 28.0 + 3.0:
                 self._close()
                 self.emulator.set_battery(15.0)
                 self._enter("failsafe", "step 6: the battery reaches 15%: failsafe landing")
         elif self.phase == "failsafe":
-            if not airborne and p.z_m < 0.02 and age >= self._dur(6.0):
+            if not airborne and p.z_m < 0.02 and age >= 6.0:
                 self._enter("end", "scenario complete")
                 self.done = True
                 self.on_done()
@@ -256,7 +254,7 @@ def fly_scene(*, clock: Any) -> tuple[Scene, DemoScript]:
     return build_scene(clock=clock, scenario=False)
 
 
-def build_scene(*, clock: Any, speed: float = 1.0, **kw: Any) -> tuple[Scene, DemoScript]:
+def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
     scene = Scene()
     operator = scene.add(face_billboard("grace_hopper", distance_m=OPERATOR_DISTANCE_M,
                                         face_height_m=CROUCH_FACE_HEIGHT_M, name="operator"))
@@ -267,6 +265,6 @@ def build_scene(*, clock: Any, speed: float = 1.0, **kw: Any) -> tuple[Scene, De
     hand = scene.add(Billboard(hands["UP"], (0.0, 0.5, 0.8), HAND_CUTOUT_HEIGHT_M * hands["UP"].shape[1] / hands["UP"].shape[0],
                                name="hand", visible=False))
     script = DemoScript(scene, operator=operator, bystander=bystander, hand=hand, hands=hands,
-                        clock=clock, speed=speed, **kw)
+                        clock=clock, **kw)
     scene.script = script
     return scene, script

@@ -55,7 +55,7 @@ import threading
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from igate.clock import SYSTEM_CLOCK, Clock
+from igate.clock import SYSTEM_CLOCK, Clock, real_seconds
 from igate.drone.protocol import (
     ProtocolError,
     Reply,
@@ -408,7 +408,7 @@ class TelloLink:
                 try:
                     wait = end - self._clock.now()
                     if wait > 0:
-                        sock.settimeout(wait)
+                        sock.settimeout(real_seconds(self._clock, wait))
                     else:
                         sock.setblocking(False)
                     data, addr = sock.recvfrom(2048)
@@ -472,7 +472,7 @@ class TelloLink:
             if remaining <= 0:
                 self.commands.append(CommandRecord(t_sent, text, attempt, "timeout", None, now))
                 return None, None
-            sock.settimeout(min(remaining, _POLL_S) if verifier is not None else remaining)
+            sock.settimeout(real_seconds(self._clock, min(remaining, _POLL_S) if verifier is not None else remaining))
             try:
                 data, addr = sock.recvfrom(2048)
             except socket.timeout:

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from igate.threads import join_bounded
-from igate.clock import SYSTEM_CLOCK, Clock, SystemClock
+from igate.clock import SYSTEM_CLOCK, Clock, is_real_time, real_seconds
 from igate.drone.protocol import format_command
 
 log = logging.getLogger(__name__)
@@ -277,9 +277,13 @@ class RcSender:
         self._thread.start()
 
     def _run(self) -> None:
-        # Real clock: wait on the stop event so stop() is immediate; a fake clock advances.
-        real = isinstance(self._clock, SystemClock)
-        sleep = self._stop.wait if real else self._clock.sleep
+        # Real (or scaled real) clock: wait on the stop event so stop() is immediate;
+        # a fake clock advances.
+        if is_real_time(self._clock):
+            def sleep(duration_s: float) -> None:
+                self._stop.wait(real_seconds(self._clock, duration_s))
+        else:
+            sleep = self._clock.sleep
         while not self._stop.is_set():
             try:
                 self._step(sleep)

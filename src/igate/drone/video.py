@@ -49,7 +49,7 @@ import numpy as np
 from av.codec.context import Flags as _CodecFlags
 
 from igate.threads import join_bounded
-from igate.clock import SYSTEM_CLOCK, Clock
+from igate.clock import SYSTEM_CLOCK, Clock, real_seconds
 from igate.perception.types import Frame
 
 log = logging.getLogger(__name__)
@@ -358,8 +358,9 @@ class LatestFrameBuffer:
     def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None:
         """The newest frame if its seq is > ``newer_than_seq`` (any frame if None).
 
-        Waits up to ``timeout_s`` of real time for one (0 = do not wait) and returns
-        None if there is none.  Marks the frame consumed.
+        Waits up to ``timeout_s`` of clock time (real seconds divided by a scaled
+        clock's speed) for one (0 = do not wait) and returns None if there is none.
+        Marks the frame consumed.
         """
 
         def ready() -> bool:
@@ -367,7 +368,7 @@ class LatestFrameBuffer:
 
         with self._cond:
             if not ready() and timeout_s > 0:
-                self._cond.wait_for(ready, timeout=timeout_s)
+                self._cond.wait_for(ready, timeout=real_seconds(self._clock, timeout_s))
             if not ready():
                 return None
             frame = self._frame
@@ -563,7 +564,7 @@ class VideoReceiver:
             else:
                 wait_s = 0.1  # bounds close() latency and the watchdog's resolution
             try:
-                sock.settimeout(wait_s)
+                sock.settimeout(real_seconds(self._clock, wait_s))
                 data, addr = sock.recvfrom(65536)
             except (socket.timeout, BlockingIOError):
                 data, addr = None, None

@@ -65,6 +65,9 @@ class FlyOptions:
     drone_ip: str | None = None
     local_ip: str | None = None
     emulator: Any = None  # an already running emulator (demo/tests)
+    # The clock the host runs on when not deterministic; the demo passes the
+    # ScaledClock it shares with its emulator (``igate demo --speed``).
+    clock: Clock | None = None
     command_line: list[str] = field(default_factory=lambda: list(sys.argv))
 
 
@@ -224,12 +227,16 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
     if kind == "drone" and opts.drone == "none":
         raise FlyError("--camera drone needs a drone: use --drone tello|emulator, or --camera webcam/FILE")
     deterministic = kind == "file" and not opts.realtime and opts.drone == "none"
-    clock: Clock = FakeClock(start_s=0.0) if deterministic else SYSTEM_CLOCK
+    clock: Clock = FakeClock(start_s=0.0) if deterministic else (opts.clock or SYSTEM_CLOCK)
     if opts.protocol not in (None, "cued-holds"):
         raise FlyError(f"--protocol {opts.protocol!r}: expected 'cued-holds' (other trial scripts: --trials FILE)")
     if opts.protocol == "cued-holds" and opts.drone != "none" and not opts.hover_lock:
         raise FlyError("--protocol cued-holds in flight needs --hover-lock: a sustained directional command "
                        "translates ~3.9 m in 6 s, so the paper held the transmitted RC at zero")
+    if not opts.headless:
+        from igate.runtime.overlay_window import check_display
+
+        check_display()  # before anything starts: no display must be a clear error, never an abort
     if opts.record_video and kind == "webcam":
         raise FlyError("--record-video keeps the drone's raw H.264 (or references a video file); "
                        "a webcam has no H.264 stream to keep")
@@ -288,6 +295,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             biometric_video=opts.record_video,
             extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
                            "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
+                           # seconds of run time per real second (1.0 unless `igate demo --speed`)
+                           "time_scale": float(getattr(clock, "speed", 1.0)),
                            "protocol": opts.protocol, "trials": opts.trials},
                    "recording": recording},
         ))

@@ -121,12 +121,46 @@ def render_overlay(model: OverlayModel, *, image_bgr: np.ndarray | None = None) 
     return img
 
 
+_DISPLAY_OK: bool | None = None
+
+
+def check_display(*, timeout_s: float = 15.0) -> None:
+    """Raise :class:`OverlayWindowError` unless a highgui window can be opened here.
+
+    OpenCV's Qt backend does not raise when there is no display: it prints "could not
+    connect to display" and *aborts the process* (SIGABRT, exit 134), which would
+    end a flight without landing.  So a child process opens (and closes) a window
+    first; only when that exits cleanly does this process touch highgui.  The
+    verdict is cached (one probe, ~0.5 s, per process).
+    """
+    global _DISPLAY_OK
+    if _DISPLAY_OK:
+        return
+    import os
+    import subprocess
+    import sys
+
+    if sys.platform.startswith("linux") and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        raise OverlayWindowError("cannot open the overlay window: no display (DISPLAY is not set); use --headless")
+    probe = "import cv2; cv2.namedWindow('igate-probe'); cv2.waitKey(1); cv2.destroyAllWindows()"
+    try:
+        r = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        raise OverlayWindowError(f"cannot open the overlay window: the display probe hung for {timeout_s:.0f} s; "
+                                 "use --headless") from None
+    if r.returncode != 0:
+        why = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[0]
+        raise OverlayWindowError(f"cannot open the overlay window ({why}); is there a display? use --headless")
+    _DISPLAY_OK = True
+
+
 class OverlayWindow:
     """A highgui window: ``show(model)`` draws and returns the key code (-1: none)."""
 
     def __init__(self, *, name: str = WINDOW_NAME) -> None:
         import cv2
 
+        check_display()
         self.name = name
         try:
             cv2.namedWindow(name, cv2.WINDOW_NORMAL)
