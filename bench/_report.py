@@ -40,6 +40,7 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
     e2e = b.get("e2e") or {}
     dflt = _g(e2e, "conditions.gil_default") or {}
     short = _g(e2e, "conditions.gil_short") or {}
+    lite = _g(e2e, "conditions.hands_lite") or {}
     st = _g(b.get("stages"), "stages") or {}
     sl = b.get("stream_latency") or {}
     peer = b.get("peer") or {}
@@ -61,18 +62,21 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
 
     L += ["## End to end (bench/e2e.py)", "",
           f"`run_fly` on the emulator's 30 fps 960x720 stream, full pipeline, aircraft airborne, operator + a real "
-          f"hand in view; {e2e.get('pairs')} pairs of {e2e.get('window_s')} s windows alternating the GIL switch "
-          f"interval (default {_f(_g(dflt, 'gil_switch_interval_s'), 3)} s vs short {_f(_g(short, 'gil_switch_interval_s'), 3)} s). "
+          f"hand in view; {e2e.get('pairs')} rounds of {e2e.get('window_s')} s windows rotating three conditions: "
+          f"the deployed configuration (GIL switch interval {_f(_g(dflt, 'gil_switch_interval_s'), 3)} s, MediaPipe's full hand "
+          f"landmark model), a short switch interval ({_f(_g(short, 'gil_switch_interval_s'), 3)} s), and the lite hand model "
+          "(`perception.hand_model_complexity = 0`, default interval). "
           "Definitions (igate/runlog/schema.py): camera-to-command = t_setpoint − t_rx (last datagram of the frame); "
           "frame age = t_consume − t_rx; transmit wait = t_sent − t_setpoint; RC jitter = |t_send_i − (t_0 + i·100 ms)|.", "",
-          "| figure | ours, default GIL | ours, short GIL | paper (i7-9750H) | target | default / short |",
-          "|---|---|---|---|---|---|"]
+          "| figure | ours, deployed | ours, short GIL | ours, lite hand model | paper (i7-9750H) | target "
+          "| deployed / short / lite |",
+          "|---|---|---|---|---|---|---|"]
 
     def row(label: str, path: str, paper: str, lim: float | None, *, le: bool = True) -> None:
-        a, s_ = _g(dflt, path), _g(short, path)
+        a, s_, l_ = _g(dflt, path), _g(short, path), _g(lite, path)
         tgt = "–" if lim is None else (f"≤ {lim:g}" if le else f"≥ {lim:g}")
-        met = "–" if lim is None else f"{_met(a, lim, le=le)} / {_met(s_, lim, le=le)}"
-        L.append(f"| {label} | {_f(a)} | {_f(s_)} | {paper} | {tgt} | {met} |")
+        met = "–" if lim is None else f"{_met(a, lim, le=le)} / {_met(s_, lim, le=le)} / {_met(l_, lim, le=le)}"
+        L.append(f"| {label} | {_f(a)} | {_f(s_)} | {_f(l_)} | {paper} | {tgt} | {met} |")
 
     row("camera-to-command median, ms", "camera_to_command.median_ms", "18.6", 15)
     row("camera-to-command p95, ms", "camera_to_command.p95_ms", "55.2", 40)
@@ -80,6 +84,7 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
     row("  … on hand frames, median ms", "camera_to_command_by_stage.hands.median_ms", "–", None)
     row("  … on face frames, median ms", "camera_to_command_by_stage.faces.median_ms", "–", None)
     row("  … on frames with neither, median ms", "camera_to_command_by_stage.none.median_ms", "–", None)
+    row("hand landmarks stage median, ms", "stages.hands.median_ms", "24.4–26.7", None)
     row("sustained (consumed) fps", "consumed_fps", "22.3", 29.0, le=False)
     row("emulator sent fps", "emulator_sent_fps", "–", None)
     row("dropped frames (buffer overwrites)", "dropped_frames", "–", None)
@@ -96,7 +101,7 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
     row("RC |interval − 100 ms| p99, ms", "rc_interval_abs_error.p99_ms", "–", None)
     row("largest gap between decisions, ms", "decision_gap.max_ms", "–", 100)
     row("gate updates per s", "gate_updates_per_s", "–", None)
-    L += ["", f"Modes in the windows: default {dflt.get('modes')}, short {short.get('modes')}. "
+    L += ["", f"Modes in the windows: deployed {dflt.get('modes')}, short {short.get('modes')}, lite {lite.get('modes')}. "
           f"Run directory: `{e2e.get('run_dir')}` (temporary).", ""]
 
     L += ["## Per stage, conditioned on execution", "",

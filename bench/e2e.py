@@ -8,11 +8,15 @@ sender at 10 Hz, writing the run directory.  The emulator runs in a child proces
 the bundled real pointing hand appearing 2 s in every 6 s (UP, then DOWN, ...), so
 the loop passes through FACE_FOLLOW and GESTURE.  The aircraft takes off first.
 
-Side by side in one session: after a warm-up, windows alternate between CPython's
-default GIL switch interval (5 ms) and a short one (``--short-gil-ms``, default 1 ms;
+Side by side in one session: after a warm-up, windows rotate through three
+conditions so all see the same load drift: CPython's default GIL switch interval
+(5 ms, the deployed configuration); a short one (``--short-gil-ms``, default 1 ms;
 ``sys.setswitchinterval`` in this process, the mechanism behind
-``RcSender.start(gil_switch_interval_s=...)``), so both conditions see the same load
-drift.  Every figure is read from the run directory (``bench/_runstats.py``).
+``RcSender.start(gil_switch_interval_s=...)``); and MediaPipe's lite hand landmark
+model (``perception.hand_model_complexity = 0``, default GIL) swapped in for the full
+one — the single-threaded hand stage is what bounds camera-to-command on hand
+frames (12-16 ms of ~20), and this measures what the lighter model buys.  Every
+figure is read from the run directory (``bench/_runstats.py``).
 
     python -m bench.e2e [--quick] [--json-out PATH]
 """
@@ -76,12 +80,21 @@ def main(argv: list[str] | None = None) -> int:
     windows: list[tuple[str, float, float]] = []
 
     def controller(session: Any, emu: Any) -> None:
+        import numpy as np
+
+        from igate.perception.hands import HandDetector
+
+        full = session.perception.hand_detector
+        lite = HandDetector(model_complexity=0)
+        lite.detect(_warmup_frame(np))  # the first call of a graph costs ~300 ms
         t = time.monotonic() + warmup_s
         sleep_until(t, session._stop)
         try:
             for k in range(pairs):
-                for label, interval in (("gil_default", default_gil_s), ("gil_short", short_gil_s)):
+                for label, interval, hands in (("gil_default", default_gil_s, full), ("gil_short", short_gil_s, full),
+                                               ("hands_lite", default_gil_s, lite)):
                     sys.setswitchinterval(interval)
+                    session.perception.hand_detector = hands
                     # 0.5 s settle after the switch so a window holds only its own condition
                     t0 = time.monotonic() + 0.5
                     t1 = t0 + window_s
@@ -89,8 +102,9 @@ def main(argv: list[str] | None = None) -> int:
                     windows.append((label, t0, t1))
         finally:
             sys.setswitchinterval(default_gil_s)
+            session.perception.hand_detector = full
 
-    budget_s = warmup_s + pairs * 2 * (window_s + 0.5) + 20.0
+    budget_s = warmup_s + pairs * 3 * (window_s + 0.5) + 20.0
     t_start = time.monotonic()
     run_dir, emu = run_session(scene={"kind": "faces", "n": 1, "hand": True, "hand_on_s": 2.0, "hand_period_s": 6.0},
                                controller=controller, max_duration_s=budget_s)
@@ -100,20 +114,21 @@ def main(argv: list[str] | None = None) -> int:
     per_window = [{"label": lab, "t0": t0, "t1": t1, **window_figures(run, t0, t1, emu_frames=emu_frames)}
                   for lab, t0, t1 in windows]
     by_cond: dict[str, Any] = {}
-    for label in ("gil_default", "gil_short"):
+    for label in ("gil_default", "gil_short", "hands_lite"):
         ws = [w for w in windows if w[0] == label]
         if not ws:
             continue
         # pooled figures over all windows of one condition (rows of each window only)
         pooled = _pooled(run, ws, emu_frames)
         pooled["targets"] = judge(pooled)
-        pooled["gil_switch_interval_s"] = default_gil_s if label == "gil_default" else short_gil_s
+        pooled["gil_switch_interval_s"] = short_gil_s if label == "gil_short" else default_gil_s
+        pooled["hand_model_complexity"] = 0 if label == "hands_lite" else 1
         by_cond[label] = pooled
     result = {
         "bench": "e2e",
         "what": "run_fly on the emulator (child process), 30 fps 960x720 H.264 over loopback UDP, "
                 "hands every 2nd / faces every 4th consumed frame, dlib embedder process, gate, arbiter, RC 10 Hz; "
-                "windows alternate the GIL switch interval",
+                "windows rotate: default GIL, short GIL, lite hand model",
         "quick": args.quick, "window_s": window_s, "pairs": pairs, "wall_s": round(wall_s, 1),
         "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
         "targets": TARGETS, "conditions": by_cond, "windows": per_window,
@@ -123,6 +138,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label}: fps {fig['consumed_fps']}, c2c {fig['camera_to_command']}, age {fig['frame_age']}, "
               f"rc_jitter {fig['rc_jitter']}, targets {fig['targets']}")
     return 0
+
+
+def _warmup_frame(np: Any) -> Any:
+    from igate.perception.types import Frame
+
+    return Frame(seq=-1, image_bgr=np.zeros((720, 960, 3), np.uint8), t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
 
 
 def _pooled(run: Any, windows: list[tuple[str, float, float]], emu_frames: list[dict[str, Any]]) -> dict[str, Any]:

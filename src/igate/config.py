@@ -222,6 +222,13 @@ class LinkConfig:
     # A frame whose size is an exact multiple of 1460 B has no short last datagram:
     # close it after this idle gap (under one 33 ms frame interval at 30 fps).
     video_idle_close_s: float = _f(0.02, float, "close a pending video access unit after this idle gap", lo=0.0, lo_open=True)
+    # A receiver thread needs the GIL once per datagram: a main thread running pure
+    # Python raised its stream latency from a median 6.6 to 43 ms; in a child process
+    # ('process', igate/drone/video_process.py) 26 ms.  But with IGate's own pipeline
+    # (MediaPipe releases the GIL) the extra process on 2 cores cost +1.5 ms
+    # camera-to-command and +0.9 ms frame age, so the thread is the default.
+    video_receiver: str = _f("thread", str, "where video is received and decoded (thread | process)",
+                             choices=("thread", "process"))
 
 
 @dataclass(frozen=True)

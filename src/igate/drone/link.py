@@ -55,7 +55,7 @@ import threading
 from dataclasses import dataclass
 from typing import Any, Callable
 
-from igate.clock import SYSTEM_CLOCK, Clock, real_seconds
+from igate.clock import SYSTEM_CLOCK, Clock, is_real_time, real_seconds
 from igate.drone.protocol import (
     ProtocolError,
     Reply,
@@ -233,6 +233,7 @@ class TelloLink:
         first_state_timeout_s: float = 3.0,
         video_watchdog_s: float = 2.0,
         video_idle_close_s: float = 0.02,
+        video_receiver: str = "thread",
         takeoff_done_height_cm: float = 20.0,
         motion_settle_s: float = 1.0,
         motion_not_started_s: float = 3.0,
@@ -255,6 +256,9 @@ class TelloLink:
         self.first_state_timeout_s = first_state_timeout_s
         self.video_watchdog_s = video_watchdog_s
         self.video_idle_close_s = video_idle_close_s
+        if video_receiver not in ("process", "thread"):
+            raise ValueError(f"video_receiver {video_receiver!r}: expected 'process' or 'thread'")
+        self.video_receiver = video_receiver
         self.takeoff_done_height_cm = takeoff_done_height_cm
         self.motion_settle_s = motion_settle_s
         self.motion_not_started_s = motion_not_started_s
@@ -263,7 +267,7 @@ class TelloLink:
         self._cmd_lock = threading.Lock()
         self._sock: socket.socket | None = None
         self.state: StateListener | None = None
-        self.video: VideoReceiver | None = None
+        self.video: Any = None  # VideoReceiver or ProcessVideoReceiver (same interface)
         self.rc = RcSender(self._transmit_rc, clock=clock, rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
         self._streaming = False
         self._connected = False
@@ -299,6 +303,7 @@ class TelloLink:
             idempotent_retries=lc.idempotent_retries, rc_rate_hz=cfg.control.rc_rate_hz,
             rc_ttl_s=lc.rc_ttl_s, first_state_timeout_s=lc.first_state_timeout_s,
             video_watchdog_s=lc.video_watchdog_s, video_idle_close_s=lc.video_idle_close_s,
+            video_receiver=lc.video_receiver,
             takeoff_done_height_cm=lc.takeoff_done_height_cm, motion_settle_s=lc.motion_settle_s,
             motion_not_started_s=lc.motion_not_started_s, rehandshake_after_s=lc.rehandshake_after_s,
         )
@@ -625,7 +630,11 @@ class TelloLink:
         if not self._connected:
             raise NotConnected("streamon: the link is not connected")
         if self.video is None:
-            self.video = VideoReceiver(
+            # A FakeClock cannot be shared with a child process: tests on one get the thread.
+            cls: Any = VideoReceiver
+            if self.video_receiver == "process" and is_real_time(self._clock):
+                from igate.drone.video_process import ProcessVideoReceiver as cls
+            self.video = cls(
                 local_ip=self.local_ip or "127.0.0.1", port=self.video_port, clock=self._clock,
                 source_ip=self.drone_ip, watchdog_s=self.video_watchdog_s,
                 idle_close_s=self.video_idle_close_s, on_stall=self.request_rehandshake,
