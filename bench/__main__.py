@@ -31,6 +31,8 @@ RESULTS = HERE / "results"
 #: name -> (timeout s full, timeout s quick), in run order
 BENCHES: dict[str, tuple[float, float]] = {
     "stream_latency": (120.0, 60.0),
+    "stream_latency_hands": (150.0, 60.0),
+    "stream_latency_python": (150.0, 60.0),
     "svm_predict": (180.0, 60.0),
     "stages": (400.0, 120.0),
     "peer": (400.0, 120.0),
@@ -39,9 +41,17 @@ BENCHES: dict[str, tuple[float, float]] = {
 }
 
 
+#: benchmark name -> (module, extra arguments) where one module runs under several conditions
+VARIANTS: dict[str, tuple[str, list[str]]] = {
+    "stream_latency_hands": ("stream_latency", ["--load", "hands"]),
+    "stream_latency_python": ("stream_latency", ["--load", "python"]),
+}
+
+
 def run_one(name: str, *, quick: bool, timeout_s: float, out_dir: Path) -> dict:
     out = out_dir / f"{name}.json"
-    cmd = [sys.executable, "-m", f"bench.{name}", "--json-out", str(out)] + (["--quick"] if quick else [])
+    module, extra = VARIANTS.get(name, (name, []))
+    cmd = [sys.executable, "-m", f"bench.{module}", *extra, "--json-out", str(out)] + (["--quick"] if quick else [])
     t0 = time.monotonic()
     print(f"== bench.{name} (timeout {timeout_s:.0f} s)", flush=True)
     log_path = out_dir / f"{name}.log"

@@ -158,6 +158,30 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
     L += ["", f"Our frame age at hand-out in the stream-latency run: {_g(sl, 'ours.frame_age_at_handout')}; "
           f"our decode there: {_g(sl, 'ours.decode')}.", ""]
 
+    # Stream latency under load: the same pair of clients while this process's main
+    # thread works (idle; MediaPipe Hands back to back; pure Python holding the GIL).
+    loads = [("idle main thread", sl), ("main thread runs MediaPipe Hands", b.get("stream_latency_hands") or {}),
+             ("main thread runs pure Python", b.get("stream_latency_python") or {})]
+    if any(_g(r, "ours.latency.n") for _, r in loads[1:]):
+        L += ["### Stream latency by main-thread load (bench/stream_latency.py --load)", "",
+              "Both clients in one process, same fanned-out stream; steady = from 2 s after djitellopy's reader "
+              "opened; session = every frame from streamon (djitellopy's av.open probe backlog included). "
+              "Targets: ours median ≤ 10 ms, ≤ ¼ of djitellopy's median, p95 ≤ 1/10 of djitellopy's p95.", "",
+              "| load | window | ours median / p95 ms | djitellopy median / p95 ms | median ratio | p95 ratio | targets met |",
+              "|---|---|---|---|---|---|---|"]
+        for label, r in loads:
+            for win, key, tkey in (("steady", "latency", "targets"), ("session", "latency_session", "targets_session")):
+                o = _g(r, f"ours.{key}") or {}
+                t = _g(r, f"djitellopy_BackgroundFrameRead.{key}") or {}
+                if not (o.get("n") and t.get("n")):
+                    continue
+                tg = _g(r, tkey) or {}
+                met = ", ".join(f"{k.replace('ours_', '')}: {'yes' if v else '**no**'}" for k, v in tg.items())
+                L.append(f"| {label} | {win} | {_f(o['median_ms'])} / {_f(o['p95_ms'])} | {_f(t['median_ms'])} / "
+                         f"{_f(t['p95_ms'])} | {_f(o['median_ms'] / t['median_ms'], 2)} | "
+                         f"{_f(o['p95_ms'] / t['p95_ms'], 3)} | {met} |")
+        L.append("")
+
     sc = _g(b.get("scaling"), "faces") or []
     if sc:
         L += ["## Scaling with faces in view (bench/scaling.py)", "",
