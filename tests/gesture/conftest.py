@@ -31,7 +31,7 @@ PHOTO_CLASSES = {
 
 @pytest.fixture(scope="session")
 def photo_session():
-    from gesture_data import data_path
+    from shared_testdata import data_path
 
     from igate.gesture.photos import landmarks_from_images, session_from_photos
 

@@ -11,7 +11,7 @@ import zipfile
 import numpy as np
 import pytest
 
-from gesture_data import data_path
+from shared_testdata import data_path
 from igate.gesture.artifact import ArtifactError, load_artifact, save_artifact
 from igate.gesture.features import features_matrix
 from igate.gesture.importers import import_kinivi_csv

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gesture_data import MEDIAPIPE_WARNINGS, data_path
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from igate.clock import FakeClock
 from igate.gesture.capture import CaptureError, capture_session, video_frames
 from igate.gesture.dataset import assemble_parts, load_session, parts_dir_for

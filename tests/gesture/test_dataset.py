@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gesture_data import MEDIAPIPE_WARNINGS
+from shared_testdata import MEDIAPIPE_WARNINGS
 from igate.gesture.dataset import (
     SCHEMA_VERSION,
     DatasetError,

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gesture_data import golden_rows
+from shared_testdata import golden_rows
 from igate.gesture.features import (
     FEATURE_DIMS,
     FeatureError,
@@ -30,7 +30,7 @@ def golden3d():
 def test_image_features_is_eq1_flattening_of_golden_rows(golden3d):
     import csv
 
-    from gesture_data import data_path
+    from shared_testdata import data_path
 
     with open(data_path("landmarks", "mediapipe_golden_landmarks.csv"), newline="") as f:
         raw = [r for r in csv.DictReader(f) if r["coord_space"] == "image_normalized" and r["z0"] != ""]

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gesture_data import data_path
+from shared_testdata import data_path
 from igate.gesture.artifact import ArtifactError, load_artifact
 from igate.gesture.dataset import DatasetError, split_contiguous
 from igate.gesture.features import features_matrix

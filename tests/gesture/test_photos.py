@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gesture_data import MEDIAPIPE_WARNINGS, data_path
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from igate.gesture.photos import (
     PhotoError,
     bundled_hand_photos,

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from gesture_data import MEDIAPIPE_WARNINGS, data_path, golden_rows
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path, golden_rows
 from igate.config import GestureConfig
 from igate.gesture.rule import RuleClassifier, RuleError
 from igate.perception.hands import hand_reading_from_landmarks

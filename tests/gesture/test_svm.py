@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from sklearn.model_selection import train_test_split
 
-from gesture_data import MEDIAPIPE_WARNINGS, data_path
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from igate.gesture.features import features_matrix
 from igate.gesture.importers import import_kinivi_csv
 from igate.gesture.labels import GESTURES

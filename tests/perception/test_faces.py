@@ -8,7 +8,7 @@ import pytest
 from igate.config import PerceptionConfig
 from igate.perception.faces import FaceDetector, PerceptionError
 from igate.perception.types import Frame
-from perception_data import MEDIAPIPE_WARNINGS, load_bgr
+from shared_testdata import MEDIAPIPE_WARNINGS, load_bgr
 
 pytestmark = MEDIAPIPE_WARNINGS
 

@@ -8,7 +8,7 @@ import pytest
 from igate.config import PerceptionConfig
 from igate.perception.hands import HandDetector, PerceptionError
 from igate.perception.types import Frame
-from perception_data import MEDIAPIPE_WARNINGS, golden_rows, load_bgr, small_video_frames
+from shared_testdata import MEDIAPIPE_WARNINGS, golden_rows, load_bgr, small_video_frames
 
 pytestmark = MEDIAPIPE_WARNINGS
 

@@ -8,7 +8,7 @@ import pytest
 from igate.perception import overlay
 from igate.perception.hands import hand_reading_from_landmarks
 from igate.perception.types import FaceDetection
-from perception_data import golden_rows
+from shared_testdata import golden_rows
 
 
 def test_skeleton_drawn_at_landmark_pixels():

@@ -10,7 +10,7 @@ from igate.config import PerceptionConfig
 from igate.perception.faces import FaceDetector
 from igate.perception.hands import HandDetector
 from igate.perception.pipeline import Perception, PerceptionConfigError
-from perception_data import MEDIAPIPE_WARNINGS, small_video_frames
+from shared_testdata import MEDIAPIPE_WARNINGS, small_video_frames
 
 pytestmark = MEDIAPIPE_WARNINGS
 

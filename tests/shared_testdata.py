@@ -1,4 +1,4 @@
-"""Test data helpers for this area: the public test data folder (../shared/data)."""
+"""Test data helpers shared by the test areas: the public test data folder (../shared/data)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-_REPO = Path(__file__).resolve().parents[2]
+_REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = Path(os.environ.get("IGATE_SHARED_DATA", _REPO.parent / "shared" / "data"))
 
 
