@@ -84,20 +84,15 @@ def main(argv: list[str] | None = None) -> int:
 
         from igate.perception.hands import HandDetector
 
-        from igate.perception.hands_process import ProcessHandDetector
-
         full = session.perception.hand_detector
         lite = HandDetector(model_complexity=0)
         lite.detect(_warmup_frame(np))  # the first call of a graph costs ~300 ms
-        proc = ProcessHandDetector()
-        proc.detect(_warmup_frame(np))
         t = time.monotonic() + warmup_s
         sleep_until(t, session._stop)
         try:
             for k in range(pairs):
                 for label, interval, hands in (("gil_default", default_gil_s, full), ("gil_short", short_gil_s, full),
-                                               ("hands_lite", default_gil_s, lite),
-                                               ("hands_process", default_gil_s, proc)):
+                                               ("hands_lite", default_gil_s, lite)):
                     sys.setswitchinterval(interval)
                     session.perception.hand_detector = hands
                     # 0.5 s settle after the switch so a window holds only its own condition
@@ -108,10 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             sys.setswitchinterval(default_gil_s)
             session.perception.hand_detector = full
-            time.sleep(0.2)  # let a call in flight on the swapped-out detector finish
-            proc.close()
 
-    budget_s = warmup_s + pairs * 4 * (window_s + 0.5) + 20.0
+    budget_s = warmup_s + pairs * 3 * (window_s + 0.5) + 20.0
     t_start = time.monotonic()
     run_dir, emu = run_session(scene={"kind": "faces", "n": 1, "hand": True, "hand_on_s": 2.0, "hand_period_s": 6.0},
                                controller=controller, max_duration_s=budget_s)
@@ -121,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
     per_window = [{"label": lab, "t0": t0, "t1": t1, **window_figures(run, t0, t1, emu_frames=emu_frames)}
                   for lab, t0, t1 in windows]
     by_cond: dict[str, Any] = {}
-    for label in ("gil_default", "gil_short", "hands_lite", "hands_process"):
+    for label in ("gil_default", "gil_short", "hands_lite"):
         ws = [w for w in windows if w[0] == label]
         if not ws:
             continue
@@ -130,13 +123,12 @@ def main(argv: list[str] | None = None) -> int:
         pooled["targets"] = judge(pooled)
         pooled["gil_switch_interval_s"] = short_gil_s if label == "gil_short" else default_gil_s
         pooled["hand_model_complexity"] = 0 if label == "hands_lite" else 1
-        pooled["hands_in_process"] = label == "hands_process"
         by_cond[label] = pooled
     result = {
         "bench": "e2e",
         "what": "run_fly on the emulator (child process), 30 fps 960x720 H.264 over loopback UDP, "
                 "hands every 2nd / faces every 4th consumed frame, dlib embedder process, gate, arbiter, RC 10 Hz; "
-                "windows rotate: default GIL, short GIL, lite hand model, hands in a child process",
+                "windows rotate: default GIL, short GIL, lite hand model",
         "quick": args.quick, "window_s": window_s, "pairs": pairs, "wall_s": round(wall_s, 1),
         "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
         "targets": TARGETS, "conditions": by_cond, "windows": per_window,

@@ -87,10 +87,6 @@ class PerceptionConfig:
     # Legacy Hands keeps only the previous ROI (no timestamps, no smoothing): after a gap
     # longer than this the graph is reset and re-detects (0.5 s ~ 7 hand calls at 15 Hz).
     hand_retrack_gap_s: float = _f(0.5, float, "reset MediaPipe Hands tracking after a frame gap longer than this", lo=0.0, lo_open=True)
-    # MediaPipe's process() re-takes the GIL for its output callbacks, so the host's other
-    # Python threads inflate it (12 ms isolated, ~16 ms in the pipeline): a child process
-    # gives the graph no Python neighbours (igate/perception/hands_process.py).
-    hands_in_process: bool = _f(False, bool, "run MediaPipe Hands in a child process (frames via shared memory)")
 
 
 @dataclass(frozen=True)

@@ -484,8 +484,6 @@ def build_perception(cfg: Config):
     from igate.perception.pipeline import Perception
 
     pc = cfg.perception
-    if pc.hands_in_process:
-        from igate.perception.hands_process import ProcessHandDetector as HandDetector  # noqa: F811
     return Perception(hands=HandDetector.from_config(pc), faces=FaceDetector.from_config(pc),
                       hands_every_n=pc.hands_every_n, faces_every_n=pc.faces_every_n,
                       faces_phase=pc.faces_phase)
