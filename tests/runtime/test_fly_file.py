@@ -88,9 +88,9 @@ def test_svm_without_model_refuses_to_arm(tmp_path: Path, shared_data: Path) -> 
     cfg = load_config(overrides=[f"run.runs_dir={str(runs)!r}"])
     video = shared_data / "videos" / "gesture_recognizer_test_video.mp4"
     with pytest.raises(FlyError, match="--model"):
-        run_fly(cfg, FlyOptions(drone="none", camera=str(video), classifier="svm"))
+        run_fly(cfg, FlyOptions(drone="none", camera=str(video), classifier="svm", headless=True))
     bad = tmp_path / "model.npz"
     bad.write_bytes(b"\x80\x04not an artifact")
     with pytest.raises(FlyError, match="refusing to arm.*pickle"):
-        run_fly(cfg, FlyOptions(drone="none", camera=str(video), classifier="svm", model_path=str(bad)))
+        run_fly(cfg, FlyOptions(drone="none", camera=str(video), classifier="svm", model_path=str(bad), headless=True))
     assert not runs.exists()  # refused before a run directory was created
