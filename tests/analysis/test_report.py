@@ -67,8 +67,10 @@ def test_markdown_trials_modes_search_narrator(md):
     assert "| 6.1 | 8.1 | 2 | SEARCH | 20 | nothing_seen: search: nothing seen |" in text
     assert "| 6.1 | 8.1 | 2 | 4 | 90 |" in text  # one episode, 4 yaw samples, 90 deg
     assert "| 5 | gguf:golden.gguf | 5 | 1 | 1 | 900 | 1100 |" in text
-    # failsafe: 5 decisions, first at 22.7 s with the battery at 15 %
-    assert "| 17 | 14 | 14 | 4.3 | 5 | 22.7 | 15 | 0 |" in text
+    # failsafe: 5 decisions, first at 22.7 s monotonic = 4.7 s after the svm run's first record
+    # (t0 = 18 s: report times are relative to each run's first record), battery 15 %
+    assert "| 17 | 14 | 14 | 4.3 | 5 | 4.7 | 15 | 0 |" in text
+    assert "(t0 = 18.000 s on the monotonic clock of the CSV tables)" in text
     assert "1 duplicate frame row(s) removed" in text
 
 

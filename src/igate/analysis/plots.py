@@ -30,15 +30,28 @@ def _png(fig: "plt.Figure") -> bytes:
     return buf.getvalue()
 
 
+T_LABEL = "t (s since the run's first record)"
+
+
+def run_t0(view: RunView) -> float:
+    """The origin of every time axis: the earliest timestamp among the run's decisions,
+    frames and telemetry (raw monotonic seconds are meaningless to a reader)."""
+    cands = [r["t"] for r in view.decisions[:1] if r.get("t") is not None]
+    cands += [f["t_rx"] for f in view.frames[:1] if f.get("t_rx") is not None]
+    cands += [r["t_rx"] for r in view.telemetry[:1] if r.get("t_rx") is not None]
+    return float(min(cands)) if cands else 0.0
+
+
 def mode_timeline(view: RunView) -> bytes | None:
     d = view.decisions
     if not d:
         return None
     fig, ax = plt.subplots(figsize=(8, 2.6))
     ys = [MODE_ORDER.index(r["mode"]) if r.get("mode") in MODE_ORDER else -1 for r in d]
-    ax.step([r["t"] for r in d], ys, where="post", color="tab:blue")
+    t0 = run_t0(view)
+    ax.step([r["t"] - t0 for r in d], ys, where="post", color="tab:blue")
     ax.set_yticks(range(len(MODE_ORDER)), MODE_ORDER)
-    ax.set_xlabel("t (s, monotonic)")
+    ax.set_xlabel(T_LABEL)
     ax.set_title(f"{view.name}: mode")
     ax.grid(alpha=0.3)
     return _png(fig)
@@ -49,15 +62,16 @@ def identity(view: RunView, *, tau_on: float | None, tau_off: float | None) -> b
     if not fr:
         return None
     fig, ax = plt.subplots(figsize=(8, 2.8))
-    sim = [(f["t_rx"], f["similarity"]) for f in fr if f.get("similarity") is not None]
+    t0 = run_t0(view)
+    sim = [(f["t_rx"] - t0, f["similarity"]) for f in fr if f.get("similarity") is not None]
     if sim:
         ax.plot([s[0] for s in sim], [s[1] for s in sim], "o", ms=3, label="similarity S_t")
-    ax.step([f["t_rx"] for f in fr], [1.0 if f.get("authorized") else 0.0 for f in fr], where="post",
+    ax.step([f["t_rx"] - t0 for f in fr], [1.0 if f.get("authorized") else 0.0 for f in fr], where="post",
             color="tab:green", alpha=0.7, label="authorized a_t")
     for tau, style in ((tau_on, "--"), (tau_off, ":")):
         if tau is not None:
             ax.axhline(tau, ls=style, color="grey", lw=1)
-    ax.set_xlabel("t (s)")
+    ax.set_xlabel(T_LABEL)
     ax.set_title(f"{view.name}: similarity and authorization")
     ax.legend(loc="lower right", fontsize=8)
     ax.grid(alpha=0.3)
@@ -69,11 +83,12 @@ def rc(view: RunView) -> bytes | None:
     if not d:
         return None
     fig, ax = plt.subplots(figsize=(8, 2.8))
-    t = [r["t"] for r in d]
+    t0 = run_t0(view)
+    t = [r["t"] - t0 for r in d]
     for col, label in (("cmd_lr", "lr"), ("cmd_fb", "fb"), ("cmd_ud", "ud"), ("cmd_yaw", "yaw")):
         ax.step(t, [r.get(col) or 0 for r in d], where="post", label=label)
     ax.set_ylim(-105, 105)
-    ax.set_xlabel("t (s)")
+    ax.set_xlabel(T_LABEL)
     ax.set_ylabel("rc")
     ax.set_title(f"{view.name}: RC setpoints (decisions)")
     ax.legend(loc="upper right", fontsize=8, ncol=4)
@@ -86,16 +101,17 @@ def battery(view: RunView, *, failsafe_times: Sequence[float]) -> bytes | None:
     if not tel:
         return None
     fig, ax = plt.subplots(figsize=(8, 2.8))
-    ax.plot([r["t_rx"] for r in tel], [r["battery_pct"] for r in tel], color="tab:orange", label="battery %")
+    t0 = run_t0(view)
+    ax.plot([r["t_rx"] - t0 for r in tel], [r["battery_pct"] for r in tel], color="tab:orange", label="battery %")
     ax2 = ax.twinx()
-    ax2.plot([r["t_rx"] for r in tel], [r.get("height_cm") or 0 for r in tel], color="tab:grey", alpha=0.6,
+    ax2.plot([r["t_rx"] - t0 for r in tel], [r.get("height_cm") or 0 for r in tel], color="tab:grey", alpha=0.6,
              label="height cm")
     ax2.set_ylabel("height (cm)")
     for iv in view.airborne:
-        ax.axvspan(iv.start, iv.end, color="tab:blue", alpha=0.08)
+        ax.axvspan(iv.start - t0, iv.end - t0, color="tab:blue", alpha=0.08)
     for tf in failsafe_times:
-        ax.axvline(tf, color="red", lw=1)
-    ax.set_xlabel("t (s)")
+        ax.axvline(tf - t0, color="red", lw=1)
+    ax.set_xlabel(T_LABEL)
     ax.set_ylabel("battery (%)")
     ax.set_title(f"{view.name}: battery, height, airborne (shaded), failsafe (red)")
     ax.grid(alpha=0.3)

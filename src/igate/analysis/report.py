@@ -180,7 +180,12 @@ def _stream(doc: Document, v: RunView) -> None:
               [[len(v.frames), v.duplicate_frames, sum(int(f.get("dropped_before") or 0) for f in v.frames),
                 _fig([v], "stream_fps", "value"), _fig([v], "consumed_fps", "value"), len(events)]])
     if events:
-        doc.table(["t (s)", "reconnect"], [[e.get("t"), e.get("detail")] for e in events])
+        doc.table(["t (s)", "reconnect"], [[_rel(v, e.get("t")), e.get("detail")] for e in events])
+
+
+def _rel(v: RunView, t: Any) -> Any:
+    """A run timestamp as seconds since the run's first record (the plots' origin too)."""
+    return None if t is None else float(t) - plots.run_t0(v)
 
 
 def mode_segments(v: RunView) -> list[dict[str, Any]]:
@@ -201,7 +206,7 @@ def _modes(doc: Document, v: RunView) -> None:
     doc.h(2, "Mode timeline")
     segs = mode_segments(v)
     doc.table(["start (s)", "end (s)", "duration (s)", "mode", "decisions", "entry reason"],
-              [[s["start"], s["end"], s["end"] - s["start"], s["mode"], s["decisions"],
+              [[_rel(v, s["start"]), _rel(v, s["end"]), s["end"] - s["start"], s["mode"], s["decisions"],
                 f"{s['reason']}: {s['reason_text']}" if s["reason_text"] else s["reason"]] for s in segs])
     doc.image(f"{v.name}-modes.png", plots.mode_timeline(v), "mode over time")
 
@@ -227,7 +232,7 @@ def _search(doc: Document, v: RunView) -> None:
         doc.p("No SEARCH episode.")
         return
     doc.table(["start (s)", "end (s)", "duration (s)", "yaw samples", "coverage (deg)"],
-              [[e.start, e.end, e.end - e.start, e.n_yaw_samples, e.coverage_deg] for e in v.episodes])
+              [[_rel(v, e.start), _rel(v, e.end), e.end - e.start, e.n_yaw_samples, e.coverage_deg] for e in v.episodes])
     doc.p(f"Median coverage {_s(_fig([v], 'search_yaw_coverage_deg', 'median'))} deg over "
           f"{len(v.episodes)} episode(s) (unwrapped signed yaw telemetry).")
 
@@ -239,7 +244,7 @@ def _battery(doc: Document, v: RunView) -> None:
     doc.table(["battery start", "battery end", "battery min", "airborne (s)", "failsafe decisions",
                "first failsafe t (s)", "battery at first failsafe", "takeoffs after failsafe"],
               [[bats[0] if bats else None, bats[-1] if bats else None, min(bats) if bats else None,
-                _fig([v], "airborne_s", "value"), len(fs), fs[0]["t"] if fs else None,
+                _fig([v], "airborne_s", "value"), len(fs), _rel(v, fs[0]["t"]) if fs else None,
                 fs[0].get("battery_pct") if fs else None, _fig([v], "takeoffs_after_failsafe", "count")]])
     doc.image(f"{v.name}-battery.png", plots.battery(v, failsafe_times=[fs[0]["t"]] if fs else []),
               "battery and height")
@@ -266,8 +271,8 @@ def _trials(doc: Document, v: RunView) -> None:
         return
     doc.table(["trial", "kind", "cue", "t_start", "t_end", "valid", "exclusion", "expected", "passed",
                "transition at (s)"],
-              [[o.trial_id, o.kind, o.cue, o.t_start, o.t_end, o.valid, o.exclusion or "", o.expected_transition,
-                o.passed, o.transition_t] for o in v.trials])
+              [[o.trial_id, o.kind, o.cue, _rel(v, o.t_start), _rel(v, o.t_end), o.valid, o.exclusion or "",
+                o.expected_transition, o.passed, _rel(v, o.transition_t)] for o in v.trials])
     valid = [o for o in v.trials if o.valid]
     judged = [o for o in valid if o.passed is not None]
     doc.p(f"{len(valid)} of {len(v.trials)} trials valid ({len(v.trials) - len(valid)} excluded); "
@@ -291,6 +296,11 @@ def _run_header(doc: Document, v: RunView) -> None:
                 f"{clf.get('name')} {clf.get('feature_variant') or ''}".strip(),
                 f"{emb.get('name')} ({emb.get('crop')})",
                 f"{v.cfg('perception', 'hands_every_n', None)}/{v.cfg('perception', 'faces_every_n', None)}"]])
+    scale = (m.get("fly") or {}).get("time_scale", 1.0)
+    doc.p(f"Times below are seconds since the run's first record (t0 = {plots.run_t0(v):.3f} s on the "
+          "monotonic clock of the CSV tables)"
+          + (f"; the run used a time scale of {scale:g} (`igate demo --speed`), so they are scenario seconds."
+             if scale not in (None, 1.0) else "."))
     for w in v.run.warnings:
         doc.p(f"Warning: {w}")
     if v.duplicate_frames:
