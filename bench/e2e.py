@@ -80,13 +80,11 @@ def main(argv: list[str] | None = None) -> int:
     windows: list[tuple[str, float, float]] = []
 
     def controller(session: Any, emu: Any) -> None:
-        import numpy as np
-
         from igate.perception.hands import HandDetector
 
         full = session.perception.hand_detector
         lite = HandDetector(model_complexity=0)
-        lite.detect(_warmup_frame(np))  # the first call of a graph costs ~300 ms
+        lite.detect(_warmup_frame())  # the first call of a graph costs ~300 ms
         t = time.monotonic() + warmup_s
         sleep_until(t, session._stop)
         try:
@@ -140,7 +138,9 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _warmup_frame(np: Any) -> Any:
+def _warmup_frame() -> Any:
+    import numpy as np
+
     from igate.perception.types import Frame
 
     return Frame(seq=-1, image_bgr=np.zeros((720, 960, 3), np.uint8), t_rx=0.0, t_decoded=0.0, decode_ms=0.0)

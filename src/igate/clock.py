@@ -112,7 +112,8 @@ class ScaledClock:
     camera-to-command, frame age, transmit wait) is in scaled time.
 
     ``monotonic`` and ``real_sleep`` are injectable so tests check the arithmetic
-    without waiting.
+    without waiting; ``origin_real`` rebuilds another process's clock (the same
+    anchor gives the same time).
     """
 
     #: 0.1x keeps a 2-minute demo under 20 minutes; 4x gives MediaPipe ~4 real ms per
@@ -121,14 +122,14 @@ class ScaledClock:
     MAX_SPEED = 4.0
 
     def __init__(self, speed: float, *, monotonic: Callable[[], float] = time.monotonic,
-                 real_sleep: Callable[[float], None] = time.sleep) -> None:
+                 real_sleep: Callable[[float], None] = time.sleep, origin_real: float | None = None) -> None:
         speed = float(speed)
         if not (self.MIN_SPEED <= speed <= self.MAX_SPEED):  # also refuses NaN
             raise ValueError(f"time scale (speed) {speed!r}: expected {self.MIN_SPEED} to {self.MAX_SPEED}")
         self.speed = speed
         self._monotonic = monotonic
         self._real_sleep = real_sleep
-        self._origin_real = monotonic()
+        self._origin_real = monotonic() if origin_real is None else float(origin_real)
 
     def now(self) -> float:
         return self._origin_real + (self._monotonic() - self._origin_real) * self.speed
@@ -136,6 +137,11 @@ class ScaledClock:
     def sleep(self, duration_s: float) -> None:
         if duration_s > 0:
             self._real_sleep(duration_s / self.speed)
+
+    @property
+    def origin_real(self) -> float:
+        """The real monotonic time at which this clock read the same as the real one."""
+        return self._origin_real
 
     def __repr__(self) -> str:
         return f"ScaledClock(speed={self.speed})"

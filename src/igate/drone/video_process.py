@@ -71,7 +71,7 @@ _ZERO_STATS = VideoStats(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
 def clock_spec(clock: Clock) -> tuple:
     """How to rebuild ``clock`` in a child process (real-time clocks only)."""
     if isinstance(clock, ScaledClock):
-        return ("scaled", clock.speed, clock._origin_real)
+        return ("scaled", clock.speed, clock.origin_real)
     if isinstance(clock, SystemClock):
         return ("system",)
     raise TypeError(f"{clock!r} cannot be shared with a child process (use the thread receiver)")
@@ -79,9 +79,7 @@ def clock_spec(clock: Clock) -> tuple:
 
 def _clock_from_spec(spec: tuple) -> Clock:
     if spec[0] == "scaled":
-        c = ScaledClock(spec[1])
-        c._origin_real = spec[2]  # the parent's anchor: both processes read the same time
-        return c
+        return ScaledClock(spec[1], origin_real=spec[2])  # the parent's anchor: the same time
     return SYSTEM_CLOCK
 
 
