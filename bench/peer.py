@@ -78,6 +78,7 @@ class OursPipeline:
     def __init__(self, cfg: Any) -> None:
         from igate.gesture.rule import RuleClassifier
         from igate.identity.dlib_embedder import DlibCropper
+        from igate.perception.color import bgr_to_rgb
         from igate.runtime.fly import build_perception
 
         self.perception = build_perception(cfg)
@@ -86,13 +87,14 @@ class OursPipeline:
         self.max_faces = cfg.identity.max_faces_embedded
         self.faces_embedded = 0
         self.labels: list[str] = []
+        self._bgr_to_rgb = bgr_to_rgb
 
     def step(self, frame: Any) -> None:
         pr = self.perception.process(frame)
         if pr.hands.ran:
             self.labels.append(self.rule.update(pr.hand, t_s=frame.t_rx).label)
         if pr.faces.ran and pr.face_list:
-            rgb = np.ascontiguousarray(frame.image_bgr[:, :, ::-1])
+            rgb = self._bgr_to_rgb(frame.image_bgr)
             for d in sorted(pr.face_list, key=lambda f: f.area_frac, reverse=True)[: self.max_faces]:
                 self.cropper.prepare(rgb, d)
                 self.faces_embedded += 1

@@ -65,6 +65,7 @@ def main(argv: list[str] | None = None) -> int:
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.onnx_embedder import ArcFaceCropper, ArcFaceOnnxEmbedder
     from igate.identity.worker import EmbedderWorker
+    from igate.perception.color import bgr_to_rgb
     from igate.perception.faces import FaceDetector
     from igate.perception.hands import HandDetector
     from igate.perception.types import Frame
@@ -95,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
                 fs = faces.detect(f)
                 face_ms.append((time.perf_counter() - t0) * 1e3)
                 if fs:
-                    rgb = np.ascontiguousarray(f.image_bgr[:, :, ::-1])
+                    rgb = bgr_to_rgb(f.image_bgr)
                     face_jobs.append((rgb, tuple(fs[:1])))
                     for d in fs:
                         t0 = time.perf_counter()

@@ -158,3 +158,26 @@ def is_real_time(clock: Clock) -> bool:
     """True when ``clock`` follows real time (possibly scaled), so blocking primitives
     (``Event.wait``) can stand in for ``clock.sleep``; False for a FakeClock."""
     return isinstance(clock, (SystemClock, ScaledClock))
+
+
+def clock_spec(clock: Clock) -> tuple:
+    """How to rebuild ``clock`` in a child process (real-time clocks only).
+
+    CLOCK_MONOTONIC is shared by the processes of one host, so a SystemClock is the
+    same clock everywhere and a ScaledClock is rebuilt with the parent's origin and
+    speed.  A FakeClock cannot cross a process boundary.
+    """
+    if isinstance(clock, ScaledClock):
+        return ("scaled", clock.speed, clock.origin_real)
+    if isinstance(clock, SystemClock):
+        return ("system",)
+    raise TypeError(f"{clock!r} cannot be shared with a child process (use the in-process thread)")
+
+
+def clock_from_spec(spec: tuple) -> Clock:
+    """The clock :func:`clock_spec` described (in the child)."""
+    if spec[0] == "scaled":
+        return ScaledClock(spec[1], origin_real=spec[2])  # the parent's anchor: the same time
+    if spec[0] == "system":
+        return SYSTEM_CLOCK
+    raise ValueError(f"clock spec {spec!r}: expected ('system',) or ('scaled', speed, origin_real)")

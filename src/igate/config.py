@@ -229,6 +229,13 @@ class LinkConfig:
     # camera-to-command and +0.9 ms frame age, so the thread is the default.
     video_receiver: str = _f("thread", str, "where video is received and decoded (thread | process)",
                              choices=("thread", "process"))
+    # The 10 Hz RC sender as a thread needs this process's GIL to wake and to return
+    # from sendto(); with the pipeline running, sends waited up to a 5 ms switch
+    # interval for it (p99 jitter 4.5-5.8 ms, single sends 20 ms late, bench/e2e.py).
+    # 'process' (igate/drone/rc_process.py) has its own GIL.  Real-time clocks only;
+    # a FakeClock keeps the thread.
+    rc_sender: str = _f("process", str, "where the 10 Hz RC sender runs (process | thread)",
+                        choices=("process", "thread"))
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,10 @@ import socket
 import pytest
 
 from drone_stub import free_udp_port
-from igate.clock import FakeClock, ScaledClock, SYSTEM_CLOCK
+from igate.clock import SYSTEM_CLOCK, FakeClock, ScaledClock, clock_from_spec, clock_spec
 from igate.drone.link import TelloLink
 from igate.drone.video import VideoError, VideoReceiver
-from igate.drone.video_process import ProcessVideoReceiver, _clock_from_spec, clock_spec
+from igate.drone.video_process import ProcessVideoReceiver
 from igate.emulator import Emulator
 from test_link_integration import collect_frames, flight_rig, wait_until
 
@@ -115,9 +115,9 @@ def test_a_busy_port_is_a_video_error_naming_it():
 
 
 def test_clocks_cross_the_process_boundary_or_fall_back_to_the_thread():
-    assert _clock_from_spec(clock_spec(SYSTEM_CLOCK)) is SYSTEM_CLOCK
+    assert clock_from_spec(clock_spec(SYSTEM_CLOCK)) is SYSTEM_CLOCK
     sc = ScaledClock(2.0)
-    twin = _clock_from_spec(clock_spec(sc))
+    twin = clock_from_spec(clock_spec(sc))
     assert twin.speed == 2.0 and abs(twin.now() - sc.now()) < 0.05  # the same time base
     with pytest.raises(TypeError):
         clock_spec(FakeClock())

@@ -234,6 +234,7 @@ class TelloLink:
         video_watchdog_s: float = 2.0,
         video_idle_close_s: float = 0.02,
         video_receiver: str = "thread",
+        rc_sender: str = "process",
         takeoff_done_height_cm: float = 20.0,
         motion_settle_s: float = 1.0,
         motion_not_started_s: float = 3.0,
@@ -259,6 +260,9 @@ class TelloLink:
         if video_receiver not in ("process", "thread"):
             raise ValueError(f"video_receiver {video_receiver!r}: expected 'process' or 'thread'")
         self.video_receiver = video_receiver
+        if rc_sender not in ("process", "thread"):
+            raise ValueError(f"rc_sender {rc_sender!r}: expected 'process' or 'thread'")
+        self.rc_sender = rc_sender
         self.takeoff_done_height_cm = takeoff_done_height_cm
         self.motion_settle_s = motion_settle_s
         self.motion_not_started_s = motion_not_started_s
@@ -268,7 +272,14 @@ class TelloLink:
         self._sock: socket.socket | None = None
         self.state: StateListener | None = None
         self.video: Any = None  # VideoReceiver or ProcessVideoReceiver (same interface)
-        self.rc = RcSender(self._transmit_rc, clock=clock, rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
+        self.rc: Any  # RcSender or ProcessRcSender (same interface)
+        if rc_sender == "process" and is_real_time(clock):
+            from igate.drone.rc_process import ProcessRcSender  # noqa: PLC0415
+
+            self.rc = ProcessRcSender(lambda: self._sock, (drone_ip, command_port), clock=clock,
+                                      rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
+        else:
+            self.rc = RcSender(self._transmit_rc, clock=clock, rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
         self._streaming = False
         self._connected = False
         self._closed = False
@@ -303,7 +314,7 @@ class TelloLink:
             idempotent_retries=lc.idempotent_retries, rc_rate_hz=cfg.control.rc_rate_hz,
             rc_ttl_s=lc.rc_ttl_s, first_state_timeout_s=lc.first_state_timeout_s,
             video_watchdog_s=lc.video_watchdog_s, video_idle_close_s=lc.video_idle_close_s,
-            video_receiver=lc.video_receiver,
+            video_receiver=lc.video_receiver, rc_sender=lc.rc_sender,
             takeoff_done_height_cm=lc.takeoff_done_height_cm, motion_settle_s=lc.motion_settle_s,
             motion_not_started_s=lc.motion_not_started_s, rehandshake_after_s=lc.rehandshake_after_s,
         )

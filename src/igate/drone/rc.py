@@ -24,11 +24,14 @@ Pacing is deadline-based: deadlines sit on a fixed grid ``t0 + k·period``, so
 there is no drift; a slow tick borrows from the next one (which then fires at
 once), and after a stall longer than a period the missed ticks are skipped, not
 burst.  GIL note: CPython's default switch interval is 5 ms, i.e. a woken sender
-may wait up to 5 ms for a decoding or inference thread to yield the GIL — 5 % of
-the 100 ms period and, thanks to the grid, never cumulative.  We keep the
-interpreter default (changing ``sys.setswitchinterval`` is process-global and costs
-the perception threads throughput); pass ``gil_switch_interval_s`` to ``start()``
-to tighten it, and ``bench/stream_latency.py`` reports the measured send jitter.
+thread may wait up to 5 ms for a decoding or inference thread to yield the GIL — 5 %
+of the 100 ms period and, thanks to the grid, never cumulative, but enough to miss a
+5 ms p99 jitter target with the full pipeline running (bench/e2e.py: p99 4.5-5.8 ms,
+single sends 20 ms late).  So the link runs this same decision in a child process by
+default (``link.rc_sender = "process"``, :mod:`igate.drone.rc_process`; p99 3.0 ms in
+the same bench); this class is the thread variant, the FakeClock path and the
+decision both share.  ``gil_switch_interval_s`` on ``start()`` tightens the thread's
+wait instead (process-global, costs the perception threads throughput).
 """
 
 from __future__ import annotations
@@ -227,12 +230,18 @@ class RcSender:
         if self._paused:
             return None
         sent, commanded, t_sp, ttl_zeroed, suppressed = self.values_for(now)
+        text = format_command("rc", *sent)
+        # Stamped just before the send: sendto() on loopback takes ~15 us, but the thread
+        # re-acquires the GIL after the syscall, which may take a 5 ms switch interval
+        # while another thread runs Python -- a stamp taken after it was up to 5.2 ms
+        # later than the emulator's receive time of the same datagram (bench/e2e.py run,
+        # emulator log vs commands.csv), i.e. it measured the GIL, not the wire.
+        t_sent = self._clock.now()
         try:
-            self._transmit(format_command("rc", *sent))
+            self._transmit(text)
         except OSError as e:
             self.transmit_errors += 1
             log.warning("rc: transmit failed (%d so far): %s", self.transmit_errors, e)
-        t_sent = self._clock.now()
         rec = RcSendRecord(t_sent, sent, commanded, t_sp, ttl_zeroed, suppressed,
                            0.0 if deadline_s is None else now - deadline_s)
         self.sends += 1

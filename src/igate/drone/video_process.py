@@ -49,7 +49,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from igate.clock import SYSTEM_CLOCK, Clock, ScaledClock, SystemClock
+from igate.clock import SYSTEM_CLOCK, Clock, clock_from_spec, clock_spec
 from igate.drone.video import AccessUnit, LatestFrameBuffer, VideoError, VideoStats
 from igate.perception.types import Frame
 from igate.threads import join_bounded
@@ -66,21 +66,6 @@ STATS_PERIOD_S = 0.1
 #: spawn + importing PyAV and numpy take ~1 s here; allow for a loaded machine.
 START_TIMEOUT_S = 30.0
 _ZERO_STATS = VideoStats(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
-
-
-def clock_spec(clock: Clock) -> tuple:
-    """How to rebuild ``clock`` in a child process (real-time clocks only)."""
-    if isinstance(clock, ScaledClock):
-        return ("scaled", clock.speed, clock.origin_real)
-    if isinstance(clock, SystemClock):
-        return ("system",)
-    raise TypeError(f"{clock!r} cannot be shared with a child process (use the thread receiver)")
-
-
-def _clock_from_spec(spec: tuple) -> Clock:
-    if spec[0] == "scaled":
-        return ScaledClock(spec[1], origin_real=spec[2])  # the parent's anchor: the same time
-    return SYSTEM_CLOCK
 
 
 class _ShmPublisher:
@@ -121,7 +106,7 @@ def _receiver_main(spec: dict[str, Any], shm_name: str, conn: Any) -> None:
             conn.send(msg)
 
     shm = shared_memory.SharedMemory(name=shm_name, create=False)
-    rx = VideoReceiver(local_ip=spec["local_ip"], port=spec["port"], clock=_clock_from_spec(spec["clock"]),
+    rx = VideoReceiver(local_ip=spec["local_ip"], port=spec["port"], clock=clock_from_spec(spec["clock"]),
                        source_ip=spec["source_ip"], watchdog_s=spec["watchdog_s"],
                        idle_close_s=spec["idle_close_s"], on_stall=lambda: send(("stall",)),
                        rcvbuf_b=spec["rcvbuf_b"])

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from igate.errors import UserError
-
 import numpy as np
 
+from igate.errors import UserError
+from igate.perception.color import bgr_to_rgb
 from igate.perception.types import Frame
 
 
@@ -28,7 +28,7 @@ def image_rgb(image_bgr: np.ndarray, *, name: str = "image") -> np.ndarray:
         )
     if img.shape[0] < 8 or img.shape[1] < 8:
         raise PerceptionError(f"{name}: image {img.shape[1]}x{img.shape[0]} px is too small (min 8x8)")
-    return np.ascontiguousarray(img[:, :, ::-1])
+    return bgr_to_rgb(img)
 
 
 def solutions():

@@ -52,6 +52,7 @@ from igate.drone.video import FrameRead
 from igate.gesture.labels import NONE as NO_GESTURE
 from igate.gesture.prediction import GestureClassifier, GesturePrediction
 from igate.identity.gate import GateState, SchmittGate, ScoredCrop
+from igate.perception.color import bgr_to_rgb
 from igate.perception.pipeline import Perception, PerceptionResult
 from igate.perception.types import FaceDetection
 from igate.runlog.writer import RunWriter
@@ -692,7 +693,7 @@ class IdentityStep:
         return gate, info
 
     def _submit(self, image_bgr: np.ndarray, faces: tuple[FaceDetection, ...]) -> int:
-        rgb = np.ascontiguousarray(image_bgr[:, :, ::-1])
+        rgb = bgr_to_rgb(image_bgr)
         what = self.worker.submit(rgb, faces)
         return min(len(faces), self.worker.max_faces) if what in ("dispatched", "pending") else 0
 
