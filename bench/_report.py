@@ -64,7 +64,7 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
           f"`run_fly` on the emulator's 30 fps 960x720 stream, full pipeline, aircraft airborne, operator + a real "
           f"hand in view; {e2e.get('pairs')} rounds of {e2e.get('window_s')} s windows rotating three conditions: "
           f"the deployed configuration (GIL switch interval {_f(_g(dflt, 'gil_switch_interval_s'), 3)} s, MediaPipe's full hand "
-          f"landmark model), a short switch interval ({_f(_g(short, 'gil_switch_interval_s'), 3)} s), and the lite hand model "
+          f"landmark model, RC sender: {e2e.get('rc_sender') or 'thread'}), a short switch interval ({_f(_g(short, 'gil_switch_interval_s'), 3)} s), and the lite hand model "
           "(`perception.hand_model_complexity = 0`, default interval). "
           "Definitions (igate/runlog/schema.py): camera-to-command = t_setpoint − t_rx (last datagram of the frame); "
           "frame age = t_consume − t_rx; transmit wait = t_sent − t_setpoint; RC jitter = |t_send_i − (t_0 + i·100 ms)|.", "",
@@ -185,18 +185,25 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
     sc = _g(b.get("scaling"), "faces") or []
     if sc:
         L += ["## Scaling with faces in view (bench/scaling.py)", "",
-              "One session on the ground (the layout must stay in view), scene switched to 1, 2, 4, 8 faces. "
+              "One session on the ground (the layout must stay in view), scene switched to 0 faces (baseline: "
+              "no embedding job), then 1, 2, 4, 8 faces. "
               "Cost per frame = decode + hands + faces + classifier as logged (stages that did not run cost 0). "
-              "Gate updates = frames on which a fresh similarity was applied, per second. On time = largest gap "
-              "between decisions ≤ 100 ms and p99 |RC interval − 100 ms| ≤ 10 ms.", "",
+              "Gate updates = frames on which a fresh similarity was applied, per second. Periods missed = RC sends "
+              "whose setpoint was computed more than one 100 ms period earlier. On time = ≤ 1 % of periods missed "
+              "and p99 |RC interval − 100 ms| ≤ 10 ms; the largest gap between decisions is shown beside it "
+              "(compare with the 0-face baseline: what the host alone does to it).", "",
               "| faces | detected | cost/frame mean ms | face detection median ms | c2c median ms | fps | "
-              "embed job median ms | gate updates/s | max decision gap ms | RC p99 jitter ms | on time |",
-              "|---|---|---|---|---|---|---|---|---|---|---|"]
+              "embed job median ms | gate updates/s | max decision gap ms | RC periods missed | "
+              "RC p99 jitter ms | RC p99 |interval − 100| ms | on time |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sc:
+            per = r.get("rc_periods") or {}
             L.append(f"| {r['faces_in_view']} | {_f(r['faces_detected_median'], 0)} | {_f(_g(r, 'cost_per_frame.mean_ms'))} | "
                      f"{_f(_g(r, 'faces_stage.median_ms'))} | {_f(_g(r, 'camera_to_command.median_ms'))} | "
                      f"{_f(r['consumed_fps'])} | {_f(_g(r, 'embedding_job.median_ms'))} | {_f(r['gate_updates_per_s'])} | "
-                     f"{_f(_g(r, 'decision_gap.max_ms'))} | {_f(_g(r, 'rc_jitter.p99_ms'))} | {_f(r['loop_on_time'])} |")
+                     f"{_f(_g(r, 'decision_gap.max_ms'))} | {per.get('missed', '–')} / {per.get('sends', '–')} | "
+                     f"{_f(_g(r, 'rc_jitter.p99_ms'))} | {_f(_g(r, 'rc_interval_abs_error.p99_ms'))} | "
+                     f"{_f(r['loop_on_time'])} |")
         L += ["", "Embedding policy under test: at most the 2 largest fresh faces per job, one job in flight, a "
               "depth-1 pending slot (latest wins), so the job cost is bounded by 2 descriptors whatever the face "
               "count and the loop never waits for a job; whether the loop stayed on time is the last column, "

@@ -81,22 +81,23 @@ class LevelScript:
 
 
 def faces_scene(n_faces: int, *, pose_fn: Callable[[], Any] | None = None, hand: bool = False) -> Scene:
-    """The operator plus ``n_faces - 1`` bystanders (1..8), optionally a pointing hand.
+    """The operator plus ``n_faces - 1`` bystanders (1..8; 0 = nobody, a baseline), optionally a pointing hand.
 
     The hand (the bundled real pointing-hand cut-out, as in the demo) stands 0.7 m
     ahead, right of the operator's face, pointing up; it is fixed to the camera height
     like the faces.  With the rule classifier it reads as UP: in GESTURE mode with the
     gate open the aircraft climbs, and the script keeps the scene level with it.
     """
-    if not 1 <= n_faces <= 1 + len(BYSTANDER_SLOTS):
-        raise ValueError(f"faces_scene: n_faces must be 1..{1 + len(BYSTANDER_SLOTS)}, got {n_faces}")
+    if not 0 <= n_faces <= 1 + len(BYSTANDER_SLOTS):
+        raise ValueError(f"faces_scene: n_faces must be 0..{1 + len(BYSTANDER_SLOTS)}, got {n_faces}")
     scene = Scene()
     script = LevelScript(pose_fn)
     z0 = CAMERA_ABOVE_BODY_M
-    op, frac, centre = face_crop("grace_hopper")
-    b = scene.add(face_billboard(op, distance_m=OPERATOR_DISTANCE_M, face_height_m=z0, face_box_frac=frac,
-                                 face_center_frac=centre, name="operator"))
-    script.add(b, face_above_camera_m=0.0, face_z_m=z0)
+    if n_faces:
+        op, frac, centre = face_crop("grace_hopper")
+        b = scene.add(face_billboard(op, distance_m=OPERATOR_DISTANCE_M, face_height_m=z0, face_box_frac=frac,
+                                     face_center_frac=centre, name="operator"))
+        script.add(b, face_above_camera_m=0.0, face_z_m=z0)
     by, frac_b, centre_b = face_crop("astronaut")
     for k in range(n_faces - 1):
         bearing, dz = BYSTANDER_SLOTS[k]

@@ -129,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
                 "windows rotate: default GIL, short GIL, lite hand model",
         "quick": args.quick, "window_s": window_s, "pairs": pairs, "wall_s": round(wall_s, 1),
         "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
+        "rc_sender": _manifest_rc_sender(run_dir),
         "targets": TARGETS, "conditions": by_cond, "windows": per_window,
     }
     write_json(args.json_out, result)
@@ -136,6 +137,17 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{label}: fps {fig['consumed_fps']}, c2c {fig['camera_to_command']}, age {fig['frame_age']}, "
               f"rc_jitter {fig['rc_jitter']}, targets {fig['targets']}")
     return 0
+
+
+def _manifest_rc_sender(run_dir: Any) -> str | None:
+    """Where the session's RC sender ran (``link.rc_sender`` in the run's manifest)."""
+    import json
+    from pathlib import Path
+
+    try:
+        return json.loads(Path(run_dir, "manifest.json").read_text())["config"]["link"]["rc_sender"]
+    except (OSError, KeyError, ValueError):
+        return None
 
 
 def _warmup_frame() -> Any:

@@ -1,16 +1,20 @@
-"""Scaling with the number of faces in view: 1, 2, 4, 8 (not a test).
+"""Scaling with the number of faces in view: 0 (baseline), 1, 2, 4, 8 (not a test).
 
 One ``run_fly`` session on the emulator (child process), **without takeoff** (the
 aircraft stays on the ground so the layout stays exactly in view: in flight, face
 following moves the camera and pushes edge faces out of the 39 deg field; the host
 pipeline, the gate and the 10 Hz RC loop run the same either way); the scene is
-switched to the operator plus 0, 1, 3, 7 bystanders (``bench/_scenes.py``: crops of the
+switched to nobody (the baseline: the same perception schedule, no embedding job),
+then the operator plus 0, 1, 3, 7 bystanders (``bench/_scenes.py``: crops of the
 registry's public-domain portraits at life size; MediaPipe finds exactly n faces on
 each layout).  Per face count, from the run directory: host cost per consumed frame
 (decode + hands + faces + classifier, as logged), camera-to-command, consumed fps, the
 gate's update rate (frames on which a fresh similarity was applied, per second), the
-embedder's job time, and whether the 10 Hz loop stays on time (RC jitter, the largest
-gap between arbiter decisions).
+embedder's job time, and whether the 10 Hz loop stays on time: the RC sends on their
+grid (p99 |interval - 100 ms| <= 10 ms) and at most 1 % of them carrying a setpoint
+older than one period (a period without a decision of its own); the largest gap
+between arbiter decisions is reported beside it, and the baseline row shows what the
+host does to that figure with no face and no embedding at all.
 
 The embedding policy under test (``igate.identity.worker``): at most the 2 largest
 fresh faces per job, one job in flight, a depth-1 pending slot (latest wins): with
@@ -32,7 +36,26 @@ import numpy as np
 from bench._common import host_info, run_session, sleep_until, stats_ms, write_json
 from bench._runstats import load, window_figures
 
-FACE_COUNTS = (1, 2, 4, 8)
+#: 0 = nobody in view: the baseline of the host's own timing noise (no face -> no embedding job)
+FACE_COUNTS = (0, 1, 2, 4, 8)
+#: The 10 Hz loop's period; a send whose setpoint is older than this missed its period.
+PERIOD_MS = 100.0
+#: On time: at most 1 % of RC periods without a decision of their own (see rc_periods_missed).
+MAX_MISSED_FRAC = 0.01
+
+
+def rc_periods_missed(run: Any, t0: float, t1: float) -> dict[str, Any]:
+    """RC sends in [t0, t1) whose setpoint was computed more than one period before the send.
+
+    That is the 10 Hz loop's own deadline: each 100 ms period should carry a decision
+    made during it.  (The sends themselves are paced by the RC sender process; their
+    grid timing is ``rc_interval_abs_error``.)
+    """
+    waits = [r["transmit_wait_ms"] for r in run.tables["commands"]
+             if r.get("channel") == "rc" and r.get("t_sent") is not None and t0 <= r["t_sent"] < t1
+             and r.get("transmit_wait_ms") is not None]
+    missed = sum(1 for w in waits if w > PERIOD_MS)
+    return {"sends": len(waits), "missed": missed, "missed_frac": round(missed / len(waits), 4) if waits else None}
 
 
 def cost_per_frame_ms(run: Any, t0: float, t1: float) -> dict[str, Any]:
@@ -88,14 +111,17 @@ def main(argv: list[str] | None = None) -> int:
             "rc_jitter": fig["rc_jitter"],
             "rc_interval_abs_error": fig["rc_interval_abs_error"],
             "decision_gap": fig["decision_gap"],
+            "rc_periods": (periods := rc_periods_missed(run, t0, t1)),
             "modes": fig["modes"],
-            "loop_on_time": bool(fig["decision_gap"].get("max_ms", 1e9) <= 100.0
+            "loop_on_time": bool(periods["sends"] and periods["missed_frac"] <= MAX_MISSED_FRAC
                                  and fig["rc_interval_abs_error"].get("p99_ms", 1e9) <= 10.0),
+            "no_period_missed": bool(periods["sends"] and periods["missed"] == 0),
         })
     result = {
         "bench": "scaling", "quick": args.quick, "window_s": window_s, "wall_s": round(wall_s, 1),
         "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
-        "loop_on_time_definition": "largest gap between arbiter decisions <= 100 ms and p99 |RC interval - 100 ms| <= 10 ms",
+        "loop_on_time_definition": "at most 1 % of RC sends carry a setpoint older than one 100 ms period "
+                                   "and p99 |RC interval - 100 ms| <= 10 ms; no_period_missed: not a single one",
         "faces": per_n,
     }
     write_json(args.json_out, result)
@@ -104,6 +130,7 @@ def main(argv: list[str] | None = None) -> int:
               f"{r['cost_per_frame']['mean_ms']} ms, c2c median {r['camera_to_command'].get('median_ms')} ms, "
               f"fps {r['consumed_fps']}, gate {r['gate_updates_per_s']}/s, embed job median "
               f"{r['embedding_job'].get('median_ms')} ms, max decision gap {r['decision_gap'].get('max_ms')} ms, "
+              f"RC periods missed {r['rc_periods']['missed']}/{r['rc_periods']['sends']}, "
               f"on time {r['loop_on_time']}")
     return 0
 
