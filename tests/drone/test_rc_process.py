@@ -267,3 +267,17 @@ def test_emulator_flies_on_either_sender_from_the_links_port(rc_sender):
         assert {r["source"] for r in rcs} == {f"127.0.0.1:{link._sock.getsockname()[1]}"}
         assert link.rc.sends >= len(rcs)
         link.land()
+
+
+def _die_at_start(*args: object) -> None:
+    raise SystemExit(3)  # the child dies before it reports ready
+
+
+def test_a_sender_process_that_cannot_start_is_a_named_link_error(monkeypatch):
+    import igate.drone.rc_process as rcp
+    from igate.drone.link import LinkError
+
+    monkeypatch.setattr(rcp, "_sender_main", _die_at_start)
+    with pytest.raises(LinkError, match="cannot start the RC sender: the RC sender process exited at start-up"):
+        with flight_rig():
+            pass

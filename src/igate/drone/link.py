@@ -366,7 +366,10 @@ class TelloLink:
                     f"of 'command' (is a firewall dropping UDP {self.state_port}?)"
                 )
             self._connected = True
-            self.rc.start()
+            try:
+                self.rc.start()
+            except (RuntimeError, OSError) as e:  # the sender process could not start
+                raise LinkError(f"cannot start the RC sender: {e}") from None
             self._stop.clear()
             self._supervisor = threading.Thread(target=self._supervise, name="igate-link-supervisor", daemon=True)
             self._supervisor.start()
