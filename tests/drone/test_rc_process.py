@@ -281,3 +281,19 @@ def test_a_sender_process_that_cannot_start_is_a_named_link_error(monkeypatch):
     with pytest.raises(LinkError, match="cannot start the RC sender: the RC sender process exited at start-up"):
         with flight_rig():
             pass
+
+
+def test_close_puts_only_zeros_on_the_wire_from_then_on():
+    with flight_rig() as (emu, link):
+        link.takeoff()
+        assert wait_until(lambda: (link.set_rc(roll=0, pitch=0, throttle=0, yaw=50, t_setpoint=time.monotonic())
+                                   or any(r["d"] == 50 for r in emu.log.rc_commands())), 5.0)
+        link.set_rc(roll=0, pitch=0, throttle=0, yaw=50, t_setpoint=time.monotonic())  # fresh: TTL not near
+        t_close = time.monotonic()
+        link.close()
+        time.sleep(0.3)
+        after = [(r["a"], r["b"], r["c"], r["d"]) for r in emu.log.rc_commands() if r["t"] >= t_close]
+        assert after and after[-1] == (0, 0, 0, 0)  # close()'s own hover datagram arrived last
+        # 2 ms: a datagram already on its way when close() began may still carry the yaw
+        late = [(r["a"], r["b"], r["c"], r["d"]) for r in emu.log.rc_commands() if r["t"] > t_close + 0.002]
+        assert all(v == (0, 0, 0, 0) for v in late)

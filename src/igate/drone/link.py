@@ -383,6 +383,9 @@ class TelloLink:
         if self._closed:
             return
         self._closed = True
+        # Zero the setpoint first: the sender keeps its 10 Hz grid until _teardown stops
+        # it (the supervisor join may take up to 1 s), and must send only zeros meanwhile.
+        self.rc.hover()
         if self._connected and self._sock is not None:
             try:
                 self._sock.sendto(b"rc 0 0 0 0", (self.drone_ip, self.command_port))
