@@ -57,8 +57,10 @@ def soak(cycles: int) -> tuple[dict, bool]:
             except AssertionError as e:
                 checks[name] = f"FAIL: {e}"
 
-        later = [mb for tt, mb in res.rss if tt >= 60.0]
-        growth = (max(later) - min(later[:2])) if len(later) >= 2 else float("nan")
+        try:
+            growth, peak = rss_growth_mb(res.rss)  # sustained (the floor's rise) and peak, MB
+        except ValueError:
+            growth = peak = float("nan")
         check("rss_growth_le_50MB", lambda: growth <= 50.0 or (_ for _ in ()).throw(AssertionError(growth)))
         check("seqs_once", lambda: len(assert_seqs_once(t)))
         check("telemetry_complete", lambda: assert_telemetry_complete(res.rig, t))
@@ -73,7 +75,8 @@ def soak(cycles: int) -> tuple[dict, bool]:
         c = res.rig.emu.log.counts()
         out = dict(
             cycles=cycles, wall_s=round(time.monotonic() - t0, 1), rss_mb=[(round(a, 1), round(b, 1)) for a, b in res.rss],
-            rss_growth_after_first_minute_mb=round(growth, 1), reconnects_per_storm=storms,
+            rss_growth_after_first_minute_mb=round(growth, 1), rss_peak_after_first_minute_mb=round(peak, 1),
+            reconnects_per_storm=storms,
             frames_consumed=len(t["frames"]), decisions=len(t["decisions"]), telemetry_rows=len(t["telemetry"]),
             emulator_counts=c, link_counters=res.rig.link.counters(), checks=checks,
         )

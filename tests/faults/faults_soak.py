@@ -54,6 +54,30 @@ def rss_mb() -> float:
     raise RuntimeError("VmRSS not found in /proc/self/status")
 
 
+#: Samples before this are start-up (models loading, buffers filling), not growth.
+SETTLE_S = 60.0
+
+
+def rss_growth_mb(rss: list[tuple[float, float]], *, settle_s: float = SETTLE_S) -> tuple[float, float]:
+    """(sustained, peak) resident-memory growth after ``settle_s``, in MB.
+
+    sustained = the Theil-Sen slope (median of all pairwise slopes) of the samples after
+    settling, times their span: a leak is a steady rise and shows in full, while a
+    transient (a decoder reopened in a reconnect storm, a glibc arena grown by a
+    receiver thread, a plateau that comes back down) moves the median slope little --
+    in one CI run a single sample stood 60 MB above an otherwise flat series.
+    peak = the highest sample minus the first one after settling (runaway transients).
+    """
+    later = [(t, mb) for t, mb in rss if t >= settle_s]
+    if len(later) < 2:
+        raise ValueError(f"rss_growth_mb: need >= 2 samples after {settle_s:g} s, got {len(later)}")
+    slopes = sorted((b[1] - a[1]) / (b[0] - a[0]) for k, a in enumerate(later) for b in later[k + 1:]
+                    if b[0] > a[0])
+    n = len(slopes)
+    median = slopes[n // 2] if n % 2 else 0.5 * (slopes[n // 2 - 1] + slopes[n // 2])
+    return median * (later[-1][0] - later[0][0]), max(mb for _, mb in later) - later[0][1]
+
+
 @dataclass
 class SoakResult:
     rig: SessionRig

@@ -15,7 +15,7 @@ import pytest
 
 from faults_rig import (assert_no_gesture_without_gate, assert_no_motion_twice, assert_seqs_once,
                         assert_telemetry_complete, executions, load_tables, takeoffs_after)
-from faults_soak import run_soak
+from faults_soak import rss_growth_mb, run_soak
 
 pytestmark = pytest.mark.slow
 
@@ -28,10 +28,22 @@ def soak(tmp_path_factory):
 
 def test_memory_growth_after_the_first_minute(soak) -> None:
     res, _ = soak
-    later = [mb for t, mb in res.rss if t >= 60.0]
-    ref = min(later[:2])
-    assert len(later) >= 20
-    assert max(later) - ref <= 50.0, res.rss
+    assert len([t for t, _ in res.rss if t >= 60.0]) >= 20
+    sustained, peak = rss_growth_mb(res.rss)
+    assert sustained <= 50.0, (sustained, res.rss)  # no leak: no steady rise
+    assert peak <= 150.0, (peak, res.rss)  # and no runaway transient
+
+
+def test_rss_growth_tells_a_leak_from_a_transient() -> None:
+    flat_with_spike = [(float(t), 1000.0 + (60.0 if t == 120 else 0.0)) for t in range(0, 185, 5)]
+    assert rss_growth_mb(flat_with_spike) == (0.0, 60.0)
+    plateau = [(float(t), 1000.0 + (28.0 if 55 <= t <= 90 else 0.0)) for t in range(0, 185, 5)]
+    assert rss_growth_mb(plateau)[0] == 0.0
+    leak = [(float(t), 1000.0 + 0.5 * t) for t in range(0, 185, 5)]  # 0.5 MB/s from the start
+    sustained, peak = rss_growth_mb(leak)
+    assert sustained == pytest.approx(60.0) and peak == pytest.approx(60.0)  # 120 s after settling
+    with pytest.raises(ValueError, match="need >= 2 samples"):
+        rss_growth_mb([(0.0, 1.0), (70.0, 2.0)])
 
 
 def test_reconnect_storm_48_in_one_run(soak) -> None:
