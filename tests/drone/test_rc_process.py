@@ -297,3 +297,43 @@ def test_close_puts_only_zeros_on_the_wire_from_then_on():
         # 2 ms: a datagram already on its way when close() began may still carry the yaw
         late = [(r["a"], r["b"], r["c"], r["d"]) for r in emu.log.rc_commands() if r["t"] > t_close + 0.002]
         assert all(v == (0, 0, 0, 0) for v in late)
+
+
+def test_a_child_started_by_a_restart_racing_stop_does_not_outlive_stop(rig):
+    sender, wire, _ = rig
+    sender.start()
+    assert _n_records(sender, 1)
+    real_spawn = sender._spawn
+    release = threading.Event()
+    started: list[int] = []
+
+    def slow_spawn():
+        release.wait(10.0)  # the restart's child starts only after stop() began
+        proc, conn = real_spawn()
+        started.append(proc.pid)
+        return proc, conn
+
+    sender._spawn = slow_spawn
+    os.kill(sender.pid, signal.SIGKILL)
+    assert wait_until(lambda: sender.sender_restarts == 1, 10.0)
+    stopper = threading.Thread(target=sender.stop, kwargs={"join_timeout_s": 0.5})
+    stopper.start()
+    assert wait_until(lambda: sender._stopping.is_set(), 5.0)
+    release.set()
+    stopper.join(10.0)
+    assert wait_until(lambda: bool(started), 10.0)
+    reader = sender._reader
+    assert wait_until(lambda: reader is None or not reader.is_alive(), 10.0) if reader else True
+
+    def gone(pid: int) -> bool:
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split(")")[-1].split()[0] == "Z"
+
+    assert wait_until(lambda: gone(started[0]), 10.0)
+    n = len(wire.datagrams())
+    time.sleep(0.3)
+    assert len(wire.datagrams()) == n  # nothing sends after stop()

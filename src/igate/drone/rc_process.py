@@ -240,6 +240,7 @@ class ProcessRcSender:
         self._conn: Any = None
         self._reader: threading.Thread | None = None
         self._stopping = threading.Event()
+        self._life_lock = threading.Lock()  # stop() vs a restart publishing a new child
 
     # ---- inputs (same contract as RcSender)
 
@@ -282,11 +283,12 @@ class ProcessRcSender:
         self._stopping.clear()
         if self._grid_start_s is None:
             self._grid_start_s = self._clock.now()
-        self._spawn()
+        self._proc, self._conn = self._spawn()
         self._reader = threading.Thread(target=self._read_loop, name="igate-rc-proc-reader", daemon=True)
         self._reader.start()
 
-    def _spawn(self) -> None:
+    def _spawn(self) -> tuple[Any, Any]:
+        """Start a child and wait for its 'ready'; returns (process, parent end of the pipe)."""
         sock = self._sock_provider()
         if sock is None:
             raise RuntimeError("ProcessRcSender: no command socket to send from (connect the link first)")
@@ -317,12 +319,13 @@ class ProcessRcSender:
             parent.close()
             _reap(proc, 1.0)
             raise
-        self._proc, self._conn = proc, parent
+        return proc, parent
 
     def stop(self, *, join_timeout_s: float = 1.0) -> None:
         """Stop the child (bounded: stop message, then terminate, then kill) and the reader."""
-        self._stopping.set()
-        proc, conn = self._proc, self._conn
+        with self._life_lock:  # a restart in progress sees this and stops its new child
+            self._stopping.set()
+            proc, conn = self._proc, self._conn
         if conn is not None:
             try:
                 conn.send(("stop",))
@@ -390,11 +393,24 @@ class ProcessRcSender:
         self.sender_restarts += 1
         while not self._stopping.is_set():
             try:
-                self._spawn()
-                return
+                proc, conn = self._spawn()
             except (RuntimeError, OSError) as e:
                 log.error("rc: restarting the sender process failed: %s", e)
                 self._stopping.wait(0.5)
+                continue
+            with self._life_lock:
+                if not self._stopping.is_set():
+                    self._proc, self._conn = proc, conn
+                    return
+            # stop() ran while this child was starting: it holds a duplicate of the
+            # command socket and would keep sending, so it must not outlive stop().
+            try:
+                conn.send(("stop",))
+            except (OSError, ValueError):
+                pass
+            _reap(proc, 1.0)
+            conn.close()
+            return
 
 
 def _reap(proc: Any, timeout_s: float) -> None:
