@@ -58,6 +58,7 @@ def oracle_run(s: Sim):
     cfg, armed = s.cfg, s.start_s
     battery_ever_low = link_ever_lost = False
     last_seen, sweep_start, episode = armed, None, 0
+    prev_mode = None
     out = []
     for inp, d in zip(s.inputs, s.decisions):
         t = d.t_s
@@ -83,8 +84,13 @@ def oracle_run(s: Sim):
             Mode.SEARCH: absent and not finished,
             Mode.HOVER: True,
         }
-        if d.mode is Mode.SEARCH and sweep_start is None:
-            sweep_start = t  # the sweep clock starts when SEARCH is entered
+        if d.mode is Mode.SEARCH and prev_mode is not Mode.SEARCH and sweep_start is None:
+            # The sweep clock starts when SEARCH is *entered*.  A SEARCH that only lingers
+            # through the 0.8 s release after a sighting ended its episode is the old
+            # episode's tail, not the new episode's sweep (Hypothesis found this: the
+            # oracle used to start the new episode's clock on such a tail, 10 s early).
+            sweep_start = t
+        prev_mode = d.mode
         out.append(dict(conds=conds, g_age=g_age, face_age=face_age, episode=episode, v_age=v_age,
                         sweep_start=sweep_start, finished=finished))
     return out
@@ -205,6 +211,58 @@ _FACE_THEN_GESTURE = [_seg(duration_s=2.0, empty=False, other_face=True),
 @given(st.lists(segment, min_size=1, max_size=12))
 @example(_INTERRUPTED_SWEEP)
 @example(_FACE_THEN_GESTURE)
+@example(
+    segments=[{'duration_s': 1.0,
+         'dt_s': 0.05,
+         'hand': None,
+         'authorized': False,
+         'operator_face': None,
+         'other_face': False,
+         'video_on': True,
+         'telemetry_on': True,
+         'battery_pct': None,
+         'empty': False},
+     {'duration_s': 3.0,
+         'dt_s': 0.05,
+         'hand': None,
+         'authorized': False,
+         'operator_face': None,
+         'other_face': False,
+         'video_on': True,
+         'telemetry_on': True,
+         'battery_pct': None,
+         'empty': False},
+     {'duration_s': 6.0,
+         'dt_s': 0.05,
+         'hand': None,
+         'authorized': False,
+         'operator_face': None,
+         'other_face': False,
+         'video_on': True,
+         'telemetry_on': True,
+         'battery_pct': None,
+         'empty': False},
+     {'duration_s': 1.0,
+         'dt_s': 0.25,
+         'hand': None,
+         'authorized': False,
+         'operator_face': None,
+         'other_face': True,
+         'video_on': True,
+         'telemetry_on': True,
+         'battery_pct': None,
+         'empty': False},
+     {'duration_s': 28.0,
+         'dt_s': 0.05,
+         'hand': None,
+         'authorized': False,
+         'operator_face': None,
+         'other_face': False,
+         'video_on': True,
+         'telemetry_on': True,
+         'battery_pct': None,
+         'empty': False}],
+).via('discovered failure')
 def test_arbiter_properties_hold_on_generated_worlds(segments):
     check(play(segments))
 
