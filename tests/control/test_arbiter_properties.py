@@ -206,63 +206,19 @@ _FACE_THEN_GESTURE = [_seg(duration_s=2.0, empty=False, other_face=True),
                       _seg(duration_s=3.0, empty=False, authorized=True, operator_face=(0.7, 0.4, 0.03), hand="LEFT"),
                       _seg(duration_s=3.0, empty=False, authorized=False, hand="LEFT")]
 
+# Found by Hypothesis: a bystander seen 10.25-11.0 s ends the absence episode while SEARCH
+# lingers through the 0.8 s release; the next episode's sweep starts when SEARCH is next
+# entered (t = 21 s), not on that tail.
+_LINGERING_SEARCH_TAIL = [_seg(duration_s=10.0, dt_s=0.05, empty=False, battery_pct=None),
+                          _seg(duration_s=1.0, dt_s=0.25, empty=False, battery_pct=None, other_face=True),
+                          _seg(duration_s=28.0, dt_s=0.05, empty=False, battery_pct=None)]
+
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.lists(segment, min_size=1, max_size=12))
 @example(_INTERRUPTED_SWEEP)
 @example(_FACE_THEN_GESTURE)
-@example(
-    segments=[{'duration_s': 1.0,
-         'dt_s': 0.05,
-         'hand': None,
-         'authorized': False,
-         'operator_face': None,
-         'other_face': False,
-         'video_on': True,
-         'telemetry_on': True,
-         'battery_pct': None,
-         'empty': False},
-     {'duration_s': 3.0,
-         'dt_s': 0.05,
-         'hand': None,
-         'authorized': False,
-         'operator_face': None,
-         'other_face': False,
-         'video_on': True,
-         'telemetry_on': True,
-         'battery_pct': None,
-         'empty': False},
-     {'duration_s': 6.0,
-         'dt_s': 0.05,
-         'hand': None,
-         'authorized': False,
-         'operator_face': None,
-         'other_face': False,
-         'video_on': True,
-         'telemetry_on': True,
-         'battery_pct': None,
-         'empty': False},
-     {'duration_s': 1.0,
-         'dt_s': 0.25,
-         'hand': None,
-         'authorized': False,
-         'operator_face': None,
-         'other_face': True,
-         'video_on': True,
-         'telemetry_on': True,
-         'battery_pct': None,
-         'empty': False},
-     {'duration_s': 28.0,
-         'dt_s': 0.05,
-         'hand': None,
-         'authorized': False,
-         'operator_face': None,
-         'other_face': False,
-         'video_on': True,
-         'telemetry_on': True,
-         'battery_pct': None,
-         'empty': False}],
-).via('discovered failure')
+@example(_LINGERING_SEARCH_TAIL)
 def test_arbiter_properties_hold_on_generated_worlds(segments):
     check(play(segments))
 

@@ -81,6 +81,16 @@ def rig():
         wire.close()
 
 
+def _gone(pid: int) -> bool:
+    """The process has exited (a zombie not yet reaped by its new parent counts as gone)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    with open(f"/proc/{pid}/stat") as fh:
+        return fh.read().split(")")[-1].split()[0] == "Z"
+
+
 def _n_records(sender: ProcessRcSender, n: int, timeout_s: float = 10.0) -> bool:
     return bool(wait_until(lambda: len(sender.records) >= n, timeout_s))
 
@@ -190,16 +200,7 @@ def test_the_child_exits_when_its_parent_dies(tmp_path):
         subprocess.run([sys.executable, str(script)], check=True, timeout=60)
         child = int(pid_file.read_text())
 
-        def gone() -> bool:
-            try:
-                os.kill(child, 0)
-            except ProcessLookupError:
-                return True
-            # reparented to init and exited, but not yet reaped: a zombie counts as gone
-            with open(f"/proc/{child}/stat") as fh:
-                return fh.read().split(")")[-1].split()[0] == "Z"
-
-        assert wait_until(gone, 10.0)
+        assert wait_until(lambda: _gone(child), 10.0)
         n = len(wire.datagrams())
         time.sleep(0.3)
         assert len(wire.datagrams()) == n  # nothing keeps flying for a dead host
@@ -325,15 +326,7 @@ def test_a_child_started_by_a_restart_racing_stop_does_not_outlive_stop(rig):
     reader = sender._reader
     assert wait_until(lambda: reader is None or not reader.is_alive(), 10.0) if reader else True
 
-    def gone(pid: int) -> bool:
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            return True
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().split(")")[-1].split()[0] == "Z"
-
-    assert wait_until(lambda: gone(started[0]), 10.0)
+    assert wait_until(lambda: _gone(started[0]), 10.0)
     n = len(wire.datagrams())
     time.sleep(0.3)
     assert len(wire.datagrams()) == n  # nothing sends after stop()

@@ -46,7 +46,7 @@ from typing import Any, Callable
 
 from igate.clock import SYSTEM_CLOCK, Clock, clock_from_spec, clock_spec, real_seconds
 from igate.drone.rc import DeadlinePacer, RcSender, RcSendRecord, RcSetpoint
-from igate.threads import join_bounded
+from igate.threads import join_bounded, pump_child_messages, reap_process
 
 log = logging.getLogger(__name__)
 
@@ -317,7 +317,7 @@ class ProcessRcSender:
                     raise RuntimeError(f"the RC sender process did not start within {self.start_timeout_s:.0f} s")
         except BaseException:
             parent.close()
-            _reap(proc, 1.0)
+            reap_process(proc, 1.0)
             raise
         return proc, parent
 
@@ -332,7 +332,7 @@ class ProcessRcSender:
             except (OSError, ValueError):
                 pass
         if proc is not None:
-            _reap(proc, join_timeout_s)
+            reap_process(proc, join_timeout_s)
         join_bounded(self._reader, timeout_s=join_timeout_s, what="rc: process reader thread")
         if conn is not None:
             conn.close()
@@ -349,21 +349,7 @@ class ProcessRcSender:
     # ---- the reader thread (one message per send)
 
     def _read_loop(self) -> None:
-        while True:
-            conn = self._conn
-            if conn is None:
-                return
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                if self._stopping.is_set():
-                    return
-                self._restart()
-                continue
-            try:
-                self._handle(msg)
-            except Exception:  # one bad message must not stop the records
-                log.exception("rc: process reader failed on %r", msg[0])
+        pump_child_messages(lambda: self._conn, self._handle, self._restart, self._stopping, what="rc")
 
     def _handle(self, msg: tuple) -> None:
         if msg[0] == "rec":
@@ -408,16 +394,7 @@ class ProcessRcSender:
                 conn.send(("stop",))
             except (OSError, ValueError):
                 pass
-            _reap(proc, 1.0)
+            reap_process(proc, 1.0)
             conn.close()
             return
 
-
-def _reap(proc: Any, timeout_s: float) -> None:
-    proc.join(timeout_s)
-    if proc.is_alive():
-        proc.terminate()
-        proc.join(timeout_s)
-    if proc.is_alive():
-        proc.kill()
-        proc.join(timeout_s)

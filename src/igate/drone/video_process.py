@@ -52,7 +52,7 @@ import numpy as np
 from igate.clock import SYSTEM_CLOCK, Clock, clock_from_spec, clock_spec
 from igate.drone.video import AccessUnit, LatestFrameBuffer, VideoError, VideoStats
 from igate.perception.types import Frame
-from igate.threads import join_bounded
+from igate.threads import join_bounded, pump_child_messages, reap_process
 
 log = logging.getLogger(__name__)
 
@@ -216,10 +216,7 @@ class ProcessVideoReceiver:
                     raise VideoError(f"the video receiver process did not start within {self.start_timeout_s:.0f} s")
         except BaseException:
             parent.close()
-            proc.join(1.0)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(1.0)
+            reap_process(proc, 1.0)
             raise
         self._proc, self._conn = proc, parent
 
@@ -233,13 +230,7 @@ class ProcessVideoReceiver:
             except (OSError, ValueError):
                 pass
         if proc is not None:
-            proc.join(join_timeout_s)
-            if proc.is_alive():
-                proc.terminate()
-                proc.join(join_timeout_s)
-            if proc.is_alive():
-                proc.kill()
-                proc.join(join_timeout_s)
+            reap_process(proc, join_timeout_s)
         join_bounded(self._reader, timeout_s=join_timeout_s, what="video: process reader thread")
         if conn is not None:
             conn.close()
@@ -258,21 +249,7 @@ class ProcessVideoReceiver:
     # ---- the reader thread (one GIL acquisition per frame)
 
     def _read_loop(self) -> None:
-        while not self._stopping.is_set():
-            conn = self._conn
-            if conn is None:
-                break
-            try:
-                msg = conn.recv()
-            except (EOFError, OSError):
-                if self._stopping.is_set():
-                    break
-                self._restart()
-                continue
-            try:
-                self._handle(msg)
-            except Exception:  # one bad message must not stop the video
-                log.exception("video: process reader failed on %r", msg[0])
+        pump_child_messages(lambda: self._conn, self._handle, self._restart, self._stopping, what="video")
 
     def _handle(self, msg: tuple) -> None:
         kind = msg[0]
