@@ -12,7 +12,7 @@ from igate.identity import align
 from igate.identity.embedder import CropError
 from igate.perception.types import FaceDetection
 
-from identity_helpers import largest_face, load_bgr
+from face_helpers import largest_face, load_bgr
 
 
 @settings(max_examples=200, deadline=None)

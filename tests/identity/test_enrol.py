@@ -14,7 +14,7 @@ from igate.clock import FakeClock
 from igate.config import IdentityConfig
 from igate.identity.enrol import EnrolmentError, Template, check_crop_quality, enrol, enrol_from_config
 
-from identity_helpers import load_bgr, to_frame
+from face_helpers import load_bgr, to_frame
 
 
 def _unit(rng, n, d=128):

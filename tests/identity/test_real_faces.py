@@ -11,7 +11,7 @@ from igate.config import IdentityConfig
 from igate.identity.enrol import Template, enrol
 from igate.identity.gate import SchmittGate, ScoredCrop
 
-from identity_helpers import embed_image, largest_face, load_bgr, to_frame
+from face_helpers import embed_image, largest_face, load_bgr, to_frame
 
 TAU_ON, TAU_OFF = IdentityConfig().thresholds()
 

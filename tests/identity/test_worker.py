@@ -21,7 +21,7 @@ from igate.identity.live import LiveIdentity
 from igate.identity.worker import EmbedderWorker
 from igate.perception.types import FaceDetection
 
-from identity_helpers import largest_face, load_bgr
+from face_helpers import largest_face, load_bgr
 
 WAIT_S = 60.0  # generous bound for a loaded 2-core machine; normal results take ~0.1-0.3 s
 

@@ -77,7 +77,7 @@ def test_manifest_and_no_template_in_the_run(video_run: Path) -> None:
     assert m["classifier"]["name"] == "rule"
     assert m["embedder"]["name"] == "dlib" and len(m["embedder"]["model_sha256"]) == 64
     assert (video_run / "summary.json").exists()
-    from igate.identity.scan import scan_for_template
+    from igate.analysis.faces.scan import scan_for_template
 
     assert len(TEMPLATES) == 1 and TEMPLATES[0].shape == (128,)
     assert scan_for_template(video_run, TEMPLATES) == []

@@ -155,7 +155,7 @@ def eval_faces(
 ) -> None:
     """Face verification: EER, FNMR at fixed FMR, Table IV, hysteresis cost, DET; optionally the
     background population, the distance sweep (envelope, standoff), recorded runs, a subject bootstrap."""
-    from igate.identity.evaluate import evaluate_faces
+    from igate.analysis.faces.evaluate import evaluate_faces
 
     cfg = resolve(config, set_)
     rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
@@ -184,7 +184,7 @@ def calibrate_gate_cmd(
     (and, with --sweep, the authorization envelope and the standoff calibration)."""
     import json
 
-    from igate.identity.calibrate import calibrate_gate
+    from igate.analysis.faces.calibrate import calibrate_gate
 
     cfg = resolve(config, set_)
     cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,

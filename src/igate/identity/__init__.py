@@ -9,12 +9,6 @@ Modules (import what you need; nothing heavy is imported here):
   gate          SchmittGate: Eq. 2 + freshness (Delta_max) + absence close; GateState records
   enrol         enrol() -> Template (memory only: refuses pickling/copy, prints no components)
   live          LiveIdentity: worker + template + gate, one step per control tick
-  scan          scan_for_template(run_dir, vectors): leak scan (binary and text)
-  cache         on-disk cache of evaluation-image embeddings (never a template)
-  evaluate      evaluate_faces(): FTA, EER, FNMR@FMR + Wilson, Table IV, hysteresis, figures
-  calibrate     calibrate_gate() / calibrate_tau_on(): tau_on for a target FMR
-  background    BackgroundPopulation: scores of detections on person-free frames, share inside
-  sweep         cued distance sweep (Fig. 3): per-mark authorization, envelope, standoff calibration
-  run_eval      evaluate_run(): a recorded run's per-frame vs through-the-gate FRR
-  bootstrap     subject_bootstrap(): intervals resampling subjects (folder names), not images
+
+Offline evaluation (evaluate, calibrate, sweep, ...) lives in igate.analysis.faces.
 """

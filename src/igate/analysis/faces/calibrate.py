@@ -20,7 +20,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.identity.evaluate import EvaluationError, evaluate_faces
+from igate.analysis.faces.evaluate import EvaluationError, evaluate_faces
 
 
 @dataclass(frozen=True)
@@ -98,7 +98,7 @@ def calibrate_gate(
     impostors, choose tau_on -> (calibration, the FaceEvalReport at the current config).
 
     With ``sweep`` (and optionally ``background``) the report also carries the
-    envelope and the standoff calibration (:mod:`igate.identity.sweep`) at the current
+    envelope and the standoff calibration (:mod:`igate.analysis.faces.sweep`) at the current
     thresholds and ``control.follow_target_area_frac`` (``cfg`` a whole Config)."""
     from igate.config import IdentityConfig
 

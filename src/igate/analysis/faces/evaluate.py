@@ -5,7 +5,7 @@ Pipeline
 1. **Acquire + embed** every probe (an image file, or a frame of a video): MediaPipe
    full-range detection, the ``max_faces`` largest faces, the configured crop, the
    embedder.  Runs in ``workers`` spawned processes with a rich progress bar, and
-   caches per-image embeddings on disk (:mod:`igate.identity.cache`) so a rerun is
+   caches per-image embeddings on disk (:mod:`igate.analysis.faces.cache`) so a rerun is
    instant.  A probe with no face (or no croppable face) is a **failure to acquire**
    (FTA), counted apart from comparison errors.
 2. **Template**: the enrolment probes (the operator's first ``enrol_n`` acceptable
@@ -30,13 +30,13 @@ scored crop.  At the EER threshold the gate uses tau_off = tau_EER - (tau_on - t
 Optional sections (``evaluate_faces`` keywords, ``igate eval faces`` options):
 
 * ``background`` -- person-free frames -> the background population
-  (:mod:`igate.identity.background`) and the share of genuine/impostor scores in it;
+  (:mod:`igate.analysis.faces.background`) and the share of genuine/impostor scores in it;
 * ``sweep`` -- a cued distance sweep -> per-mark authorization, box size, background
-  share, the envelope and the standoff calibration (:mod:`igate.identity.sweep`, Fig. 3);
+  share, the envelope and the standoff calibration (:mod:`igate.analysis.faces.sweep`, Fig. 3);
 * ``runs`` -- recorded runs with the operator present -> per-frame vs through-the-gate
-  FRR from the logged scores (:mod:`igate.identity.run_eval`);
+  FRR from the logged scores (:mod:`igate.analysis.faces.run_eval`);
 * ``subjects`` -- folder names label subjects -> a bootstrap over subjects
-  (:mod:`igate.identity.bootstrap`).
+  (:mod:`igate.analysis.faces.bootstrap`).
 Their Table IV rows are appended to ``table_iv``.
 """
 
@@ -52,7 +52,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from igate.identity.cache import CachedFaces, EmbeddingCache, file_sha256
+from igate.analysis.faces.cache import CachedFaces, EmbeddingCache, file_sha256
 from igate.identity.embedder import EmbedderSpec, IdentityError
 from igate.identity.enrol import Template
 from igate.identity.gate import SchmittGate, ScoredCrop
@@ -459,7 +459,7 @@ class FaceEvalReport:
             lines.append(f"| {r['condition']} | {r['frames']} | {frr} |")
         files[2].write_text("\n".join(lines) + "\n")
         if self.sweep is not None:
-            from igate.identity.sweep import SweepReport, plot_sweep
+            from igate.analysis.faces.sweep import SweepReport, plot_sweep
 
             sw = SweepReport(**self.sweep)
             files.append(sw.write_csv(out / "sweep.csv"))
@@ -611,13 +611,13 @@ def evaluate_faces(
         raise EvaluationError(f"background source {background}: no person-free frames found")
     marks = []
     if sweep is not None:
-        from igate.identity.sweep import load_sweep
+        from igate.analysis.faces.sweep import load_sweep
 
         marks = load_sweep(sweep, frame_step=frame_step)
     sweep_items = [it for m in marks for it in m.items]
     run_evals_in = [Path(r) for r in runs]
     if run_evals_in:  # validate before the (possibly long) embedding, not after it
-        from igate.identity.run_eval import RunEvaluationError, run_thresholds
+        from igate.analysis.faces.run_eval import RunEvaluationError, run_thresholds
         from igate.runlog.reader import load_run
         from igate.runlog.writer import RunLogError
 
@@ -662,7 +662,7 @@ def evaluate_faces(
     )
     population = None
     if bg_items:
-        from igate.identity.background import background_population
+        from igate.analysis.faces.background import background_population
 
         population = background_population(bg, template, z=background_z)
         report.background = {
@@ -671,7 +671,7 @@ def evaluate_faces(
             "share_impostor_inside": population.share_inside(report.impostor),
         }
     if marks:
-        from igate.identity.sweep import observe_marks, summarise_sweep
+        from igate.analysis.faces.sweep import observe_marks, summarise_sweep
 
         per_mark, at = [], 0
         for m in marks:
@@ -686,7 +686,7 @@ def evaluate_faces(
         report.sweep = srep.to_dict()
         report.table_iv += srep.table_iv
     if run_evals_in:
-        from igate.identity.run_eval import evaluate_run
+        from igate.analysis.faces.run_eval import evaluate_run
 
         for r in run_evals_in:
             extra = [("offline EER threshold", report.eer_threshold)] if report.eer_threshold is not None else []
@@ -694,7 +694,7 @@ def evaluate_faces(
             report.runs.append(rv.to_dict())
             report.table_iv += rv.table_iv()
     if subjects:
-        from igate.identity.bootstrap import subject_bootstrap, subjects_from_folders
+        from igate.analysis.faces.bootstrap import subject_bootstrap, subjects_from_folders
 
         neg_roots = negatives if isinstance(negatives, (list, tuple)) else [negatives]
         report.bootstrap = subject_bootstrap(

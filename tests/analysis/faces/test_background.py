@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from statsmodels.stats.proportion import proportion_confint
 
-from igate.identity.background import BackgroundError, BackgroundPopulation, background_population, detection_scores
-from igate.identity.cache import CachedFaces
+from igate.analysis.faces.background import BackgroundError, BackgroundPopulation, background_population, detection_scores
+from igate.analysis.faces.cache import CachedFaces
 from igate.identity.enrol import Template
-from igate.identity.evaluate import Item, Probe
+from igate.analysis.faces.evaluate import Item, Probe
 
 
 def test_mean_sd_interval_and_share_inside():

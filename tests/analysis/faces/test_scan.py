@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from igate.identity.scan import scan_for_template
+from igate.analysis.faces.scan import scan_for_template
 
 
 @pytest.fixture()

@@ -33,7 +33,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.identity.evaluate import EvaluationError, _rate, _switches, replay_gate
+from igate.analysis.faces.evaluate import EvaluationError, _rate, _switches, replay_gate
 
 
 class RunEvaluationError(EvaluationError):

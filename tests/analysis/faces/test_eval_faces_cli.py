@@ -7,7 +7,7 @@ import json
 import subprocess
 import sys
 
-from identity_runs import write_run
+from face_runs import write_run
 
 
 def igate(*args: str) -> subprocess.CompletedProcess[str]:

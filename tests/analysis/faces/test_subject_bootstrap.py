@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from igate.identity.bootstrap import subject_bootstrap, subjects_from_folders
-from igate.identity.evaluate import EvaluationError, Item, collect_items
+from igate.analysis.faces.bootstrap import subject_bootstrap, subjects_from_folders
+from igate.analysis.faces.evaluate import EvaluationError, Item, collect_items
 
 
 def test_subject_labels_from_folder_names(tmp_path):

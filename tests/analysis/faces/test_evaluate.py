@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from igate.config import IdentityConfig
-from igate.identity.calibrate import calibrate_tau_on
+from igate.analysis.faces.calibrate import calibrate_tau_on
 from igate.identity.embedder import EmbedderSpec
-from igate.identity.evaluate import (
+from igate.analysis.faces.evaluate import (
     EvaluationError,
     Item,
     build_template,
@@ -21,7 +21,7 @@ from igate.identity.evaluate import (
     evaluate_scores,
     replay_gate,
 )
-from igate.identity.scan import scan_for_template
+from igate.analysis.faces.scan import scan_for_template
 
 
 def items(n, name="x"):

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from igate.identity.sweep import (
+from igate.analysis.faces.sweep import (
     FrameObs,
     SweepError,
     SweepReport,
@@ -134,7 +134,7 @@ def test_logged_authorization_is_used_when_present():
 
 
 def test_background_share_per_mark():
-    from igate.identity.background import BackgroundPopulation
+    from igate.analysis.faces.background import BackgroundPopulation
 
     pop = BackgroundPopulation.from_scores([0.15, 0.2, 0.25, 0.18, 0.22], n_frames=5)
     near = _pinhole_obs(1.0, 10)

@@ -8,14 +8,14 @@ import math
 
 import pytest
 
-from identity_runs import write_run
-from igate.identity.run_eval import RunEvaluationError, evaluate_run
-from igate.identity.sweep import load_sweep, observe_marks, summarise_sweep
+from face_runs import write_run
+from igate.analysis.faces.run_eval import RunEvaluationError, evaluate_run
+from igate.analysis.faces.sweep import load_sweep, observe_marks, summarise_sweep
 from igate.runlog.manifest import build_manifest
 
 
 def test_per_frame_and_gate_frr_of_a_run(tmp_path):
-    from igate.identity.background import BackgroundPopulation
+    from igate.analysis.faces.background import BackgroundPopulation
 
     run = write_run(tmp_path / "runs")
     pop = BackgroundPopulation.from_scores([0.895, 0.90, 0.905, 0.91], n_frames=4)

@@ -13,7 +13,7 @@ template.  Per mark this reports
 * the median apparent face size: sqrt(w h) of the applied face's box in px, and
   rho_t = w h / frame area;
 * score median / mean / sd, and the share of scores inside the background
-  population (:mod:`igate.identity.background`) when one is given.
+  population (:mod:`igate.analysis.faces.background`) when one is given.
 
 **Envelope.**  A mark is *admitting* when its through-the-gate rate is >=
 ``min_rate`` (default 0.8: the paper's marks inside its 0.5-1.5 m envelope admit
@@ -56,7 +56,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.identity.evaluate import IMAGE_EXTS, VIDEO_EXTS, EvaluationError, Item, collect_items, replay_gate
+from igate.analysis.faces.evaluate import IMAGE_EXTS, VIDEO_EXTS, EvaluationError, Item, collect_items, replay_gate
 
 DEFAULT_MIN_RATE = 0.8
 DEFAULT_MAX_FTA = 0.5
@@ -250,7 +250,7 @@ def frame_size_px(item: Item) -> tuple[int, int]:
 def observe_items(items: Sequence[Item], probes: Sequence[Any], template: Any, *, still_period_s: float = 0.25) -> list[FrameObs]:
     """Frames of a mark from embedded evaluation probes: the applied face is the
     highest-cosine one (as the gate does); its box gives the size and rho_t."""
-    from igate.identity.evaluate import _times
+    from igate.analysis.faces.evaluate import _times
 
     times = _times(items, still_period_s)
     out = []
@@ -292,7 +292,7 @@ def observe_run_window(run: Any, t_start: float, t_end: float, *, frame_size: tu
 
 
 def _rate(k: int, n: int) -> dict[str, Any]:
-    from igate.identity.evaluate import _rate as rate
+    from igate.analysis.faces.evaluate import _rate as rate
 
     return rate(k, n)
 

@@ -26,7 +26,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.identity.evaluate import EvaluationError, Item
+from igate.analysis.faces.evaluate import EvaluationError, Item
 
 
 def subjects_from_folders(items: Sequence[Item], roots: Sequence[str | Path]) -> list[str]:
