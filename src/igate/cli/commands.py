@@ -373,3 +373,25 @@ def emulator(ctx: typer.Context) -> None:
     from igate.emulator.__main__ import main as emu_main
 
     raise typer.Exit(emu_main(list(ctx.args)))
+
+
+@app.command("view")
+def view(
+    run: Annotated[str, typer.Argument(help="a run directory")],
+    out: Annotated[Optional[str], typer.Option(help="the .rrd to write (default: RUN/recording.rrd)")] = None,
+    perception: Annotated[bool, typer.Option("--perception", help="re-run hands and face detection on the run's recorded video to log landmarks and face boxes (needs --record-video)")] = False,
+) -> None:
+    """Convert a run directory into a Rerun recording (.rrd): video, landmarks, faces, modes, RC, telemetry, trials.
+
+    Open it with `rerun PATH.rrd` (the optional viewer extra: pip install -e ".[viewer]").
+    The recording holds face video and similarity scores: biometric data, written because you asked.
+    """
+    from pathlib import Path
+
+    from igate.viewer.export import export_run
+
+    target = Path(out) if out is not None else Path(run) / "recording.rrd"
+    typer.echo(f"igate: writing {target} -- it holds face video and similarity scores (biometric data)", err=True)
+    res = export_run(run, target, perception=perception)
+    typer.echo(f"{res.path}  ({res.video_samples} video samples, {res.rows.get('decisions', 0)} decisions, "
+               f"{res.hand_frames} frames with hand landmarks, {res.face_frames} with faces)")
