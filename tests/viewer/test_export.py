@@ -103,3 +103,20 @@ def test_emulator_flight_video_is_the_tellos_own_h264(tmp_path: Path) -> None:
     assert res.video_samples == len(with_frames) == rows["/camera/video"] >= 100
     # the samples are the received bytes, not re-encoded: the .rrd is about the size of video.h264
     assert res.path.stat().st_size < 3 * (run_dir / "video.h264").stat().st_size + 500_000
+
+
+def test_live_sink_records_what_the_export_records(tmp_path: Path) -> None:
+    """The flight's sink (rows as the run writer gets them, logged on its own thread) and the
+    offline export give the same entities and counts for the same rows."""
+    from igate.viewer.sink import RerunSink
+
+    run = load_run(GOLDEN)
+    sink = RerunSink(recording_id="live", tau_on=0.95, tau_off=0.93, rrd_path=str(tmp_path / "live.rrd"))
+    for table in ("frames", "decisions", "commands", "telemetry", "trials", "events"):
+        for row in run.tables[table]:
+            sink.write(table, row)
+    sink.close()
+    assert sink.dropped == 0 and sink.logged == sum(len(run.tables[t]) for t in
+                                                      ("frames", "decisions", "commands", "telemetry", "trials", "events"))
+    offline = export_run(GOLDEN, tmp_path / "off.rrd")
+    assert entity_rows(tmp_path / "live.rrd") == entity_rows(offline.path)
