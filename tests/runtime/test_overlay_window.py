@@ -77,3 +77,115 @@ def test_no_display_is_a_clear_error_not_an_abort(monkeypatch) -> None:
     with pytest.raises(ow.OverlayWindowError, match="use --headless"):
         ow.check_display()
     assert ow._DISPLAY_OK is None
+
+
+# --------------------------------------------------------------------------- a real window (Xvfb)
+
+from igate.runtime.overlay_window import fit_window  # noqa: E402
+
+
+def test_fit_window_keeps_the_stream_size_when_it_fits_and_the_aspect_when_not() -> None:
+    assert fit_window((960, 720), (1280, 900)) == (960, 720)
+    assert fit_window((960, 720), None) == (960, 720)
+    w, h = fit_window((960, 720), (800, 600))
+    assert (w, h) == (693, 520) and abs(w / h - 960 / 720) < 0.01
+    assert fit_window((640, 480), (3840, 2160)) == (640, 480)  # never upscaled
+
+
+_SHOW_WINDOW = r"""
+import sys, time, cv2, numpy as np
+from types import SimpleNamespace
+from igate.perception.types import Frame
+from igate.runtime.overlay_window import OverlayModel, OverlayWindow
+img = cv2.resize(cv2.imread(sys.argv[1]), (960, 720))
+m = OverlayModel()
+read = SimpleNamespace(frame=Frame(7, img, 0.0, 0.0, 1.0), age_s=0.002, t_consumed=0.002)
+pr = SimpleNamespace(hands=SimpleNamespace(ran=False), hand=None, faces=SimpleNamespace(ran=False), face_list=())
+m.update(read, pr, SimpleNamespace(authorized=True, reason="open", score=0.981),
+         SimpleNamespace(mode="FACE_FOLLOW", reason_code="following", gesture="none", battery_pct=87.0,
+                         battery_failsafe_pct=15.0))
+win = OverlayWindow()
+t0 = time.monotonic()
+while time.monotonic() - t0 < float(sys.argv[2]):
+    win.show(m)
+print("shown", win.size_px, flush=True)
+"""
+
+
+def _window_geometry(display: str, timeout_s: float = 30.0) -> tuple[int, int] | None:
+    import re
+    import subprocess
+    import time
+
+    deadline = time.monotonic() + timeout_s  # a real X server and a real child: bounded real-time poll
+    while time.monotonic() < deadline:
+        out = subprocess.run(["xwininfo", "-name", "IGate"], capture_output=True, text=True,
+                             env={**__import__("os").environ, "DISPLAY": display}).stdout
+        mw, mh = re.search(r"Width:\s*(\d+)", out), re.search(r"Height:\s*(\d+)", out)
+        if mw and mh:
+            return int(mw.group(1)), int(mh.group(1))
+        time.sleep(0.2)
+    return None
+
+
+_GRAB = r"""
+import sys, av, numpy as np
+with av.open(sys.argv[1], format="x11grab", options={"video_size": sys.argv[2]}) as c:
+    np.save(sys.argv[3], next(c.decode(video=0)).to_ndarray(format="bgr24"))
+"""
+
+
+def _screenshot(display: str, wh: tuple[int, int], out_npy) -> np.ndarray:
+    """The X screen through FFmpeg's x11grab (PyAV), in a child: x11grab and OpenCV's Qt
+    backend in one process crash (two xcb stacks)."""
+    import subprocess
+    import sys
+
+    subprocess.run([sys.executable, "-c", _GRAB, display, f"{wh[0]}x{wh[1]}", str(out_npy)], check=True,
+                   timeout=60, capture_output=True)
+    return np.load(out_npy)
+
+
+def _status_text_height_px(shot: np.ndarray, win_wh: tuple[int, int]) -> int:
+    """Height of the first status line's white glyphs, inside its black backing strip."""
+    region = shot[: min(60, win_wh[1]), : min(500, win_wh[0])]
+    white = (region.min(axis=2) > 200)
+    rows = np.flatnonzero(white.any(axis=1))
+    if rows.size == 0:
+        return 0
+    first = rows[rows <= rows[0] + 30]  # one line (line pitch 22 px)
+    return int(first[-1] - first[0] + 1)
+
+
+@pytest.mark.parametrize("screen,expected", [((1280, 900), (960, 720)), ((800, 600), (693, 520))])
+def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_path, screen, expected) -> None:
+    import subprocess
+    import sys
+
+    import cv2
+    from matplotlib import cbook
+
+    from xvfb import xvfb
+
+    photo = cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
+    with xvfb(*screen) as display:
+        env = {**__import__("os").environ, "DISPLAY": display, "QT_QPA_PLATFORM": "xcb"}
+        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "25"], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            geom = _window_geometry(display)
+            assert geom == expected, f"window {geom}, expected {expected}"
+            import time
+            time.sleep(1.0)  # let a few frames paint (real X server)
+            shot = _screenshot(display, screen, tmp_path / "shot.npy")
+            alive = child.poll() is None  # still showing: it did not crash while we looked
+        finally:
+            child.terminate()
+            out, err = child.communicate(timeout=60)
+        assert alive, err[-2000:]
+    cv2.imwrite(str(tmp_path / f"window-{screen[0]}x{screen[1]}.png"), shot)
+    # the window shows the frame (not a blank or a toolbar) and the status text is legible
+    win = shot[: expected[1], : expected[0]]
+    assert win.std() > 20
+    text_h = _status_text_height_px(shot, expected)
+    assert text_h >= 10, f"status text {text_h} px tall"  # was ~5 px in a 400x300 window

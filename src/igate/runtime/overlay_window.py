@@ -154,8 +154,45 @@ def check_display(*, timeout_s: float = 15.0) -> None:
     _DISPLAY_OK = True
 
 
+#: Room left around the window for the title bar and the desktop's panels (px).
+SCREEN_MARGIN_PX = 80
+
+
+def fit_window(stream_wh: tuple[int, int], screen_wh: tuple[int, int] | None, *,
+               margin_px: int = SCREEN_MARGIN_PX) -> tuple[int, int]:
+    """The window's image size: the stream's own size, or the largest of its aspect ratio that
+    fits the screen less ``margin_px`` (never larger than the stream: upscaling adds nothing)."""
+    w, h = stream_wh
+    if screen_wh is None:
+        return w, h
+    sw, sh = max(1, screen_wh[0] - margin_px), max(1, screen_wh[1] - margin_px)
+    k = min(1.0, sw / w, sh / h)
+    return max(1, int(w * k)), max(1, int(h * k))
+
+
+def screen_size() -> tuple[int, int] | None:
+    """The X screen's size from ``xwininfo -root`` (x11-utils), or None if it cannot be read."""
+    import re
+    import subprocess
+
+    try:
+        out = subprocess.run(["xwininfo", "-root"], capture_output=True, text=True, timeout=5).stdout
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    mw, mh = re.search(r"Width:\s*(\d+)", out), re.search(r"Height:\s*(\d+)", out)
+    return (int(mw.group(1)), int(mh.group(1))) if mw and mh else None
+
+
 class OverlayWindow:
-    """A highgui window: ``show(model)`` draws and returns the key code (-1: none)."""
+    """A highgui window: ``show(model)`` draws and returns the key code (-1: none).
+
+    Opened at the stream's own size, or the largest that fits the screen (:func:`fit_window`),
+    with no toolbar (``WINDOW_GUI_NORMAL``) and a fixed size (``WINDOW_AUTOSIZE``): Qt's
+    ``WINDOW_NORMAL`` opened at 400x300 with a toolbar, scaling 960x720 frames down to 0.42x
+    and the status text to ~5 px. When the window is smaller than the stream, the frame is
+    resized *before* the overlay is drawn, so the text keeps its pixel size (0.6 Hershey,
+    ~13 px capitals) on screen.
+    """
 
     def __init__(self, *, name: str = WINDOW_NAME) -> None:
         import cv2
@@ -163,20 +200,28 @@ class OverlayWindow:
         check_display()
         self.name = name
         try:
-            cv2.namedWindow(name, cv2.WINDOW_NORMAL)
+            cv2.namedWindow(name, cv2.WINDOW_AUTOSIZE | cv2.WINDOW_GUI_NORMAL)
         except cv2.error as e:
             raise OverlayWindowError(
                 f"cannot open the overlay window ({str(e).strip().splitlines()[-1]}); "
                 "is there a display? use --headless"
             ) from None
         self._open = True
+        self._screen = screen_size()
+        self.size_px: tuple[int, int] | None = None  # (w, h) of the image shown, once known
 
     def show(self, model: OverlayModel) -> int:
         import cv2
 
         if not self._open or model.image_bgr is None:
             return -1
-        cv2.imshow(self.name, render_overlay(model))
+        h, w = model.image_bgr.shape[:2]
+        if self.size_px is None:
+            self.size_px = fit_window((w, h), self._screen)
+        frame = model.image_bgr
+        if self.size_px != (w, h):
+            frame = cv2.resize(frame, self.size_px, interpolation=cv2.INTER_AREA)
+        cv2.imshow(self.name, render_overlay(model, image_bgr=frame))
         return int(cv2.waitKey(1))
 
     def poll_key(self) -> int:
