@@ -53,6 +53,30 @@ HAND_CONNECTIONS = (
 )
 HAND_CLASS_ID = 1
 AXES = ("lr", "fb", "ud", "yaw")
+#: Fixed colours (RGB) so a person -- and the browser test -- can tell the overlays apart.
+AUTHORIZED_RGB = (0, 200, 0)
+NOT_AUTHORIZED_RGB = (255, 128, 0)
+HAND_RGB = (0, 160, 255)
+
+
+def blueprint() -> Any:
+    """The default layout: the camera (video, hands, faces in one 2-D view) beside the decision
+    log, the RC setpoint, identity (S_t against tau_on/tau_off) and telemetry."""
+    import rerun.blueprint as rrb
+
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin="/camera", name="camera"),
+            rrb.Vertical(
+                rrb.TextLogView(origin="/decision", name="decisions"),
+                rrb.TimeSeriesView(origin="/rc", name="RC setpoint"),
+                rrb.TimeSeriesView(origin="/gate", name="identity"),
+                rrb.TimeSeriesView(origin="/telemetry", name="telemetry"),
+            ),
+            column_shares=[3, 2],
+        ),
+        collapse_panels=True,
+    )
 
 
 def _num(v: Any) -> bool:
@@ -72,9 +96,10 @@ class RerunLog:
         self.tau_on = tau_on
         self.tau_off = tau_off
         rr = self.rr
+        rec.send_blueprint(blueprint())
         rec.log("camera/hands", rr.AnnotationContext([
             rr.ClassDescription(
-                info=rr.AnnotationInfo(id=HAND_CLASS_ID, label="hand"),
+                info=rr.AnnotationInfo(id=HAND_CLASS_ID, label="hand", color=HAND_RGB),
                 keypoint_annotations=[rr.AnnotationInfo(id=i, label=n) for i, n in enumerate(HAND_JOINTS)],
                 keypoint_connections=list(HAND_CONNECTIONS),
             )
@@ -134,8 +159,10 @@ class RerunLog:
             self.rec.log(path, rr.Points2D(pts, class_ids=HAND_CLASS_ID, keypoint_ids=list(range(len(pts))),
                                            labels=label, show_labels=False))
 
-    def faces(self, *, seq: int, t_s: float, faces: Sequence[Any], labels: Sequence[str] | None = None) -> None:
-        """Face boxes (``FaceDetection``) with a label each (track, similarity, authorization)."""
+    def faces(self, *, seq: int, t_s: float, faces: Sequence[Any], labels: Sequence[str] | None = None,
+              authorized: Sequence[bool] | None = None) -> None:
+        """Face boxes (``FaceDetection``) with a label each (track, similarity, authorization);
+        green for the authorized track, orange for every other face."""
         rr = self.rr
         self._at(t_s=t_s, seq=seq)
         if not faces:
@@ -143,7 +170,11 @@ class RerunLog:
             return
         boxes = np.array([f.box_px for f in faces], dtype=np.float32)
         lab = list(labels) if labels is not None else [f"face {f.score:.2f}" for f in faces]
-        self.rec.log("camera/faces", rr.Boxes2D(array=boxes, array_format=rr.Box2DFormat.XYWH, labels=lab))
+        if authorized is None:
+            authorized = ["authorized" in x and "not authorized" not in x for x in lab]
+        colors = [AUTHORIZED_RGB if a else NOT_AUTHORIZED_RGB for a in authorized]
+        self.rec.log("camera/faces", rr.Boxes2D(array=boxes, array_format=rr.Box2DFormat.XYWH, labels=lab,
+                                                colors=colors, radii=2.0))
 
     # ------------------------------------------------------------------ tables
 

@@ -17,16 +17,84 @@ Targets: a file (``--rerun PATH.rrd``) or a gRPC server for Rerun's web viewer
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 from typing import Any, Mapping, Sequence
 
+from igate.errors import UserError
 from igate.viewer import import_rerun
 from igate.viewer.rerun_log import RerunLog
 
 log = logging.getLogger(__name__)
 
 _STOP = object()
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM it when the flight process dies (even by SIGKILL), so a
+    crashed host never leaves a server publishing the flight's faces (Linux prctl PR_SET_PDEATHSIG)."""
+    import ctypes
+    import signal
+
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG = 1
+    except OSError:
+        pass
+
+
+class ViewerError(UserError):
+    """The live viewer cannot be served (port in use, the rerun CLI missing or failing)."""
+
+
+class ViewerServer:
+    """Rerun's web viewer and its gRPC server, in the ``rerun`` CLI of the rerun-sdk wheel, bound
+    to ``bind_host`` (127.0.0.1 unless the user names another address: the SDK's own
+    ``serve_grpc``/``serve_web_viewer`` take no bind address). Read-only: the page can look at the
+    flight, it has no way back to the aircraft (the process only receives the recording)."""
+
+    def __init__(self, *, bind_host: str, web_port: int, grpc_port: int, start_timeout_s: float = 30.0) -> None:
+        import shutil
+        import socket
+        import subprocess
+        import sys
+        import time
+
+        if bind_host not in ("127.0.0.1", "localhost", "::1"):
+            log.warning("viewer: serving on %s -- anyone who can reach it sees the flight's faces", bind_host)
+        exe = shutil.which("rerun")
+        cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+        cmd += ["--serve-web", "--bind", bind_host, "--port", str(grpc_port), "--web-viewer-port", str(web_port),
+                "--hide-welcome-screen"]
+        env = {**os.environ, "RERUN_ANALYTICS": "false"}
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.PIPE, env=env, preexec_fn=_die_with_parent)
+        host = "127.0.0.1" if bind_host in ("127.0.0.1", "localhost", "0.0.0.0", "::") else bind_host
+        self.grpc_url = f"rerun+http://{host}:{grpc_port}/proxy"
+        self.url = f"http://{host}:{web_port}/?url={self.grpc_url}"
+        deadline = time.monotonic() + start_timeout_s  # a child process starting: real time, bounded
+        while True:
+            if self._proc.poll() is not None:
+                err = (self._proc.stderr.read() or b"").decode(errors="replace").strip().splitlines()
+                raise ViewerError(f"the Rerun viewer server exited at start ({err[-1] if err else 'no output'})")
+            try:
+                with socket.create_connection((host, web_port), timeout=0.5), \
+                        socket.create_connection((host, grpc_port), timeout=0.5):
+                    break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.close()
+                    raise ViewerError(f"the Rerun viewer server did not listen on {host}:{web_port} "
+                                      f"within {start_timeout_s:.0f} s") from None
+                time.sleep(0.1)
+
+    def close(self) -> None:
+        if self._proc.poll() is None:
+            self._proc.terminate()
+            try:
+                self._proc.wait(5)
+            except Exception:
+                self._proc.kill()
 
 
 class RerunSink:
@@ -38,15 +106,13 @@ class RerunSink:
         rr = import_rerun()
         self.rec = rr.RecordingStream("igate", recording_id=recording_id)
         self.url: str | None = None
+        self._server: Any = None
         if rrd_path is not None:
             self.rec.save(rrd_path)
         if serve:
-            # The gRPC server holds the recording; the web viewer (a static page) connects to it.
-            grpc_url = rr.serve_grpc(grpc_port=grpc_port, recording=self.rec)
-            if bind_host != "127.0.0.1":
-                log.warning("viewer: serving on %s -- anyone who can reach it sees the flight's faces", bind_host)
-            rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=grpc_url)
-            self.url = f"http://{bind_host}:{web_port}/?url={grpc_url}"
+            self._server = ViewerServer(bind_host=bind_host, web_port=web_port, grpc_port=grpc_port)
+            self.rec.connect_grpc(self._server.grpc_url)
+            self.url = self._server.url
         self.log = RerunLog(self.rec, tau_on=tau_on, tau_off=tau_off)
         self.dropped = 0
         self.logged = 0
@@ -113,6 +179,8 @@ class RerunSink:
         self._thread.join(timeout_s)
         self.rec.flush()
         self.rec.disconnect()
+        if self._server is not None:
+            self._server.close()
 
     def __enter__(self) -> "RerunSink":
         return self
