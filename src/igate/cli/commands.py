@@ -139,9 +139,10 @@ def audit(
 
 @eval_app.command("faces")
 def eval_faces(
-    positives: Annotated[list[str], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")],
-    negatives: Annotated[list[str], typer.Option("--negatives", help="impostor images: a folder, image files or a video (repeatable)")],
-    enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video (default: the head of the positives)")] = None,
+    positives: Annotated[Optional[list[str]], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")] = None,
+    negatives: Annotated[Optional[list[str]], typer.Option("--negatives", help="impostor images: a folder, image files or a video (repeatable)")] = None,
+    enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video (default: the head of the positives); photos without a usable face are named and skipped")] = None,
+    leave_one_out: Annotated[Optional[str], typer.Option("--leave-one-out", help="a folder of identity folders: each image in turn is the genuine probe against a template of its identity's other images; every other identity's images are impostors (replaces --positives/--negatives)")] = None,
     background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames (folder/video, repeatable): the background population")] = None,
     sweep: Annotated[Optional[str], typer.Option("--sweep", help="cued distance sweep: a folder of marks named by distance (0.5m/, 1.5m.mp4), a CSV (distance_m,path[,frame_start,frame_end|t_start,t_end]) or a run directory with distance cues")] = None,
     run: Annotated[Optional[list[str]], typer.Option("--run", help="a recorded run directory with the operator present (repeatable): per-frame vs gate FRR")] = None,
@@ -158,9 +159,18 @@ def eval_faces(
     from igate.analysis.faces.evaluate import evaluate_faces
 
     cfg = resolve(config, set_)
-    rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
-                         workers=workers, frame_step=frame_step, background=background or None,
-                         sweep=sweep, runs=run or (), subjects=subjects)
+    if leave_one_out is not None:
+        if positives or negatives or enrol_from:
+            raise typer.BadParameter("--leave-one-out replaces --positives, --negatives and --enrol-from; give one or the other")
+        from igate.analysis.faces.loo import leave_one_out as run_loo
+
+        rep = run_loo(leave_one_out, cfg=cfg, cache_dir=cache_dir, workers=workers)
+    else:
+        if not positives or not negatives:
+            raise typer.BadParameter("give --positives and --negatives (or --leave-one-out DIR)")
+        rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
+                             workers=workers, frame_step=frame_step, background=background or None,
+                             sweep=sweep, runs=run or (), subjects=subjects)
     paths = rep.write(out)
     for line in rep.summary_lines():
         typer.echo(line)
@@ -177,6 +187,7 @@ def calibrate_gate_cmd(
     background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames for the background population (with --sweep)")] = None,
     cache_dir: Annotated[Optional[str], typer.Option("--cache-dir")] = ".igate-cache",
     frame_step: Annotated[int, typer.Option("--frame-step")] = 1,
+    enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video; then every --operator image is a genuine probe (default: enrol on the head of the operator's images)")] = None,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -188,51 +199,87 @@ def calibrate_gate_cmd(
 
     cfg = resolve(config, set_)
     cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
-                              frame_step=frame_step, sweep=sweep, background=background or None)
+                              frame_step=frame_step, sweep=sweep, background=background or None,
+                              enrol_source=enrol_from)
     typer.echo(json.dumps(cal.to_dict(), indent=2))
-    typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
+    if cal.resolved:
+        typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
     if rep.sweep is not None:
         typer.echo(json.dumps({"envelope_m": rep.sweep["envelope_m"], "standoff": rep.sweep["standoff"]}, indent=2))
+    if not cal.resolved:
+        # An unresolved calibration is not a result: its zero-false-match threshold would have
+        # admitted up to 17.7% of impostors on a public 10-identity set (issue 19).
+        typer.echo(f"igate: error: calibrate-gate: {cal.unresolved_reason()}", err=True)
+        raise typer.Exit(1)
 
 
 @app.command("enrol")
 def enrol_cmd(
-    source: Annotated[str, typer.Argument(help="webcam[:N] or a video FILE (the drone path enrols at fly start-up)")],
+    source: Annotated[str, typer.Argument(help="webcam[:N], a video FILE, or a folder of photos (the drone path enrols at fly start-up)")],
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
-    """Try enrolment: collect N accepted face crops and report quality (the template is never saved)."""
+    """Try enrolment: collect identity.enrol_n accepted face crops and report their quality
+    (frames seen, accepted, rejections by reason, least and mean crop-to-template cosine).
+    The template is never saved."""
+    from pathlib import Path
+
     from igate.clock import FakeClock, SYSTEM_CLOCK
     from igate.identity.embedder import EmbedderSpec
-    from igate.identity.enrol import enrol
+    from igate.identity.enrol import EnrolmentError, enrol
     from igate.perception.faces import FaceDetector
     from igate.runtime.fly import _parse_camera, iter_frames
 
     cfg = resolve(config, set_)
-    kind, cam = _parse_camera(source)
-    if kind == "drone":
-        raise typer.BadParameter("enrolment from the drone happens in 'igate fly'; give webcam[:N] or a FILE")
-    if kind == "webcam":
-        from igate.camera.webcam import WebcamSource
-
-        clock = SYSTEM_CLOCK
-        src = WebcamSource(cam, clock=clock)
-    else:
-        from igate.camera.file import VideoFileSource
-
-        clock = FakeClock(start_s=0.0)
-        src = VideoFileSource(cam, clock=clock)
-    src.start()
     ident = cfg.identity
+    photos = Path(source).is_dir()
+    if photos:
+        from igate.analysis.faces.evaluate import collect_items
+
+        import cv2
+
+        paths = [it.path for it in collect_items(source)]
+        if not paths:
+            raise typer.BadParameter(f"{source!r}: no photos (.jpg, .png, ...) in this folder")
+        clock = FakeClock(start_s=0.0)
+        frames = (img for img in (cv2.imread(p) for p in paths) if img is not None)
+        src = None
+    else:
+        kind, cam = _parse_camera(source)
+        if kind == "drone":
+            raise typer.BadParameter("enrolment from the drone happens in 'igate fly'; give webcam[:N], a FILE or a folder of photos")
+        if kind == "webcam":
+            from igate.camera.webcam import WebcamSource
+
+            clock = SYSTEM_CLOCK
+            src = WebcamSource(cam, clock=clock)
+        else:
+            from igate.camera.file import VideoFileSource
+
+            clock = FakeClock(start_s=0.0)
+            src = VideoFileSource(cam, clock=clock)
+        src.start()
+        frames = iter_frames(src, clock=clock, limit_s=ident.enrol_timeout_s)
     try:
         with FaceDetector.from_config(cfg.perception) as det:
-            tpl = enrol(iter_frames(src, clock=clock, limit_s=ident.enrol_timeout_s), det,
-                        EmbedderSpec.from_config(ident).build(), n=ident.enrol_n,
+            tpl = enrol(frames, det, EmbedderSpec.from_config(ident).build(), n=ident.enrol_n,
                         min_face_px=ident.enrol_min_face_px, min_score=ident.enrol_min_score,
                         min_sharpness=ident.enrol_min_sharpness, timeout_s=ident.enrol_timeout_s, clock=clock)
+    except EnrolmentError as e:
+        hint = (f"; a photo gives one crop each, so a folder needs identity.enrol_n = {ident.enrol_n} usable photos "
+                f"(the paper's 20) -- lower it knowingly with --set identity.enrol_n=K" if photos else
+                f"; lower identity.enrol_n (now {ident.enrol_n}, the paper's 20) knowingly with --set identity.enrol_n=K")
+        raise EnrolmentError(f"{e}{hint}") from None
     finally:
-        src.close()
+        if src is not None:
+            src.close()
+    st = tpl.stats
     typer.echo(f"enrolled {ident.enrol_n} crops with {tpl.embedder_id} (dim {tpl.dim}); the template stays in memory only")
+    if st is not None:
+        rej = ", ".join(f"{k} {v}" for k, v in sorted(st.rejected.items())) or "none"
+        typer.echo(f"quality: {st.frames_seen} frames seen, {st.accepted} accepted, rejected: {rej}; "
+                   f"crop-to-template cosine min {st.min_sample_cosine:.3f}, mean {st.mean_sample_cosine:.3f} "
+                   f"(the gate opens at tau_on {ident.thresholds()[0]:.2f})")
 
 
 dataset_app = typer.Typer(help="Gesture datasets: import other projects' formats.", no_args_is_help=True)

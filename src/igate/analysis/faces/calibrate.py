@@ -39,8 +39,18 @@ class GateCalibration:
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
+    def unresolved_reason(self) -> str:
+        """Why no threshold is recommended ('' when resolved)."""
+        if self.resolved:
+            return ""
+        need = int(np.ceil(1.0 / self.target_fmr)) if self.target_fmr > 0 else None
+        return (f"unresolved: {self.n_impostor} impostor scores cannot measure FMR {self.target_fmr:g}"
+                + (f" (need at least {need})" if need else "")
+                + f"; the zero-false-match threshold {self.tau_on:.4f} only bounds FMR by 3/n = "
+                  f"{3.0 / max(1, self.n_impostor):.2%}: no threshold is recommended -- add impostor images")
+
     def config_overrides(self, embedder: str) -> list[str]:
-        """``--set`` lines that deploy this calibration."""
+        """``--set`` lines that deploy this calibration (only a resolved one is deployable)."""
         return [f"identity.{embedder}.tau_on={self.tau_on:.4f}", f"identity.{embedder}.tau_off={self.tau_off:.4f}"]
 
 
@@ -93,6 +103,7 @@ def calibrate_gate(
     progress: bool = True,
     sweep: str | Path | None = None,
     background: str | Path | Sequence[str | Path] | None = None,
+    enrol_source: str | Path | Sequence[str | Path] | None = None,
 ) -> tuple[GateCalibration, Any]:
     """Enrol on the head of the operator's images/video, score the rest and the
     impostors, choose tau_on -> (calibration, the FaceEvalReport at the current config).
@@ -105,7 +116,7 @@ def calibrate_gate(
     ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
     report = evaluate_faces(
         operator, impostors, cfg=cfg if cfg is not None else ident, cache_dir=cache_dir, workers=workers,
-        frame_step=frame_step, progress=progress, sweep=sweep, background=background,
+        frame_step=frame_step, progress=progress, sweep=sweep, background=background, enrol_source=enrol_source,
     )
     tau_on, tau_off = ident.thresholds()
     cal = calibrate_tau_on(report.genuine, report.impostor, target_fmr=target_fmr, gap=tau_on - tau_off)

@@ -194,7 +194,7 @@ class Probe:
         return self.faces is not None and self.faces.acquired
 
 
-def _image_key(item: Item, hashes: dict[str, str]) -> str:
+def image_key(item: Item, hashes: dict[str, str]) -> str:
     if item.path not in hashes:
         hashes[item.path] = file_sha256(item.path)
     h = hashes[item.path]
@@ -219,10 +219,10 @@ def embed_items(
     detector_kwargs = dict(detector_kwargs or {"model_selection": 1, "min_detection_confidence": 0.5})
     detector_id = "mp_face_full" if detector_kwargs.get("model_selection", 1) == 1 else "mp_face_short"
     detector_id += f"@{detector_kwargs.get('min_detection_confidence', 0.5):g}/max{max_faces}"
-    embedder_id = _embedder_id(spec)
+    embedder_id = embedder_id_of(spec)
     cache = EmbeddingCache(cache_dir) if cache_dir is not None else None
     hashes: dict[str, str] = {}
-    keys = [_image_key(it, hashes) for it in items]
+    keys = [image_key(it, hashes) for it in items]
     results: list[Probe | None] = [None] * len(items)
     missing: list[int] = []
     # The same image/frame may appear more than once (e.g. a video that is both the
@@ -307,7 +307,7 @@ def embed_items(
     return [p for p in results if p is not None], counters
 
 
-def _embedder_id(spec: EmbedderSpec) -> str:
+def embedder_id_of(spec: EmbedderSpec) -> str:
     """The id the spec's embedder will report, without loading the network."""
     if spec.kind == "dlib":
         return "dlib_resnet_v1/" + ("aligned5" if spec.crop == "aligned" else f"padded{spec.padded_margin:g}")
@@ -332,13 +332,43 @@ def acceptable_for_enrolment(p: Probe, *, min_face_px: float, min_score: float, 
     return min(w, h) >= min_face_px and f.scores[0] >= min_score and f.sharpness[0] >= min_sharpness
 
 
+def template_of(probes: Sequence[Probe], used: Sequence[int], embedder_id: str) -> Template:
+    embs = np.stack([probes[i].faces.embeddings[0] for i in used])  # type: ignore[union-attr]
+    return Template.from_embeddings(embs, embedder_id=embedder_id)
+
+
 def build_template(probes: Sequence[Probe], *, n: int, embedder_id: str, **rules: float) -> tuple[Template, list[int]]:
     """Template from the first ``n`` acceptable probes -> (template, their indices)."""
     used = [i for i, p in enumerate(probes) if acceptable_for_enrolment(p, **rules)][:n]
     if len(used) < n:
-        raise EvaluationError(f"enrolment: only {len(used)} of the {len(probes)} enrolment probes are acceptable, need {n}")
-    embs = np.stack([probes[i].faces.embeddings[0] for i in used])  # type: ignore[union-attr]
-    return Template.from_embeddings(embs, embedder_id=embedder_id), used
+        raise EvaluationError(
+            f"enrolment: only {len(used)} of the {len(probes)} enrolment probes are acceptable, need {n} "
+            f"(identity.enrol_n); enrol from a separate set with --enrol-from DIR|VIDEO, or lower it "
+            f"knowingly with --set identity.enrol_n={max(1, len(used))} (the paper enrols from 20 crops)")
+    return template_of(probes, used, embedder_id), used
+
+
+def build_template_from(probes: Sequence[Probe], *, n: int, embedder_id: str,
+                        **rules: float) -> tuple[Template, list[int], list[str]]:
+    """Template from up to ``n`` acceptable probes of a separate enrolment set, going on past the
+    ones it cannot use -> (template, used indices, labels of the probes left out and why)."""
+    ok = [i for i, p in enumerate(probes) if acceptable_for_enrolment(p, **rules)]
+    ok_set = set(ok)
+    skipped = [f"{p.item.label} ({'no face found' if not p.acquired else 'below the enrolment quality rules'})"
+               for i, p in enumerate(probes) if i not in ok_set]
+    if not ok:
+        raise EvaluationError(f"enrolment: none of the {len(probes)} enrolment probes has an acceptable face "
+                              f"({'; '.join(skipped[:3])}{' ...' if len(skipped) > 3 else ''})")
+    used = ok[:n]
+    return template_of(probes, used, embedder_id), used, skipped
+
+
+def same_images(a: Sequence[Item], b: Sequence[Item]) -> list[str]:
+    """Labels of items of ``b`` that are also in ``a`` (same file content and frame), so a genuine
+    probe never matches itself in the enrolment set (a self-match scores ~1.0)."""
+    hashes: dict[str, str] = {}
+    keys = {image_key(it, hashes) for it in a}
+    return [it.label for it in b if image_key(it, hashes) in keys]
 
 
 def probe_score(p: Probe, template: Template) -> float | None:
@@ -409,6 +439,8 @@ class FaceEvalReport:
     sweep: dict[str, Any] | None = None
     runs: list[dict[str, Any]] = field(default_factory=list)
     bootstrap: dict[str, Any] | None = None
+    enrol_skipped: list[str] = field(default_factory=list)  # --enrol-from probes left out, and why
+    leave_one_out: dict[str, Any] | None = None  # per-identity counts of an --leave-one-out run
     genuine: list[float] = field(repr=False, default_factory=list)
     impostor: list[float] = field(repr=False, default_factory=list)
     labels: dict[str, list[str]] = field(repr=False, default_factory=dict)
@@ -423,7 +455,14 @@ class FaceEvalReport:
         pct = lambda x: "n/a" if x is None else f"{100 * x:.2f}%"  # noqa: E731
         out = [f"{self.embedder_id}: EER {pct(self.eer)} at threshold {self.eer_threshold:.4f}; "
                f"deployed tau_on {self.tau_on:.4f}: FMR {pct(self.at_deployed['fmr']['rate'])}, "
-               f"FNMR {pct(self.at_deployed['fnmr']['rate'])}"]
+               f"FNMR {pct(self.at_deployed['fnmr']['rate'])}",
+               f"probes: {self.counts['genuine_scored']} of {self.counts['genuine_probes']} genuine and "
+               f"{self.counts['impostor_scored']} of {self.counts['impostor_probes']} impostor scored "
+               f"(failure to acquire: genuine {pct(self.fta['genuine']['rate'])}, impostor {pct(self.fta['impostor']['rate'])}); "
+               f"accepted at tau_on: {self.at_deployed['fmr']['k']} of {self.counts['impostor_scored']} impostor, "
+               f"{self.counts['genuine_scored'] - self.at_deployed['fnmr']['k']} of {self.counts['genuine_scored']} genuine"]
+        for label in self.enrol_skipped:
+            out.append(f"enrolment: left out {label}")
         if self.background is not None:
             b = self.background
             out.append(f"background: {b['n_scores']} detections on {b['n_frames']} person-free frames"
@@ -628,6 +667,19 @@ def evaluate_faces(
                 raise RunEvaluationError(f"--run {r}: {exc}") from None
     if not pos_items or not neg_items:
         raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives")
+    if enrol_source is None and len(pos_items) <= ident.enrol_n:
+        # checked before the (long: ~0.1 s per face) embedding, not after it
+        raise EvaluationError(
+            f"--positives give {len(pos_items)} image(s); enrolling from their head needs identity.enrol_n = "
+            f"{ident.enrol_n} acceptable ones plus at least one genuine probe: enrol from a separate set with "
+            f"--enrol-from DIR|VIDEO, or lower it knowingly with --set identity.enrol_n=K (the paper enrols from 20), "
+            f"or use --leave-one-out on a folder of identity folders")
+    if enr_items:
+        dup = same_images(enr_items, pos_items)
+        if dup:
+            raise EvaluationError(
+                f"{len(dup)} of the --positives are also --enrol-from images (e.g. {dup[0]}): a probe scored "
+                f"against a template made from itself inflates the genuine scores; keep the two sets disjoint")
     groups = [enr_items, pos_items, neg_items, bg_items, sweep_items]
     all_probes, counters = embed_items([it for g in groups for it in g], spec, **common)
     split, at = [], 0
@@ -636,10 +688,11 @@ def evaluate_faces(
         at += len(g)
     enr, pos, neg, bg, sw = split
     rules = dict(min_face_px=ident.enrol_min_face_px, min_score=ident.enrol_min_score, min_sharpness=ident.enrol_min_sharpness)
-    eid = _embedder_id(spec)
+    eid = embedder_id_of(spec)
     pos_roots = positives if isinstance(positives, (list, tuple)) else [positives]
+    enrol_skipped: list[str] = []
     if enr:
-        template, _ = build_template(enr, n=min(ident.enrol_n, len(enr)), embedder_id=eid, **rules)
+        template, _, enrol_skipped = build_template_from(enr, n=ident.enrol_n, embedder_id=eid, **rules)
     else:
         template, used = build_template(pos, n=ident.enrol_n, embedder_id=eid, **rules)
         cut = used[-1] + 1  # the genuine set starts after the enrolment head
@@ -660,6 +713,7 @@ def evaluate_faces(
         n_enrol=template.n_samples,
         cache_counts=counters,
     )
+    report.enrol_skipped = enrol_skipped
     population = None
     if bg_items:
         from igate.analysis.faces.background import background_population
