@@ -112,6 +112,8 @@ class GestureConfig:
     test_fraction: float = _f(0.25, float, "held-out fraction of the stratified split", lo=0.0, hi=1.0, lo_open=True)
     split_seed: int = _f(42, int, "stratified split seed", lo=0)
     samples_per_class: int = _f(400, int, "capture: frames recorded per class", lo=1, hi=100000)
+    # 3 s lets a person change pose between cued classes at a webcam; 0 for recorded video.
+    capture_cue_s: float = _f(3.0, float, "capture: seconds of cue before each class records", lo=0.0, hi=60.0)
 
 
 @dataclass(frozen=True)

@@ -376,6 +376,7 @@ def capture(
         with HandDetector.from_config(cfg.perception) as det:
             rep = capture_session(frames, out, detector=det, clock=clock,
                                   n_per_class=per_class or cfg.gesture.samples_per_class,
+                                  cue_s=cfg.gesture.capture_cue_s,
                                   meta={"background": background, "illumination": illumination, "notes": notes,
                                         "source": source},
                                   show=show)
