@@ -19,7 +19,7 @@ from igate.control.modes import PRIORITY, Mode
 from arbiter_sim import Sim
 
 EPS = 1e-6
-LABELS = ["CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK", "none"]
+LABELS = ["CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK", "OTHER", "none"]
 
 segment = st.fixed_dictionaries(
     {
@@ -72,7 +72,8 @@ def oracle_run(s: Sim):
         if sightings and max(sightings) > last_seen:
             last_seen, sweep_start, episode = max(sightings), None, episode + 1
         face_age = None if inp.follow_face is None else t - inp.follow_face.t_s
-        g_age = None if inp.gesture == "none" else t - inp.gesture_t_s
+        # OTHER (a hand that is not a gesture) counts as no reading (issue 17).
+        g_age = None if inp.gesture in ("none", "OTHER") else t - inp.gesture_t_s
         absent = t - last_seen >= cfg.search_after_s - EPS
         finished = sweep_start is not None and t - sweep_start >= cfg.search_duration_s - EPS
         conds = {

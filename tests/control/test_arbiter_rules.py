@@ -326,3 +326,28 @@ def test_pure_same_inputs_same_decision():
     a = arbitrate(inp, st, 1.3, cfg)
     b = arbitrate(inp, st, 1.3, cfg)
     assert a == b and st == ArbiterState.from_config(0.0, cfg)
+
+
+def test_other_is_no_reading_never_motion_and_logged():
+    """Issue 17: a hand that is not a gesture (OTHER) never commands, whatever the gate."""
+    s = armed_sim()
+    s.world.hand, s.world.authorized = "OTHER", True
+    ds = s.run(3.0)
+    assert ds and all(d.command.is_zero for d in ds)
+    assert all(d.mode is not Mode.GESTURE and d.candidate is not Mode.GESTURE for d in ds)
+    assert ds[-1].mode is Mode.HOVER and ds[-1].reason_code == "hover_not_a_gesture"
+    assert "hover_not_a_gesture" in REASON_CODES
+    # A GESTURE in progress: OTHER ends it like a lost hand (zero at once, release after 0.8 s).
+    s.world.hand = "LEFT"
+    g = first(s.run(2.0), lambda d: d.mode is Mode.GESTURE)
+    assert g is not None and g.command.roll == -65
+    s.world.hand = "OTHER"
+    d = s.step()
+    assert d.command.is_zero and d.candidate is not Mode.GESTURE
+
+
+def test_other_needs_its_reading_time_and_unknown_labels_fail():
+    with pytest.raises(ArbiterInputError, match="needs the time"):
+        ArbiterInputs(gesture="OTHER")
+    with pytest.raises(ArbiterInputError, match="'OTHER'"):
+        ArbiterInputs(gesture="THUMBS_UP", gesture_t_s=0.0)

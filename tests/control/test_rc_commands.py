@@ -57,3 +57,13 @@ def test_gesture_mapping_signs_at_configured_speed():
 def test_unknown_gesture_label_is_a_clear_error():
     with pytest.raises(RcCommandError, match="'SIDEWAYS' is not one of CENTER"):
         gesture_command("SIDEWAYS", speed_rc=65)
+
+
+def test_other_maps_to_zero_not_a_command():
+    from igate.control.commands import NOT_A_GESTURE
+    from igate.gesture import labels
+
+    assert NOT_A_GESTURE == labels.OTHER == "OTHER"
+    assert NOT_A_GESTURE not in GESTURE_LABELS and NOT_A_GESTURE != NO_GESTURE
+    assert gesture_command(NOT_A_GESTURE, speed_rc=65).is_zero
+    assert labels.NOT_A_COMMAND == {labels.OTHER, labels.NONE}

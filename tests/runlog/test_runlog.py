@@ -182,3 +182,32 @@ def test_sha256_file(tmp_path: Path) -> None:
 def test_time_definitions_documented() -> None:
     for k in ("t_rx", "frame_age_ms", "camera_to_command_ms", "transmit_wait_ms", "rc_jitter_ms"):
         assert k in TIME_DEFINITIONS
+
+
+def test_schema_1_runs_read_through_the_migration() -> None:
+    """A frozen copy of the golden run as it was written at schema 1 (before OTHER existed):
+    it reads, the columns schema 2 added are empty on every row, no gesture cell holds OTHER,
+    and ``igate check``'s schema stage accepts it against schema 1's own columns."""
+    from igate.analysis.check import CheckReport, _check_schema
+    from igate.runlog.schema import COLUMNS_ADDED, columns_missing_in
+
+    golden = Path(__file__).resolve().parent / "data" / "schema1_golden_rule"
+    run = load_run(golden)
+    rep = CheckReport(run_path=golden)
+    assert _check_schema(golden, run.manifest, rep) and not rep.failures, rep.failures
+    assert run.manifest["schema_version"] == 1 and run.migrated_from == 1 and SCHEMA_VERSION == 2
+    assert columns_missing_in(1, "frames") == COLUMNS_ADDED[2]["frames"] == ("gesture_reason", "faces_rejected")
+    frames = run.tables["frames"]
+    assert frames and all(r["gesture_reason"] is None and r["faces_rejected"] is None for r in frames)
+    assert "OTHER" not in {r["gesture"] for r in frames}
+    assert columns_missing_in(2, "frames") == ()
+
+
+def test_schema_2_columns_round_trip(tmp_path: Path) -> None:
+    w = _new_run(tmp_path)
+    w.write("frames", {"seq": 1, "gesture": "OTHER", "gesture_reason": "not_pointing", "faces_rejected": 2})
+    w.close()
+    run = load_run(w.path)
+    assert run.migrated_from is None
+    (r,) = run.tables["frames"]
+    assert (r["gesture"], r["gesture_reason"], r["faces_rejected"]) == ("OTHER", "not_pointing", 2)

@@ -53,7 +53,7 @@ from typing import Any, Iterable, Mapping, Sequence, TextIO
 from igate.errors import UserError
 from igate.runlog import SCHEMA_VERSION, TABLES, Run, load_run
 from igate.runlog.manifest import sha256_file
-from igate.runlog.schema import columns
+from igate.runlog.schema import OLDEST_READABLE_VERSION, columns, columns_at
 
 #: Derived time columns must equal their definition to this (ms); the writer stores
 #: repr() floats, so a faithful log differs by ~1e-12 ms, and a real error by far more.
@@ -145,9 +145,11 @@ def _check_schema(run_dir: Path, manifest: Mapping[str, Any], rep: CheckReport) 
     """Returns False when the tables cannot be read with this schema at all."""
     rep.checks_run.append("schema")
     version = manifest.get("schema_version")
-    if version != SCHEMA_VERSION:
+    # Older runs are checked against the columns of their own version (schema.COLUMNS_ADDED:
+    # load_run migrates them by reading the later columns as empty).
+    if isinstance(version, bool) or not isinstance(version, int) or not OLDEST_READABLE_VERSION <= version <= SCHEMA_VERSION:
         rep.failures.append(Failure("schema", "manifest.schema_version",
-                                    f"{version!r}; this IGate reads schema version {SCHEMA_VERSION}"))
+                                    f"{version!r}; this IGate reads schema versions {OLDEST_READABLE_VERSION}..{SCHEMA_VERSION}"))
         return False
     sj = run_dir / "schema.json"
     try:
@@ -165,9 +167,9 @@ def _check_schema(run_dir: Path, manifest: Mapping[str, Any], rep: CheckReport) 
         tables = doc.get("tables") or {}
         for t in TABLES:
             got = [c.get("name") for c in tables.get(t, [])] if isinstance(tables.get(t), list) else None
-            if got != list(columns(t)):
+            if got != list(columns_at(version, t)):
                 rep.failures.append(Failure("schema", f"schema.json.tables.{t}",
-                                            f"columns {got} differ from this IGate's {list(columns(t))}"))
+                                            f"columns {got} differ from schema {version}'s {list(columns_at(version, t))}"))
     for t in TABLES:
         p = run_dir / f"{t}.csv"
         try:

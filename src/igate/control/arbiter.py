@@ -38,7 +38,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from igate.config import ControlConfig
-from igate.control.commands import NO_GESTURE, ZERO, RcCommand, gesture_command
+from igate.control.commands import NO_GESTURE, NOT_A_GESTURE, ZERO, RcCommand, gesture_command
 from igate.control.failsafe import battery_low, check_rearm_threshold, link_health
 from igate.control.follow import FollowLaw
 from igate.control.inputs import ArbiterInputs
@@ -157,6 +157,7 @@ REASON_CODES: frozenset[str] = frozenset(
         "hover_search_done",
         "hover_not_authorized",
         "hover_waiting",
+        "hover_not_a_gesture",
         "hold",
         "release_pending",
     }
@@ -200,7 +201,10 @@ def arbitrate(
     battery_latched = state.battery_latched or battery_low(inputs.battery_pct, threshold_pct=state.battery_failsafe_pct)
     link_lost_cause = state.link_lost_cause or link.lost_cause
 
-    gesture_age = _age(now, inputs.gesture_t_s) if inputs.gesture != NO_GESTURE else None
+    # OTHER (a hand that is not a gesture, issue 17) is treated exactly like no reading:
+    # it can never make GESTURE a candidate, so it can never command motion.
+    is_reading = inputs.gesture not in (NO_GESTURE, NOT_A_GESTURE)
+    gesture_age = _age(now, inputs.gesture_t_s) if is_reading else None
     gesture_fresh = gesture_age is not None and gesture_age <= cfg.gesture_max_age_s + _EPS_S
     face = inputs.follow_face
     face_age = _age(now, face.t_s) if face is not None else None
@@ -348,6 +352,8 @@ def _reason(
         return "hover_search_done", "this absence episode's sweep is done: hover until something is seen"
     if not inputs.authorized_now and (gesture_age is not None or face_age is not None or inputs.face_count > 0):
         return "hover_not_authorized", "a hand or face is seen but the identity gate is closed: hover"
+    if inputs.gesture == NOT_A_GESTURE:
+        return "hover_not_a_gesture", "a hand is seen but it is not a gesture of the vocabulary: hover"
     return "hover_waiting", f"nothing to act on (absence {absence_s:.1f} s of {sweep.after_s:g} s before search): hover"
 
 

@@ -22,7 +22,7 @@ import math
 from dataclasses import dataclass
 from typing import Final
 
-from igate.gesture.labels import GESTURES, NONE
+from igate.gesture.labels import GESTURES, NONE, OTHER
 
 RC_LIMIT: Final[int] = 100  # the SDK's range for every rc axis
 
@@ -90,6 +90,8 @@ ZERO: Final[RcCommand] = RcCommand()
 # by igate.gesture.labels).
 GESTURE_LABELS: Final[tuple[str, ...]] = GESTURES
 NO_GESTURE: Final[str] = NONE
+# "A hand, but not a gesture" (issue 17): never motion; the arbiter treats it as no reading.
+NOT_A_GESTURE: Final[str] = OTHER
 
 # Gesture -> unit direction (roll, pitch, throttle, yaw), scaled by ControlConfig.gesture_rc()
 # (65 = 0.65 m/s with the defaults).  Geometry: the camera is NOT mirrored and the aircraft
@@ -112,14 +114,15 @@ GESTURE_DIRECTIONS: Final[dict[str, tuple[int, int, int, int]]] = {  # one row p
 def gesture_command(label: str, *, speed_rc: int) -> RcCommand:
     """The RC setpoint for a gesture label at ``speed_rc`` (|rc| of the moving axis).
 
-    ``"none"`` (no reading) maps to zero.  An unknown label raises :class:`RcCommandError`.
+    ``"none"`` (no reading) and ``OTHER`` (not a gesture) map to zero.  An unknown label
+    raises :class:`RcCommandError`.
     """
-    if label == NO_GESTURE:
+    if label == NO_GESTURE or label == NOT_A_GESTURE:
         return ZERO
     try:
         r, p, t, y = GESTURE_DIRECTIONS[label]
     except KeyError:
         raise RcCommandError(
-            f"gesture label {label!r} is not one of {', '.join(GESTURE_LABELS)} or {NO_GESTURE!r}"
+            f"gesture label {label!r} is not one of {', '.join(GESTURE_LABELS)}, {NOT_A_GESTURE!r} or {NO_GESTURE!r}"
         ) from None
     return RcCommand.clamped(roll=r * speed_rc, pitch=p * speed_rc, throttle=t * speed_rc, yaw=y * speed_rc)

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from igate.control.commands import GESTURE_LABELS, NO_GESTURE
+from igate.control.commands import GESTURE_LABELS, NO_GESTURE, NOT_A_GESTURE
 
 
 class ArbiterInputError(ValueError):
@@ -86,7 +86,8 @@ class ArbiterInputs:
       ``airborne``       the link's flying flag (logged; the arbiter's choice does not
                          depend on it, so a wrong flag cannot suppress a landing)
     Perception and identity (the latest values, each with the time of its frame):
-      ``gesture``        classifier label of the latest hand reading, or ``"none"``
+      ``gesture``        classifier label of the latest hand reading, ``"OTHER"`` (a hand
+                         that is not a gesture: treated as no reading), or ``"none"``
       ``gesture_t_s``    ``t_rx`` of that hand reading
       ``authorized_now`` a_t of the identity gate on THIS tick
       ``hand_seen_t_s``  latest time any hand was seen (any label, any identity)
@@ -115,9 +116,9 @@ class ArbiterInputs:
             raise ArbiterInputError(f"ArbiterInputs.battery_pct: expected a percentage in [0, 100] or None, got {b!r}")
         for name in ("telemetry_t_s", "video_t_s", "gesture_t_s", "hand_seen_t_s", "face_seen_t_s"):
             _check_time("ArbiterInputs", name, getattr(self, name))
-        if self.gesture != NO_GESTURE and self.gesture not in GESTURE_LABELS:
+        if self.gesture not in (NO_GESTURE, NOT_A_GESTURE) and self.gesture not in GESTURE_LABELS:
             raise ArbiterInputError(
-                f"ArbiterInputs.gesture: expected one of {', '.join(GESTURE_LABELS)} or {NO_GESTURE!r}, "
+                f"ArbiterInputs.gesture: expected one of {', '.join(GESTURE_LABELS)}, {NOT_A_GESTURE!r} or {NO_GESTURE!r}, "
                 f"got {self.gesture!r}"
             )
         if self.gesture != NO_GESTURE and self.gesture_t_s is None:

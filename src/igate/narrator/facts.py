@@ -59,7 +59,7 @@ def _gesture(value: Any) -> str | None:
     if value is None:
         return None
     text = str(value).strip().upper()
-    if text in ("", "NONE"):
+    if text in ("", "NONE", "OTHER"):  # OTHER: a hand that is not a gesture (issue 17), no command
         return None
     if text not in GESTURES:
         raise FactsError(

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from igate.runlog.schema import SCHEMA_VERSION, TABLES
+from igate.runlog.schema import OLDEST_READABLE_VERSION, SCHEMA_VERSION, TABLES, columns_missing_in
 from igate.runlog.writer import RunLogError
 
 
@@ -39,14 +39,23 @@ class Run:
     tables: dict[str, list[dict[str, Any]]]
     summary: dict[str, Any] | None
     warnings: list[str] = field(default_factory=list)
+    # The schema version the run was written at, when older than SCHEMA_VERSION (it was
+    # read through the migration: columns added since read as empty); None otherwise.
+    migrated_from: int | None = None
 
     def column(self, table: str, name: str) -> list[Any]:
         return [r.get(name) for r in self.tables.get(table, [])]
 
 
-def read_table(path: Path, table: str, warnings: list[str] | None = None) -> list[dict[str, Any]]:
-    """Parse one table; a truncated last line (no newline) is dropped with a warning."""
+def read_table(path: Path, table: str, warnings: list[str] | None = None, *,
+               version: int = SCHEMA_VERSION) -> list[dict[str, Any]]:
+    """Parse one table; a truncated last line (no newline) is dropped with a warning.
+
+    ``version`` is the run's schema version: columns added after it are not required
+    and read as empty (``None``) on every row (the migration, see ``schema.COLUMNS_ADDED``).
+    """
     cols = {c.name: c.type for c in TABLES[table]}
+    added_later = columns_missing_in(version, table)
     try:
         raw = path.read_bytes()
     except OSError as e:
@@ -71,7 +80,8 @@ def read_table(path: Path, table: str, warnings: list[str] | None = None) -> lis
         raise RunLogError(f"{path}: truncated before the header line")
     rows_iter = csv.reader(lines)
     header = next(rows_iter)
-    missing = [c for c in cols if c not in header]
+    missing = [c for c in cols if c not in header and c not in added_later]
+    fill = [c for c in added_later if c not in header]
     if missing:
         raise RunLogError(f"{path}: header lacks column(s) {missing}; found {header}")
     out: list[dict[str, Any]] = []
@@ -80,7 +90,7 @@ def read_table(path: Path, table: str, warnings: list[str] | None = None) -> lis
             raise RunLogError(
                 f"{path}: row {lineno - 1} (line {lineno}) has {len(cells)} cells; expected {len(header)}"
             )
-        row: dict[str, Any] = {}
+        row: dict[str, Any] = dict.fromkeys(fill)
         for name, value in zip(header, cells):
             t = cols.get(name, "str")
             try:
@@ -107,9 +117,10 @@ def load_run(path: str | Path) -> Run:
     if not isinstance(manifest, dict):
         raise RunLogError(f"{mpath}: expected a JSON object")
     version = manifest.get("schema_version")
-    if version != SCHEMA_VERSION:
+    if isinstance(version, bool) or not isinstance(version, int) or not OLDEST_READABLE_VERSION <= version <= SCHEMA_VERSION:
         raise RunLogError(
-            f"{mpath}: schema_version {version!r}; this IGate reads schema version {SCHEMA_VERSION}"
+            f"{mpath}: schema_version {version!r}; this IGate reads schema versions "
+            f"{OLDEST_READABLE_VERSION}..{SCHEMA_VERSION}"
         )
     warnings: list[str] = []
     tables: dict[str, list[dict[str, Any]]] = {}
@@ -117,7 +128,7 @@ def load_run(path: str | Path) -> Run:
         tp = p / f"{t}.csv"
         if not tp.exists():
             raise RunLogError(f"{tp}: missing table (every run has all of {', '.join(TABLES)})")
-        tables[t] = read_table(tp, t, warnings)
+        tables[t] = read_table(tp, t, warnings, version=version)
     summary = None
     sp = p / "summary.json"
     if sp.exists():
@@ -127,4 +138,5 @@ def load_run(path: str | Path) -> Run:
             raise RunLogError(f"{sp}: not valid JSON ({e})") from None
     else:
         warnings.append("summary.json missing: the run did not shut down cleanly")
-    return Run(path=p, manifest=manifest, tables=tables, summary=summary, warnings=warnings)
+    return Run(path=p, manifest=manifest, tables=tables, summary=summary, warnings=warnings,
+               migrated_from=version if version < SCHEMA_VERSION else None)

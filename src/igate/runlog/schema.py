@@ -23,7 +23,20 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
+
+#: Columns each version added, per table (``load_run`` migrates older runs: a column a
+#: run's version did not have reads as empty, i.e. "not applicable").  Version 2
+#: (issue 17): the "not a gesture" answer ``OTHER`` may appear in ``gesture`` columns,
+#: ``frames.gesture_reason`` says why a hand read ``OTHER``, and ``frames.faces_rejected``
+#: counts face detections not embedded because they lie on a hand or lack face geometry.
+#: A version-1 run never contains ``OTHER`` (it did not exist), so its rows need no
+#: rewriting; only the two columns are added, empty.
+COLUMNS_ADDED: dict[int, dict[str, tuple[str, ...]]] = {
+    2: {"frames": ("gesture_reason", "faces_rejected")},
+}
+#: The oldest run-schema version this IGate reads (through the migration above).
+OLDEST_READABLE_VERSION = 1
 
 #: The definitions every latency figure in IGate uses (foundation issue).
 TIME_DEFINITIONS: dict[str, str] = {
@@ -87,7 +100,7 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("n_hands", "int", "", "hands found (empty unless hands_ran)"),
         _c("handedness", "str", "", "Left|Right of the hand used"),
         _c("hand_scale", "float", "", "palm length in normalised image units"),
-        _c("gesture", "str", "", "classifier output (CENTER..BACK, none); empty unless hands_ran"),
+        _c("gesture", "str", "", "classifier output (CENTER..BACK, OTHER = a hand that is not a gesture, none); empty unless hands_ran"),
         _c("gesture_confidence", "float", "", "classifier confidence"),
         _c("rule_ms", "float", "ms", "rule classifier cost (only with classifier=rule, only when it ran)"),
         _c("svm_ms", "float", "ms", "SVM classifier cost (only with classifier=svm, only when it ran)"),
@@ -103,6 +116,9 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("embed_ms", "float", "ms", "embedder cost of the applied score (in the embedder process)"),
         _c("authorized", "bool", "", "a_t after this frame"),
         _c("gate_reason", "str", "", "why a_t is what it is (opened, held, closed_k, closed_absence, ...)"),
+        # schema 2 (issue 17)
+        _c("gesture_reason", "str", "", "why the hand read OTHER (not_pointing, svm_class_other, svm_reject_far, ...); empty otherwise"),
+        _c("faces_rejected", "int", "", "face detections not embedded: centre inside a hand box or no plausible face geometry (empty unless faces_ran)"),
     ),
     "decisions": (
         _c("t", "float", "s", "arbiter evaluation time (= t_setpoint)"),
@@ -212,3 +228,19 @@ def schema_document() -> dict[str, Any]:
 
 def columns(table: str) -> tuple[str, ...]:
     return tuple(c.name for c in TABLES[table])
+
+
+def columns_missing_in(version: int, table: str) -> tuple[str, ...]:
+    """Columns of ``table`` that a run written at schema ``version`` does not have."""
+    out: list[str] = []
+    for v, added in sorted(COLUMNS_ADDED.items()):
+        if v > version:
+            out.extend(added.get(table, ()))
+    return tuple(out)
+
+
+
+def columns_at(version: int, table: str) -> tuple[str, ...]:
+    """The columns ``table`` had at schema ``version`` (what a run of that version holds)."""
+    later = set(columns_missing_in(version, table))
+    return tuple(c for c in columns(table) if c not in later)
