@@ -112,6 +112,21 @@ class GestureConfig:
     test_fraction: float = _f(0.25, float, "held-out fraction of the stratified split", lo=0.0, hi=1.0, lo_open=True)
     split_seed: int = _f(42, int, "stratified split seed", lo=0)
     samples_per_class: int = _f(400, int, "capture: frames recorded per class", lo=1, hi=100000)
+    # Issue 17: the rule reads a direction only from a pointing hand (gesture.pose): digit
+    # flexion = sum of the 3 joint angles, degrees.  Chosen on the bundled pointing photo
+    # (index 23-32 deg, other fingers 179-199 deg at the demo's distances and 4 rotations)
+    # and Google's victory/thumbs samples; see igate.gesture.pose for the table.
+    pose_extended_max_deg: float = _f(60.0, float, "rule: a digit is extended when its flexion is <= this (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_extended_hold_max_deg: float = _f(75.0, float, "rule: an entered pose keeps a digit extended up to this flexion (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_flexed_min_deg: float = _f(120.0, float, "rule: a finger is flexed when its flexion is >= this (deg)", lo=0.0, hi=360.0)
+    pose_flexed_hold_min_deg: float = _f(100.0, float, "rule: an entered pose keeps a finger flexed down to this flexion (deg)", lo=0.0, hi=360.0)
+    # 2 readings = 133 ms at the deployed 15 Hz hand rate: one transitional frame never commands.
+    pose_enter_readings: int = _f(2, int, "rule: consecutive readings a pose needs before it commands", lo=1, hi=100)
+    # False reproduces the paper's rule as deployed (a direction from ANY hand): figures only.
+    rule_intent: bool = _f(True, bool, "rule: read directions only from a pointing hand, CENTER from an open palm, else OTHER")
+    # Issue 17: the SVM's open-set reject keeps this share of held-out vocabulary rows (0 = no reject).
+    svm_reject_keep_quantile: float = _f(0.99, float, "SVM reject: share of held-out-session vocabulary rows the threshold keeps (0 = off)", lo=0.0, hi=1.0)
+    svm_reject_blocks: int = _f(4, int, "SVM reject: contiguous per-class blocks held out in turn when training on one session", lo=2, hi=100)
 
 
 @dataclass(frozen=True)

@@ -47,7 +47,7 @@ def test_unmirrored_geometry_follows_igate_convention(notbowen):
             lm = notbowen.landmarks[i].copy()
             lm[:, 2] = 0.0
             r = hand_reading_from_landmarks(lm, handedness="Right", score=1, seq=int(i), t_rx=0)
-            got.append(RuleClassifier().update(r, t_s=0).label)
+            got.append(RuleClassifier(intent=False).update(r, t_s=0).label)  # geometry only
         assert np.mean(np.array(got) == label) > 0.8, (label, {g: got.count(g) for g in set(got)})
 
 

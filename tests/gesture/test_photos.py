@@ -37,7 +37,9 @@ def test_bundled_photos_give_rule_directions_by_rotation():
     labels = []
     for g in got:
         r = hand_reading_from_landmarks(g.landmarks_norm, handedness=g.handedness, score=g.score, seq=0, t_rx=0)
-        labels.append(RuleClassifier().update(r, t_s=0.0).label)
+        rule = RuleClassifier()
+        rule.update(r, t_s=0.0)  # the pointing pose is entered on the 2nd consecutive reading
+        labels.append(rule.update(r, t_s=0.0667).label)
     assert labels == ["UP", "LEFT", "DOWN", "RIGHT"]  # +90 is counter-clockwise on screen
 
 

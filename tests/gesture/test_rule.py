@@ -40,10 +40,12 @@ def test_rule_reads_pointing_up_photo_and_its_rotations(static_hands, expected):
     hands = static_hands.detect_image(view, seq=7, t_rx=1.5)
     assert len(hands) == 1
     rule = RuleClassifier()
+    first = rule.update(hands[0], t_s=1.5 - 0.0667)  # the pose is entered on the 2nd reading
+    assert (first.label, first.reason) == ("OTHER", "pose_entering")
     pred = rule.update(hands[0], t_s=1.5)
     assert pred.label == expected
     assert pred.seq == 7 and pred.source == "rule"
-    assert pred.delta_s == 0.0  # first reading: no previous area
+    assert pred.delta_s == 0.0  # a still hand: no area change
     assert 0.5 <= pred.confidence <= 1.0
     # Still hand, repeated: smoothing converges on the same landmarks, the reading is stable.
     for k in range(5):
@@ -58,7 +60,7 @@ def test_rule_on_mediapipe_golden_landmarks():
         "right_hands.jpg (up": "UP",
         "left_hands.jpg? (down": "DOWN",
         "right_hands.jpg (down": "DOWN",
-        "fist.jpg": "CENTER",
+        "fist.jpg": "CENTER",  # the paper's rule: a fist has no direction, so CENTER
     }
     seen = 0
     for g in golden_rows():
@@ -66,12 +68,13 @@ def test_rule_on_mediapipe_golden_landmarks():
             if g["image"].startswith(prefix):
                 lm = g["landmarks"].copy()
                 lm[np.isnan(lm)] = 0.0  # the 2-D golden rows have no z; the rule reads x, y only
-                assert RuleClassifier().update(reading(lm), t_s=0.0).label == label, g["image"]
+                assert RuleClassifier(intent=False).update(reading(lm), t_s=0.0).label == label, g["image"]
                 seen += 1
     assert seen == len(expected)
 
 
 # --------------------------------------------------------------------------- exact dynamics
+# (intent=False: the paper's rule exactly as deployed; the intent gate is in test_intent.py)
 
 
 @pytest.fixture(scope="module")
@@ -92,7 +95,7 @@ def box_area(lm: np.ndarray) -> float:
 
 
 def test_ema_smoothing_and_reset_exact(fist):
-    rule = RuleClassifier(alpha=0.35)
+    rule = RuleClassifier(alpha=0.35, intent=False)
     a, b = fist, scaled(fist, 1.1)
     rule.update(reading(a), t_s=0.0)
     rule.update(reading(b), t_s=0.1)
@@ -105,7 +108,7 @@ def test_ema_smoothing_and_reset_exact(fist):
 
 
 def test_delta_s_is_relative_area_change_of_smoothed_box(fist):
-    rule = RuleClassifier()
+    rule = RuleClassifier(intent=False)
     rule.update(reading(fist), t_s=0.0)
     big = scaled(fist, 1.5)
     p = rule.update(reading(big), t_s=0.0667)
@@ -115,7 +118,7 @@ def test_delta_s_is_relative_area_change_of_smoothed_box(fist):
 
 
 def test_growing_hand_reads_forward_shrinking_back(fist):
-    rule = RuleClassifier()
+    rule = RuleClassifier(intent=False)
     rule.update(reading(fist), t_s=0.0)
     p = rule.update(reading(scaled(fist, 1.5)), t_s=0.0667)
     assert p.delta_s > 0.18 and p.label == "FORWARD"
@@ -135,11 +138,11 @@ def test_threshold_edges_are_strict(fist):
     lm = fist.copy()
     lm[5, :2] = (0.5, 0.5)
     lm[8, :2] = (0.5 - 0.10, 0.5)
-    assert RuleClassifier(theta_dir=0.10).update(reading(lm), t_s=0).label == "CENTER"
+    assert RuleClassifier(theta_dir=0.10, intent=False).update(reading(lm), t_s=0).label == "CENTER"
     lm[8, 0] = 0.5 - 0.1001
-    assert RuleClassifier(theta_dir=0.10).update(reading(lm), t_s=0).label == "LEFT"
+    assert RuleClassifier(theta_dir=0.10, intent=False).update(reading(lm), t_s=0).label == "LEFT"
     lm[8, :2] = (0.5 + 0.05, 0.5 + 0.2)  # y dominates: DOWN (image y grows downward)
-    assert RuleClassifier().update(reading(lm), t_s=0).label == "DOWN"
+    assert RuleClassifier(intent=False).update(reading(lm), t_s=0).label == "DOWN"
 
 
 def test_delta_s_not_divided_by_dt_as_deployed_and_fixed_option(fist):
@@ -147,10 +150,10 @@ def test_delta_s_not_divided_by_dt_as_deployed_and_fixed_option(fist):
     deployed = []
     fixed = []
     for dt in (0.0667, 0.1334):
-        r0 = RuleClassifier()
+        r0 = RuleClassifier(intent=False)
         r0.update(reading(fist), t_s=0.0)
         deployed.append(r0.update(reading(big), t_s=dt).delta_s)
-        r1 = RuleClassifier(divide_by_dt=True, ref_dt_s=0.0667)
+        r1 = RuleClassifier(divide_by_dt=True, ref_dt_s=0.0667, intent=False)
         r1.update(reading(fist), t_s=0.0)
         fixed.append(r1.update(reading(big), t_s=dt).delta_s)
     assert deployed[0] == deployed[1]  # the defect: the rate does not matter
@@ -168,4 +171,4 @@ def test_from_config_and_bad_arguments():
         RuleClassifier(alpha=0.0)
     bad = HandReading(landmarks_norm=np.zeros((20, 3)), handedness="Right", score=1, box_norm=(0, 0, 1, 1), seq=3, t_rx=0)
     with pytest.raises(RuleError, match="seq 3"):
-        RuleClassifier().update(bad, t_s=0.0)
+        RuleClassifier(intent=False).update(bad, t_s=0.0)

@@ -107,6 +107,46 @@ def kinivi2d_features(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int
     return (rel / peak).reshape(-1)
 
 
+#: The four segments of each digit as landmark chains from the wrist (MediaPipe indices).
+DIGIT_CHAINS: dict[str, tuple[int, int, int, int, int]] = {
+    "thumb": (WRIST, 1, 2, 3, 4),
+    "index": (WRIST, 5, 6, 7, 8),
+    "middle": (WRIST, 9, 10, 11, 12),
+    "ring": (WRIST, 13, 14, 15, 16),
+    "pinky": (WRIST, 17, 18, 19, 20),
+}
+_DIGITS = tuple(DIGIT_CHAINS)
+_CHAIN_IDX = np.array([DIGIT_CHAINS[d] for d in _DIGITS], dtype=np.int64)  # (5, 5)
+
+
+def digit_flexion_deg(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None) -> np.ndarray:
+    """Total flexion of each digit, degrees, shape (5,): thumb, index, middle, ring, pinky.
+
+    A digit is the chain wrist → MCP → PIP → DIP → tip (thumb: wrist → CMC → MCP → IP →
+    tip); its flexion is the sum of the three angles between consecutive segments
+    (0° = a straight digit in line with its metacarpal, ~180°+ = curled into the palm).
+    Angles are invariant to scale and to in-plane rotation, so the same pose reads the
+    same at any distance and tilt.  Points are taken in pixel units (x·W, y·H, z·W:
+    MediaPipe's z has x's scale) because normalised x and y differ in unit unless the
+    frame is square; ``image_wh_px=None`` treats the frame as square.  Without a finite
+    z (2-D imports) the angles are taken in the image plane.
+    """
+    arr = _check_landmarks(landmarks_norm)
+    w, h = (1.0, 1.0) if image_wh_px is None else (float(image_wh_px[0]), float(image_wh_px[1]))
+    if not (w > 0 and h > 0):
+        raise FeatureError(f"image_wh_px: expected positive (width, height), got {image_wh_px!r}")
+    p = arr * np.array([w, h, w])
+    if not np.all(np.isfinite(p[:, 2])):
+        p[:, 2] = 0.0
+    chain = p[_CHAIN_IDX]  # (5, 5, 3)
+    seg = np.diff(chain, axis=1)  # (5, 4, 3)
+    a, b = seg[:, :-1], seg[:, 1:]
+    na = np.sqrt(np.einsum("dsk,dsk->ds", a, a))
+    nb = np.sqrt(np.einsum("dsk,dsk->ds", b, b))
+    cos = np.einsum("dsk,dsk->ds", a, b) / np.maximum(na * nb, 1e-12)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).sum(axis=1)
+
+
 def features_for(
     variant: str,
     landmarks: np.ndarray,

@@ -12,8 +12,9 @@ from igate.perception.types import HandReading
 class GesturePrediction:
     """One classification.
 
-    ``label`` is a :data:`igate.gesture.labels.GESTURES` member, or ``"none"`` exactly when
-    there was no hand.  ``confidence`` is in [0, 1] and 0.0 for ``"none"``; its meaning
+    ``label`` is a :data:`igate.gesture.labels.GESTURES` member, ``"OTHER"`` for a hand
+    that is not a gesture (``reason`` says why), or ``"none"`` exactly when there was no
+    hand.  ``confidence`` is in [0, 1] and 0.0 for ``"none"``; its meaning
     depends on ``source`` (rule: distance past the threshold, see ``rule``; svm: one-vs-one
     vote share).  Diagnostics are ``None`` where they do not apply.
     """
@@ -27,6 +28,9 @@ class GesturePrediction:
     delta_s: float | None = None  # rule: the relative area change compared with theta_scale
     box_area_norm: float | None = None  # rule: smoothed landmark-box area
     margin: float | None = None  # svm: winner's ovr decision value minus the runner-up's
+    # OTHER only: not_pointing / pose_entering (rule), svm_class_other / svm_reject_far (svm)
+    reason: str | None = None
+    kernel_max: float | None = None  # svm: largest RBF kernel value to the winner's support vectors
 
 
 @runtime_checkable

@@ -15,6 +15,17 @@ Per hand reading, on landmarks ``f_t`` (21 x 3, image-normalised):
    ``RIGHT``, y < 0 ``UP``, y > 0 ``DOWN`` (image axes, un-mirrored camera, see
    ``labels``); else ``CENTER``.  ``"none"`` only without a hand.
 
+Command intent (issue 17; not in the paper, whose rule read a direction from any hand):
+steps 4's directions and depth classes are given **only while the hand holds the
+pointing pose** (index extended, the other fingers flexed, judged from joint angles with
+hysteresis: :mod:`igate.gesture.pose`) — a relaxed hand moving closer is not FORWARD.
+An open palm reads ``CENTER`` (an explicit hover, notbowen's "Stop"); a pointing hand
+whose finger is too short in the image (pointing at the camera) also reads ``CENTER``.
+Every other hand reads ``OTHER`` (not a gesture; confidence 0, never motion).  The pose
+is judged on each raw reading ``f_t`` (the EMA would blend two poses during a change);
+the EMA and Δs keep running through OTHER readings so they stay continuous.  The
+prediction's ``reason`` says why a hand read OTHER.
+
 Confidence (the rule has no posterior): for an emitted direction or depth class,
 ``min(1, 0.5 · value / threshold)`` — 0.5 just past the threshold, 1 at twice it; for
 ``CENTER``, ``1 − 0.5 · max(|v|_dom / θ_dir, |Δs| / θ_scale)`` — 1 for a perfectly still
@@ -27,7 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from igate.gesture.labels import NONE
+from igate.gesture.labels import NONE, OTHER
+from igate.gesture.pose import NO_POSE, PALM, POINTING, PoseHysteresis, PoseThresholds
 from igate.gesture.prediction import GesturePrediction
 from igate.perception.types import HandReading
 
@@ -48,6 +60,9 @@ class RuleClassifier:
         theta_scale: float = 0.18,
         divide_by_dt: bool = False,
         ref_dt_s: float = 0.0667,
+        intent: bool = True,
+        pose: PoseHysteresis | None = None,
+        default_image_wh_px: tuple[int, int] = (960, 720),
     ) -> None:
         if not 0.0 < alpha <= 1.0:
             raise RuleError(f"alpha: expected 0 < alpha <= 1, got {alpha!r}")
@@ -63,6 +78,13 @@ class RuleClassifier:
         self._s: np.ndarray | None = None
         self._area_prev: float | None = None
         self._t_prev: float | None = None
+        # intent=False is the paper's rule exactly as deployed (any hand gives a direction):
+        # kept to reproduce the paper's figures; never the default.
+        self.intent = bool(intent)
+        # One hand track's pose history (issue 16 keeps one classifier per track).
+        self.pose = pose if pose is not None else PoseHysteresis()
+        # Readings that do not carry their frame size (HandReading.image_wh_px None).
+        self.default_image_wh_px = default_image_wh_px
 
     @classmethod
     def from_config(cls, cfg: Any) -> "RuleClassifier":
@@ -73,12 +95,15 @@ class RuleClassifier:
             theta_scale=cfg.theta_scale,
             divide_by_dt=cfg.scale_divide_by_dt,
             ref_dt_s=getattr(cfg, "scale_ref_dt_s", 0.0667),
+            intent=getattr(cfg, "rule_intent", True),
+            pose=PoseHysteresis(PoseThresholds.from_config(cfg)),
         )
 
     def reset(self) -> None:
         self._s = None
         self._area_prev = None
         self._t_prev = None
+        self.pose.reset()
 
     @property
     def smoothed_landmarks(self) -> np.ndarray | None:
@@ -110,7 +135,15 @@ class RuleClassifier:
 
         ax = int(np.argmax(np.abs(v)))  # 0 = x, 1 = y; ties go to x (lateral)
         v_dom = float(abs(v[ax]))
-        if abs(delta_s) > self.theta_scale:
+        wh = reading.image_wh_px if reading.image_wh_px is not None else self.default_image_wh_px
+        pose = self.pose.update(f, image_wh_px=wh) if self.intent else POINTING
+        reason = None
+        if pose == PALM:
+            label, conf = "CENTER", 1.0
+        elif pose != POINTING:
+            label, conf = OTHER, 0.0
+            reason = "pose_entering" if self.pose.candidate != NO_POSE else "not_pointing"
+        elif abs(delta_s) > self.theta_scale:
             label = "FORWARD" if delta_s > 0 else "BACK"
             conf = min(1.0, 0.5 * abs(delta_s) / self.theta_scale)
         elif v_dom > self.theta_dir:
@@ -131,4 +164,5 @@ class RuleClassifier:
             v_norm=(float(v[0]), float(v[1])),
             delta_s=float(delta_s),
             box_area_norm=area,
+            reason=reason,
         )

@@ -41,7 +41,8 @@ __all__ = ["HandDetector", "PerceptionError", "hand_reading_from_landmarks"]
 
 
 def hand_reading_from_landmarks(
-    landmarks_norm: np.ndarray, *, handedness: str, score: float, seq: int, t_rx: float
+    landmarks_norm: np.ndarray, *, handedness: str, score: float, seq: int, t_rx: float,
+    image_wh_px: tuple[int, int] | None = None,
 ) -> HandReading:
     """Build a :class:`HandReading` (landmark box = min/max of x, y over the 21 points)."""
     lm = np.asarray(landmarks_norm, dtype=np.float64)
@@ -49,7 +50,8 @@ def hand_reading_from_landmarks(
         raise PerceptionError(f"landmarks_norm: expected shape (21, 3), got {lm.shape}")
     box = (float(lm[:, 0].min()), float(lm[:, 1].min()), float(lm[:, 0].max()), float(lm[:, 1].max()))
     return HandReading(
-        landmarks_norm=lm, handedness=handedness, score=float(score), box_norm=box, seq=int(seq), t_rx=float(t_rx)
+        landmarks_norm=lm, handedness=handedness, score=float(score), box_norm=box, seq=int(seq), t_rx=float(t_rx),
+        image_wh_px=None if image_wh_px is None else (int(image_wh_px[0]), int(image_wh_px[1])),
     )
 
 
@@ -136,6 +138,7 @@ class HandDetector:
             return []
         out: list[HandReading] = []
         handed = result.multi_handedness or []
+        wh = (int(frame.image_bgr.shape[1]), int(frame.image_bgr.shape[0]))  # the real frame size
         for i, lms in enumerate(result.multi_hand_landmarks):
             arr = np.array([(p.x, p.y, p.z) for p in lms.landmark], dtype=np.float64)
             if i < len(handed) and handed[i].classification:
@@ -143,7 +146,8 @@ class HandDetector:
                 label, score = str(cls.label), float(cls.score)
             else:  # pragma: no cover - MediaPipe always pairs them
                 label, score = "Right", 0.0
-            out.append(hand_reading_from_landmarks(arr, handedness=label, score=score, seq=frame.seq, t_rx=frame.t_rx))
+            out.append(hand_reading_from_landmarks(arr, handedness=label, score=score, seq=frame.seq, t_rx=frame.t_rx,
+                                                   image_wh_px=wh))
         return out
 
     def close(self) -> None:

@@ -42,6 +42,10 @@ class HandReading:
     box_norm: tuple[float, float, float, float]  # landmark box (x_min, y_min, x_max, y_max)
     seq: int
     t_rx: float
+    # The frame's (width, height) in px: normalised x and y are in different units unless
+    # the frame is square, so angle and pixel-aspect features need it (issue 17: the SVM's
+    # kinivi2d features and the rule's joint angles).  None: unknown (the consumer's default).
+    image_wh_px: tuple[int, int] | None = None
 
     @property
     def box_area_norm(self) -> float:

@@ -128,7 +128,7 @@ def build_classifier(cfg: Config, *, name: str, model_path: str | None, model_sh
         clf.reset()
     except Exception as e:
         raise FlyError(f"refusing to arm: the {name} classifier failed its self-test prediction: {e}") from None
-    if pred.label not in GESTURES:
+    if pred.label not in (*GESTURES, "OTHER"):  # issue 17: OTHER (entering the pose) is a valid answer
         raise FlyError(f"refusing to arm: the {name} classifier's self-test returned {pred.label!r}")
     return clf, info
 

@@ -372,6 +372,7 @@ class FlightSession:
             row[f"{self.classifier_name}_ms"] = cost_ms
             row["gesture"] = pred.label
             row["gesture_confidence"] = pred.confidence
+            row["gesture_reason"] = getattr(pred, "reason", None)  # issue 17: why a hand read OTHER
             if hand is not None:
                 self._hand_seen_t = frame.t_rx
                 row["handedness"] = hand.handedness
