@@ -277,6 +277,12 @@ def train(
     typer.echo(f"{res.path}  sha256 {res.sha256}")
     typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
                f"variant {res.feature_variant})")
+    rej = res.metadata.get("reject")
+    typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER (keeps {rej['keep_quantile']:.0%} of "
+               f"{rej['n_heldout_rows']} held-out vocabulary rows; chosen on {rej['chosen_on']})" if rej else
+               "open-set reject: off (gesture.svm_reject_keep_quantile = 0)")
+    if "OTHER" in res.class_counts:
+        typer.echo(f"OTHER class: {res.class_counts['OTHER']} training rows of hands that are not gestures")
 
 
 @app.command("capture")

@@ -7,8 +7,11 @@ canvas (views of real photos; no coordinate is jittered synthetically).
 
 Vocabulary: the pointing hand rotated gives UP / LEFT / DOWN / RIGHT (what the demo's
 scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbowen
-convention).  No bundled photo shows an open palm, so this demo model has no
-CENTER class — six classes, and the artifact's metadata says so.
+convention), three open palms (HaGRID "four" crops) give CENTER, and OTHER — hands
+that are not gestures — comes from the thumbs-down photo in four rotations (so also
+thumbs-up and sideways thumbs) and three HaGRID "call" crops (see the assets'
+ATTRIBUTION.md).  Eight classes; the open-set reject threshold is chosen by
+``igate train``'s leave-one-block-out over these views.
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ import numpy as np
 # rotation (deg, counter-clockwise on screen) -> label, per photo
 POINTING = {0.0: "UP", 90.0: "LEFT", 180.0: "DOWN", 270.0: "RIGHT"}
 VICTORY = {0.0: "FORWARD", 180.0: "BACK"}
+UPRIGHT_CENTER = {0.0: "CENTER"}
+THUMB_OTHER = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
+UPRIGHT_OTHER = {0.0: "OTHER"}
 JITTER_DEG = (-12.0, 0.0, 12.0)  # small real rotations of the same photos
 SCALES = (0.45, 0.55)  # photo height / canvas height
 POSITIONS = ((0.35, 0.5), (0.65, 0.5))
@@ -33,9 +39,13 @@ def demo_training_session():
 
     import cv2
 
-    victory = cv2.imread(str(bundled_hand_photos()["victory"]), cv2.IMREAD_COLOR)
+    photos = bundled_hand_photos()
+    read = lambda name: cv2.imread(str(photos[name]), cv2.IMREAD_COLOR)  # noqa: E731
+    sources = [(hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)]
+    sources += [(read(n), UPRIGHT_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
+    sources += [(read(n), UPRIGHT_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
     lms, labels, hands = [], [], []
-    for image, table in ((hand_cutout(), POINTING), (victory, VICTORY)):
+    for image, table in sources:
         for base, label in table.items():
             views = landmarks_from_images([image], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
                                           canvas_wh_px=(960, 720), positions_norm=POSITIONS)
@@ -48,7 +58,7 @@ def demo_training_session():
                    t_s=np.arange(n, dtype=float), image_w_px=960, image_h_px=720, handedness=np.asarray(hands),
                    meta={"background": "plain canvas", "illumination": "photo", "session_id": "demo-photos",
                          "notes": "MediaPipe landmarks of the bundled real hand photos (rotations, scales, "
-                                  "positions); no CENTER class"})
+                                  "positions); CENTER = open palms, OTHER = thumbs and 'call' hands"})
 
 
 def train_demo_svm(out_path: str | Path):

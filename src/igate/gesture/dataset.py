@@ -36,7 +36,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from igate.errors import UserError
-from igate.gesture.labels import GESTURES
+from igate.gesture.labels import GESTURES, TRAIN_LABELS
 
 SCHEMA_VERSION = 1
 # "Unknown" only for imports that do not record it (kinivi keypoint.csv).
@@ -90,9 +90,11 @@ class Session:
             a = getattr(self, fname)
             if a.shape != (n,):
                 raise DatasetError(f"{who}: {fname}: expected {n} entries (one per sample), got shape {a.shape}")
-        bad = sorted(set(self.labels.tolist()) - set(GESTURES))
+        # OTHER (a hand that is not a gesture, issue 17) is a class a session may carry; a
+        # schema-1 session never has it, so no migration is needed.
+        bad = sorted(set(self.labels.tolist()) - set(TRAIN_LABELS))
         if bad:
-            raise DatasetError(f"{who}: labels {bad} are not gestures; expected {', '.join(GESTURES)}")
+            raise DatasetError(f"{who}: labels {bad} are not gestures; expected {', '.join(TRAIN_LABELS)}")
         badh = sorted(set(self.handedness.tolist()) - set(HANDEDNESS_VALUES))
         if badh:
             raise DatasetError(f"{who}: handedness {badh}; expected one of {', '.join(HANDEDNESS_VALUES)}")
@@ -114,7 +116,36 @@ class Session:
         return bool(np.all(np.isfinite(self.landmarks[:, :, 2])))
 
     def class_counts(self) -> dict[str, int]:
-        return {g: int(np.sum(self.labels == g)) for g in GESTURES}
+        """Rows per vocabulary gesture (all seven, 0 when absent), plus OTHER when present."""
+        out = {g: int(np.sum(self.labels == g)) for g in GESTURES}
+        n_other = int(np.sum(self.labels == "OTHER"))
+        if n_other:
+            out["OTHER"] = n_other
+        return out
+
+    def block_ids(self, k: int) -> np.ndarray:
+        """Contiguous-block ids 0..k-1 per row, cut **within each class** in row order.
+
+        A single-file dataset of consecutive frames (e.g. notbowen's keypoint.csv, sorted
+        by class) has no sessions; random splits leak near-duplicate neighbours.  Block b
+        of every class is the b-th contiguous k-th of that class's rows, so holding out
+        one block id at a time is a blocked leave-one-"session"-out that keeps every class
+        in every fold.  Classes with fewer than k rows raise.
+        """
+        if isinstance(k, bool) or not isinstance(k, int) or k < 2:
+            raise DatasetError(f"blocks: expected an int >= 2, got {k!r}")
+        out = np.empty(self.n, dtype=np.int64)
+        for g in sorted(set(self.labels.tolist())):
+            rows = np.flatnonzero(self.labels == g)
+            if rows.size < k:
+                raise DatasetError(f"session {self.name!r}: class {g} has {rows.size} rows, fewer than {k} blocks")
+            out[rows] = (np.arange(rows.size) * k) // rows.size
+        return out
+
+    def blocks(self, k: int) -> list["Session"]:
+        """The k contiguous blocks of :meth:`block_ids` as sessions ``<name>#b<i>``."""
+        ids = self.block_ids(k)
+        return [self.subset(ids == b, session_id=f"{self.name}#b{b}") for b in range(k)]
 
     def subset(self, index: Any, *, session_id: str | None = None) -> "Session":
         """Rows selected by a boolean mask or integer index (metadata copied)."""

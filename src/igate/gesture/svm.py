@@ -17,6 +17,19 @@ into one dense (pairs × support vectors) matrix so a prediction is two mat-vecs
 
 Confidence = one-vs-one vote share ``votes / (k − 1)`` (1.0 = unanimous); ``margin`` =
 the winner's scikit-learn ``ovr`` decision value minus the runner-up's.
+
+Rejection (issue 17: only a deliberate gesture of the vocabulary commands):
+
+* **an OTHER class**: when the training data has rows labelled ``OTHER`` (hands that are
+  not gestures), it is an ordinary class, and a prediction of it is the "not a
+  gesture" answer (``reason`` ``svm_class_other``);
+* **an open-set reject**: an input far from every class is OTHER (``svm_reject_far``).
+  "Far" is measured by the RBF kernel itself: ``k_max`` = the largest kernel value
+  ``exp(−γ‖z − sv‖²)`` between the standardised input and the support vectors of the
+  winning class (1 = on a support vector, → 0 far away; it is already computed for the
+  decision, so it costs one ``max``).  The input is rejected when ``k_max`` is below the
+  artifact's ``reject.min_kernel``, chosen on held-out sessions by ``igate train``
+  (:func:`igate.gesture.train.choose_reject_threshold`).
 """
 
 from __future__ import annotations
@@ -27,7 +40,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from igate.gesture.features import FeatureError, features_for
-from igate.gesture.labels import NONE
+from igate.gesture.labels import NONE, OTHER
 from igate.gesture.prediction import GesturePrediction
 from igate.perception.types import HandReading
 
@@ -165,6 +178,7 @@ class SvmModel:
             vote_i[pi, i] = 1.0
             vote_j[pi, j] = 1.0
         self._w_t = np.ascontiguousarray(w.T)  # (n_sv, pairs)
+        self._sv_class = np.repeat(np.arange(k), n_sup)  # (n_sv,) class index of each support vector
         self._icpt = icpt
         self._vote_i = vote_i
         self._vote_j = vote_j
@@ -209,14 +223,26 @@ class SvmModel:
             raise SvmError(f"X: expected (n, {self.n_features}) features, got shape {X.shape}")
         return X
 
-    def decision_ovo(self, X: np.ndarray) -> np.ndarray:
-        """libsvm pairwise decision values, (n, k(k-1)/2), pair order (0,1), (0,2), ..."""
+    def _kernel(self, X: np.ndarray) -> np.ndarray:
         X = self._check_x(X)
         Z = (X - self._mean) * self._inv_scale
         d2 = self._sv_sq[None, :] - 2.0 * (Z @ self._sv.T) + np.einsum("ij,ij->i", Z, Z)[:, None]
         np.maximum(d2, 0.0, out=d2)
-        K = np.exp(self._neg_gamma * d2)
-        return K @ self._w_t + self._icpt
+        return np.exp(self._neg_gamma * d2)
+
+    def decision_ovo(self, X: np.ndarray) -> np.ndarray:
+        """libsvm pairwise decision values, (n, k(k-1)/2), pair order (0,1), (0,2), ..."""
+        return self._kernel(X) @ self._w_t + self._icpt
+
+    def predict_with_kernel(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(labels, k_max): k_max = largest RBF kernel value to the winning class's support vectors."""
+        K = self._kernel(X)
+        win = np.argmax(self._votes(K @ self._w_t + self._icpt), axis=1)
+        kmax = np.zeros(K.shape[0])
+        for c in np.unique(win):
+            rows = win == c
+            kmax[rows] = K[np.ix_(rows, self._sv_class == c)].max(axis=1)
+        return self.classes[win], kmax
 
     def _votes(self, dec: np.ndarray) -> np.ndarray:
         pos = (dec > 0).astype(np.float64)
@@ -243,21 +269,30 @@ class SvmModel:
 
     def predict_one_margin(self, x: np.ndarray) -> tuple[str, float, float]:
         """(label, vote share, ovr margin over the runner-up)."""
-        dec = self.decision_ovo(x)
+        label, share, margin, _ = self.predict_one_full(x)
+        return label, share, margin
+
+    def predict_one_full(self, x: np.ndarray) -> tuple[str, float, float, float]:
+        """(label, vote share, ovr margin over the runner-up, k_max to the winner's support vectors)."""
+        K = self._kernel(x)
+        dec = K @ self._w_t + self._icpt
         votes = self._votes(dec)[0]
         win = int(np.argmax(votes))
         conf = dec[0] @ (self._vote_i - self._vote_j)
         ovr = votes + conf / (3.0 * (np.abs(conf) + 1.0))
         others = np.delete(ovr, win)
-        return str(self.classes[win]), float(votes[win] / (self.n_classes - 1)), float(ovr[win] - others.max())
+        kmax = float(K[0, self._sv_class == win].max())
+        return str(self.classes[win]), float(votes[win] / (self.n_classes - 1)), float(ovr[win] - others.max()), kmax
 
 
 class SvmClassifier:
     """The SVM behind the same ``update(reading, t_s=...)`` interface as the rule.
 
     Stateless per reading (the paper's classifier receives f_t unsmoothed); ``"none"``
-    without a hand.  ``image_wh_px`` is needed only for the ``kinivi2d`` variant
-    (default: the Tello's 960 x 720 stream).
+    without a hand.  ``image_wh_px`` is needed only for the ``kinivi2d`` variant: a
+    reading's own frame size (``HandReading.image_wh_px``, set by the hand detector)
+    wins; ``image_wh_px`` is the fallback for readings without one (the Tello's 960 x 720).
+    ``reject_min_kernel`` is the open-set reject (module docstring); 0 disables it.
     """
 
     def __init__(
@@ -267,8 +302,12 @@ class SvmClassifier:
         feature_variant: str,
         mirror_left: bool = False,
         image_wh_px: tuple[int, int] = (960, 720),
+        reject_min_kernel: float = 0.0,
     ) -> None:
         from igate.gesture.features import FEATURE_DIMS  # noqa: PLC0415
+
+        if not (np.isfinite(reject_min_kernel) and 0.0 <= reject_min_kernel < 1.0):
+            raise SvmError(f"reject_min_kernel: expected 0 <= k < 1, got {reject_min_kernel!r}")
 
         dim = FEATURE_DIMS.get(feature_variant)
         if dim is None:
@@ -281,6 +320,7 @@ class SvmClassifier:
         self.feature_variant = feature_variant
         self.mirror_left = bool(mirror_left)
         self.image_wh_px = image_wh_px
+        self.reject_min_kernel = float(reject_min_kernel)
 
     @classmethod
     def from_artifact(
@@ -294,7 +334,9 @@ class SvmClassifier:
         from igate.gesture.artifact import load_artifact  # noqa: PLC0415
 
         model, meta = load_artifact(path, expected_sha256=expected_sha256, expected_variant=expected_variant)
-        return cls(model, feature_variant=meta["feature_variant"], mirror_left=bool(meta.get("mirror_left", False)), image_wh_px=image_wh_px)
+        reject = meta.get("reject") or {}
+        return cls(model, feature_variant=meta["feature_variant"], mirror_left=bool(meta.get("mirror_left", False)),
+                   image_wh_px=image_wh_px, reject_min_kernel=float(reject.get("min_kernel", 0.0)))
 
     def reset(self) -> None:  # stateless
         return None
@@ -303,10 +345,17 @@ class SvmClassifier:
         if reading is None:
             return GesturePrediction(label=NONE, confidence=0.0, t_s=t_s, source="svm")
         try:
-            x = features_for(
-                self.feature_variant, reading.landmarks_norm, reading.handedness, self.mirror_left, image_wh_px=self.image_wh_px
-            )
+            wh = reading.image_wh_px if reading.image_wh_px is not None else self.image_wh_px
+            x = features_for(self.feature_variant, reading.landmarks_norm, reading.handedness, self.mirror_left, image_wh_px=wh)
         except FeatureError as e:
             raise SvmError(f"reading (seq {reading.seq}): {e}") from None
-        label, share, margin = self.model.predict_one_margin(x)
-        return GesturePrediction(label=label, confidence=share, t_s=t_s, source="svm", seq=reading.seq, margin=margin)
+        label, share, margin, kmax = self.model.predict_one_full(x)
+        reason = None
+        if label == OTHER:
+            reason = "svm_class_other"
+        elif kmax < self.reject_min_kernel:
+            label, reason = OTHER, "svm_reject_far"
+        if label == OTHER:
+            share = 0.0
+        return GesturePrediction(label=label, confidence=share, t_s=t_s, source="svm", seq=reading.seq, margin=margin,
+                                 reason=reason, kernel_max=kmax)

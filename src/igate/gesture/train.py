@@ -5,6 +5,16 @@ Protocol (paper §III-B): features of the chosen variant, stratified 75/25 split
 the 25%.  The saved model is the one fitted on the 75% (the one whose held-out accuracy
 is reported).  Before saving, the numpy predictor is checked against scikit-learn on
 every training and held-out row; any disagreement aborts (:class:`TrainError`).
+
+Open-set reject (issue 17, :func:`choose_reject_threshold`): the threshold on ``k_max``
+(see ``igate.gesture.svm``) is chosen on **held-out sessions**, never on rows whose
+near-duplicate neighbours were trained on: leave-one-session-out over the sessions
+given, or, for a single session, over ``reject_blocks`` contiguous per-class blocks
+(:meth:`Session.block_ids`).  Each fold is fitted without its held-out part; the
+threshold is the ``1 − reject_keep_quantile`` quantile of ``k_max`` over the held-out
+vocabulary rows (rows labelled OTHER excluded), i.e. it keeps ``reject_keep_quantile``
+(99% by default) of unseen vocabulary rows.  It is stored in the artifact's metadata
+(``reject``) and shown by ``igate train``.
 """
 
 from __future__ import annotations
@@ -20,7 +30,7 @@ from igate.errors import UserError
 from igate.gesture.artifact import hash_training_data, save_artifact
 from igate.gesture.dataset import DatasetError, Session
 from igate.gesture.features import FEATURE_DIMS, FeatureError, features_matrix
-from igate.gesture.labels import GESTURES
+from igate.gesture.labels import OTHER, TRAIN_LABELS
 from igate.gesture.svm import SvmError, SvmModel, parse_gamma, train_svm
 
 
@@ -67,6 +77,8 @@ def train_from_sessions(
     test_fraction: float = 0.25,
     seed: int = 42,
     extra_metadata: Mapping[str, Any] | None = None,
+    reject_keep_quantile: float | None = 0.99,
+    reject_blocks: int = 4,
 ) -> TrainResult:
     from sklearn.model_selection import train_test_split  # noqa: PLC0415
 
@@ -81,7 +93,7 @@ def train_from_sessions(
         ys.append(y)
     X = np.concatenate(Xs)
     y = np.concatenate(ys)
-    counts = {g: int(np.sum(y == g)) for g in GESTURES if np.any(y == g)}
+    counts = {g: int(np.sum(y == g)) for g in TRAIN_LABELS if np.any(y == g)}
     too_few = {g: c for g, c in counts.items() if c < 2}
     if len(counts) < 2 or too_few:
         raise TrainError(f"need >= 2 classes with >= 2 samples each for a stratified split; got counts {counts}")
@@ -100,6 +112,10 @@ def train_from_sessions(
             bad = int(np.sum(ours != theirs))
             raise TrainError(f"numpy predictor disagrees with scikit-learn on {bad} {name} rows; not saving")
     acc = float(np.mean(model.predict(X_te) == y_te))
+    reject = None
+    if reject_keep_quantile is not None:
+        reject = choose_reject_threshold(sessions, feature_variant=feature_variant, mirror_left=mirror_left, C=C,
+                                         gamma=gamma, keep_quantile=reject_keep_quantile, blocks=reject_blocks)
     meta: dict[str, Any] = {
         "feature_variant": feature_variant,
         "mirror_left": bool(mirror_left),
@@ -114,6 +130,8 @@ def train_from_sessions(
         "svm": {"kernel": "rbf", "C": float(C), "gamma": gamma if isinstance(gamma, str) else float(gamma), "gamma_resolved": model.params.gamma},
         "coords": "2-D (x, y) only" if feature_variant == "kinivi2d" else "3-D (x, y, z)",
     }
+    if reject is not None:
+        meta["reject"] = reject
     if feature_variant == "kinivi2d":
         meta["image_wh_px"] = list(sessions[0].image_wh_px)
     meta.update(extra_metadata or {})
@@ -124,11 +142,56 @@ def train_from_sessions(
     )
 
 
+def choose_reject_threshold(
+    sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
+    gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4,
+) -> dict[str, Any]:
+    """The open-set reject threshold on held-out sessions (module docstring); the artifact's ``reject``."""
+    if not 0.0 < keep_quantile <= 1.0:
+        raise TrainError(f"reject keep quantile: expected 0 < q <= 1, got {keep_quantile!r}")
+    if len(sessions) >= 2:
+        folds = list(sessions)
+        how = f"leave-one-session-out over {len(folds)} sessions"
+    else:
+        try:
+            folds = sessions[0].blocks(blocks)
+        except DatasetError as e:
+            raise TrainError(f"reject threshold: {e}") from None
+        how = f"leave-one-block-out over {blocks} contiguous per-class blocks of session {sessions[0].name!r}"
+    feats = [session_features(f, feature_variant=feature_variant, mirror_left=mirror_left) for f in folds]
+    kept: list[np.ndarray] = []
+    for i, (Xh, yh) in enumerate(feats):
+        X_tr = np.concatenate([X for j, (X, _) in enumerate(feats) if j != i])
+        y_tr = np.concatenate([y for j, (_, y) in enumerate(feats) if j != i])
+        if len(np.unique(y_tr)) < 2:
+            continue
+        try:
+            fold_model = SvmModel.from_pipeline(train_svm(X_tr, y_tr, C=C, gamma=parse_gamma(gamma)))
+        except SvmError as e:
+            raise TrainError(f"reject threshold, fold {folds[i].name!r}: {e}") from None
+        vocab = yh != OTHER
+        if np.any(vocab):
+            kept.append(fold_model.predict_with_kernel(Xh[vocab])[1])
+    if not kept:
+        raise TrainError("reject threshold: no held-out vocabulary rows (need >= 2 sessions or blocks with >= 2 classes)")
+    k = np.concatenate(kept)
+    thr = float(np.quantile(k, 1.0 - keep_quantile)) if keep_quantile < 1.0 else float(k.min())
+    return {
+        "kind": "min RBF kernel to the winning class's support vectors (k_max); below it the SVM answers OTHER",
+        "min_kernel": thr,
+        "keep_quantile": float(keep_quantile),
+        "chosen_on": how,
+        "n_heldout_rows": int(k.size),
+    }
+
+
 def train_from_config(sessions: Sequence[Session], out_path: str | os.PathLike[str], cfg: Any) -> TrainResult:
     """:func:`train_from_sessions` with a :class:`igate.config.GestureConfig`."""
     return train_from_sessions(
         sessions, out_path, feature_variant=cfg.feature_variant, mirror_left=cfg.mirror_left, C=cfg.svm_C,
         gamma=cfg.svm_gamma, test_fraction=cfg.test_fraction, seed=cfg.split_seed,
+        reject_keep_quantile=cfg.svm_reject_keep_quantile if cfg.svm_reject_keep_quantile > 0 else None,
+        reject_blocks=cfg.svm_reject_blocks,
     )
 
 

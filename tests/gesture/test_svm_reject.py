@@ -1,0 +1,107 @@
+"""The SVM can reject (issue 17): an OTHER class, and an open-set reject chosen on held-out sessions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shared_testdata import MEDIAPIPE_WARNINGS
+from igate.gesture.dataset import Session, concat_sessions, load_session
+from igate.gesture.features import image_features
+from igate.gesture.svm import SvmClassifier, SvmError, SvmModel, train_svm
+from igate.gesture.train import TrainError, choose_reject_threshold, train_from_sessions
+from igate.perception.hands import hand_reading_from_landmarks
+
+pytestmark = MEDIAPIPE_WARNINGS
+NONVOCAB = Path(__file__).resolve().parent / "data" / "nonvocab_hands.npz"
+
+
+def _reading(lm, seq=0):
+    return hand_reading_from_landmarks(lm, handedness="Right", score=1.0, seq=seq, t_rx=0.0, image_wh_px=(960, 720))
+
+
+def test_kernel_max_matches_scikit_learn(photo_session):
+    from sklearn.metrics.pairwise import rbf_kernel
+
+    X = np.stack([image_features(lm) for lm in photo_session.landmarks])
+    pipe = train_svm(X, photo_session.labels)
+    model = SvmModel.from_pipeline(pipe)
+    labels, kmax = model.predict_with_kernel(X)
+    assert np.array_equal(labels, pipe.predict(X))
+    svc, Z = pipe.named_steps["svc"], pipe.named_steps["scaler"].transform(X)
+    K = rbf_kernel(Z, svc.support_vectors_, gamma=svc._gamma)
+    sv_class = np.repeat(svc.classes_, svc.n_support_)
+    want = np.array([K[i, sv_class == labels[i]].max() for i in range(len(X))])
+    np.testing.assert_allclose(kmax, want, rtol=1e-10)
+    lab1, share, margin, k1 = model.predict_one_full(X[3])
+    assert lab1 == labels[3] and k1 == pytest.approx(kmax[3])
+
+
+def test_reject_threshold_is_chosen_on_held_out_blocks_and_stored(photo_session, tmp_path):
+    res = train_from_sessions([photo_session], tmp_path / "m.npz", feature_variant="image")
+    rej = res.metadata["reject"]
+    assert "4 contiguous per-class blocks" in rej["chosen_on"] and rej["keep_quantile"] == 0.99
+    assert rej["n_heldout_rows"] == photo_session.n  # every row is held out exactly once
+    # The same threshold, recomputed by hand: fit without each block, k_max of the block.
+    ids = photo_session.block_ids(4)
+    ks = []
+    for b in range(4):
+        tr, te = photo_session.subset(ids != b), photo_session.subset(ids == b)
+        m = SvmModel.from_pipeline(train_svm(np.stack([image_features(l) for l in tr.landmarks]), tr.labels))
+        ks.append(m.predict_with_kernel(np.stack([image_features(l) for l in te.landmarks]))[1])
+    assert rej["min_kernel"] == pytest.approx(np.quantile(np.concatenate(ks), 0.01))
+    clf = SvmClassifier.from_artifact(str(res.path))
+    assert clf.reject_min_kernel == pytest.approx(rej["min_kernel"])
+
+
+def test_far_inputs_are_rejected_as_other(photo_session, tmp_path):
+    """Real non-vocabulary hands (the shipped public set) mostly fall outside every class of
+    a model that never saw such hands: the open-set reject answers OTHER for them."""
+    res = train_from_sessions([photo_session], tmp_path / "m.npz", feature_variant="image")
+    clf = SvmClassifier.from_artifact(str(res.path))
+    nonvocab = load_session(NONVOCAB)
+    preds = [clf.update(_reading(lm, i), t_s=0.0) for i, lm in enumerate(nonvocab.landmarks)]
+    far = [p for p in preds if p.reason == "svm_reject_far"]
+    assert all(p.label == "OTHER" and p.confidence == 0.0 for p in far)
+    assert len(far) >= 0.5 * nonvocab.n, [(p.label, round(p.kernel_max, 3)) for p in preds]
+    # With the reject disabled the same inputs are all read as commands: the failure the reject fixes.
+    open_clf = SvmClassifier(clf.model, feature_variant="image", reject_min_kernel=0.0)
+    assert all(open_clf.update(_reading(lm), t_s=0.0).label != "OTHER" for lm in nonvocab.landmarks)
+
+
+def test_other_class_when_the_training_data_has_one(photo_session, tmp_path):
+    nonvocab = load_session(NONVOCAB)
+    half = nonvocab.subset(np.arange(nonvocab.n) % 2 == 0, session_id="nonvocab-even")
+    both = concat_sessions([photo_session, half], meta={"session_id": "photos+other"})
+    res = train_from_sessions([both], tmp_path / "m.npz", feature_variant="image")
+    assert res.class_counts["OTHER"] == half.n and "OTHER" in res.model.classes.tolist()
+    clf = SvmClassifier.from_artifact(str(res.path))
+    # The other half (unseen rows): none gives a motion command.
+    rest = nonvocab.subset(np.arange(nonvocab.n) % 2 == 1)
+    labels = [clf.update(_reading(lm), t_s=0.0).label for lm in rest.landmarks]
+    assert sum(lab not in ("OTHER", "CENTER") for lab in labels) == 0, labels
+    assert any(clf.update(_reading(lm), t_s=0.0).reason == "svm_class_other" for lm in half.landmarks)
+
+
+def test_reject_options_are_validated(photo_session):
+    with pytest.raises(TrainError, match="keep quantile"):
+        choose_reject_threshold([photo_session], feature_variant="image", keep_quantile=0.0)
+    X = np.stack([image_features(lm) for lm in photo_session.landmarks])
+    model = SvmModel.from_pipeline(train_svm(X, photo_session.labels))
+    with pytest.raises(SvmError, match="reject_min_kernel"):
+        SvmClassifier(model, feature_variant="image", reject_min_kernel=1.5)
+
+
+def test_svm_uses_the_readings_own_frame_size(photo_session):
+    """kinivi2d features depend on the pixel aspect: the reading's frame size wins over the default."""
+    from igate.gesture.features import kinivi2d_features
+
+    lm = photo_session.landmarks[0]
+    X = np.stack([kinivi2d_features(l, image_wh_px=(1280, 720)) for l in photo_session.landmarks])
+    model = SvmModel.from_pipeline(train_svm(X, photo_session.labels))
+    clf = SvmClassifier(model, feature_variant="kinivi2d", image_wh_px=(960, 720))
+    r = hand_reading_from_landmarks(lm, handedness="Right", score=1.0, seq=0, t_rx=0.0, image_wh_px=(1280, 720))
+    p = clf.update(r, t_s=0.0)
+    assert p.margin == pytest.approx(model.predict_one_margin(kinivi2d_features(lm, image_wh_px=(1280, 720)))[2])
