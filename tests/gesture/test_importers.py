@@ -106,3 +106,74 @@ def test_property_wrong_column_count_always_named(tmp_path_factory, n_cols):
     p.write_text(",".join(["0"] * n_cols) + "\n")
     with pytest.raises(DatasetError, match=f"{n_cols} columns; expected 43"):
         import_kinivi_csv(p, label_names=["Up"])
+
+
+# --------------------------------------------------------------------------- label maps (issue 17)
+
+from pathlib import Path  # noqa: E402
+
+KAZ = Path(__file__).resolve().parent / "data" / "kazuhito00"
+
+
+def test_notbowen_preset_is_written_in_the_collectors_words_and_mirrors_explicitly(notbowen):
+    from igate.gesture.importers import LABEL_MAPS
+
+    assert LABEL_MAPS["notbowen"].names["Left"] == "LEFT" and LABEL_MAPS["notbowen"].mirrored_labels is True
+    assert notbowen.meta["mirrored_labels"] is True and notbowen.meta["label_map"]["Left"] == "RIGHT"
+    # The camera-view reading of the same file, asked for explicitly: LEFT and RIGHT swap.
+    cam = import_kinivi_csv(data_path("landmarks", "notbowen_tello7", "keypoint.csv"), mirrored_labels=False)
+    assert cam.class_counts()["LEFT"] == 176 and cam.class_counts()["RIGHT"] == 147
+    assert cam.meta["mirrored_labels"] is False
+
+
+def test_kazuhito00_subset_with_its_map_gives_the_expected_counts():
+    """tests/gesture/data/kazuhito00: every 40th row of the public keypoint.csv (SOURCE.md)."""
+    s = import_kinivi_csv(KAZ / "keypoint.csv", label_map="kazuhito00")
+    assert s.n == 78 and s.class_counts() == {**{g: 0 for g in
+                                                 ("LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK")},
+                                              "CENTER": 39, "OTHER": 39}
+    assert s.meta["ignored_rows"] == {"Pointer": 34} and s.meta["mirrored_labels"] is None
+    # The open hands (Open = CENTER) have every finger extended, the fists (Close = OTHER) none.
+    from igate.gesture.features import digit_flexion_deg
+
+    fl = np.array([digit_flexion_deg(lm, image_wh_px=None) for lm in s.landmarks])
+    assert np.median(fl[s.labels == "CENTER", 1:].max(axis=1)) < 60
+    assert np.median(fl[s.labels == "OTHER", 1:].min(axis=1)) > 120
+
+
+def test_custom_label_maps_inline_and_file(tmp_path):
+    s = import_kinivi_csv(KAZ / "keypoint.csv", label_map="Open=CENTER,Close=OTHER,Pointer=UP")
+    assert s.class_counts()["UP"] == 34
+    f = tmp_path / "map.csv"
+    f.write_text("# file label, IGate label\nOpen,center\nClose,OTHER\nPointer,IGNORE\n")
+    assert import_kinivi_csv(KAZ / "keypoint.csv", label_map=str(f)).n == 78
+    # LEFT/RIGHT in a custom map: the convention must be stated.
+    with pytest.raises(DatasetError, match="mirrored.*--camera-view-labels"):
+        import_kinivi_csv(KAZ / "keypoint.csv", label_map="Open=CENTER,Close=OTHER,Pointer=LEFT")
+    s = import_kinivi_csv(KAZ / "keypoint.csv", label_map="Open=CENTER,Close=OTHER,Pointer=LEFT", mirrored_labels=True)
+    assert s.class_counts()["RIGHT"] == 34
+    with pytest.raises(DatasetError, match="'JUMP'.*not IGate labels"):
+        import_kinivi_csv(KAZ / "keypoint.csv", label_map="Open=JUMP")
+    with pytest.raises(DatasetError, match="not NAME=GESTURE"):
+        import_kinivi_csv(KAZ / "keypoint.csv", label_map="Open=CENTER,Close")
+
+
+def test_unknown_label_names_the_labels_and_the_fix():
+    with pytest.raises(DatasetError) as ei:
+        import_kinivi_csv(KAZ / "keypoint.csv")  # the default (notbowen) map knows no Open/Close/Pointer
+    msg = str(ei.value)
+    for frag in ("'Close' (39 rows)", "'Open' (39 rows)", "'Pointer' (34 rows)", "--label-map NAME=GESTURE",
+                 "OTHER", "IGNORE", "kazuhito00"):
+        assert frag in msg, (frag, msg)
+
+
+def test_cli_import_with_label_map(tmp_path, capsys):
+    from igate.cli.main import main
+
+    out = tmp_path / "kaz.npz"
+    assert main(["dataset", "import", str(KAZ / "keypoint.csv"), "--out", str(out), "--label-map", "kazuhito00"]) == 0
+    text = capsys.readouterr().out
+    assert "78 samples (CENTER 39, OTHER 39)" in text and "ignored rows {'Pointer': 34}" in text
+    assert main(["dataset", "import", str(KAZ / "keypoint.csv"), "--out", str(out)]) != 0
+    err = capsys.readouterr().err
+    assert "'Open' (39 rows)" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

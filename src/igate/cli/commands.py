@@ -245,14 +245,22 @@ def dataset_import(
     out: Annotated[str, typer.Option(help="session file to write (.npz)")],
     labels: Annotated[Optional[str], typer.Option(help="label CSV (default: keypoint_classifier_label.csv beside the CSV)")] = None,
     session_id: Annotated[Optional[str], typer.Option("--session-id")] = None,
+    label_map: Annotated[str, typer.Option("--label-map", help="preset (notbowen, kinivi, kazuhito00), NAME=GESTURE,... or a file of NAME,GESTURE lines; GESTURE may be OTHER (not a gesture) or IGNORE")] = "notbowen",
+    mirrored_labels: Annotated[Optional[bool], typer.Option("--mirrored-labels/--camera-view-labels", help="LEFT/RIGHT labels name a mirrored (selfie) preview, or the camera's own view (default: the preset's documented convention; required for a custom map with LEFT/RIGHT)")] = None,
 ) -> None:
     """Import a kinivi keypoint.csv as a session (labels mapped to IGate's vocabulary; trains a 2-D model)."""
     from igate.gesture.dataset import save_session
     from igate.gesture.importers import import_kinivi_csv
 
-    sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id)
+    sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id, label_map=label_map,
+                             mirrored_labels=mirrored_labels)
     path = save_session(out, sess)
-    typer.echo(f"{path}: {len(sess.labels)} samples")
+    m = sess.meta
+    conv = {True: "mirrored preview (file Left = camera-view RIGHT)", False: "camera view", None: "no LEFT/RIGHT labels"}
+    counts = ", ".join(f"{k} {v}" for k, v in sess.class_counts().items() if v)
+    typer.echo(f"{path}: {len(sess.labels)} samples ({counts}); label map {m['label_map_source']}; "
+               f"LEFT/RIGHT convention: {conv[m['mirrored_labels']]}"
+               + (f"; ignored rows {m['ignored_rows']}" if m["ignored_rows"] else ""))
 
 
 @app.command("train")

@@ -133,19 +133,17 @@ class Session:
         in every fold.  Classes with fewer than k rows raise.
         """
         if isinstance(k, bool) or not isinstance(k, int) or k < 2:
-            raise DatasetError(f"blocks: expected an int >= 2, got {k!r}")
+            raise DatasetError(f"split_contiguous: n_parts must be >= 2, got {k!r}")
         out = np.empty(self.n, dtype=np.int64)
-        for g in sorted(set(self.labels.tolist())):
+        for g in TRAIN_LABELS:
             rows = np.flatnonzero(self.labels == g)
+            if rows.size == 0:
+                continue
             if rows.size < k:
-                raise DatasetError(f"session {self.name!r}: class {g} has {rows.size} rows, fewer than {k} blocks")
-            out[rows] = (np.arange(rows.size) * k) // rows.size
+                raise DatasetError(f"split_contiguous: class {g} has {rows.size} rows, fewer than {k} parts")
+            for b, chunk in enumerate(np.array_split(rows, k)):
+                out[chunk] = b
         return out
-
-    def blocks(self, k: int) -> list["Session"]:
-        """The k contiguous blocks of :meth:`block_ids` as sessions ``<name>#b<i>``."""
-        ids = self.block_ids(k)
-        return [self.subset(ids == b, session_id=f"{self.name}#b{b}") for b in range(k)]
 
     def subset(self, index: Any, *, session_id: str | None = None) -> "Session":
         """Rows selected by a boolean mask or integer index (metadata copied)."""
@@ -343,21 +341,11 @@ def split_contiguous(session: Session, n_parts: int, *, prefix: str | None = Non
     kinivi import) this gives pseudo-sessions whose test rows are not the training rows'
     immediate neighbours, unlike a random split (consecutive frames are near-duplicates).
     """
-    if n_parts < 2:
-        raise DatasetError(f"split_contiguous: n_parts must be >= 2, got {n_parts}")
-    blocks: list[list[np.ndarray]] = [[] for _ in range(n_parts)]
-    for g in GESTURES:
-        idx = np.flatnonzero(session.labels == g)
-        if idx.size == 0:
-            continue
-        if idx.size < n_parts:
-            raise DatasetError(f"split_contiguous: class {g} has {idx.size} rows, fewer than {n_parts} parts")
-        for k, chunk in enumerate(np.array_split(idx, n_parts)):
-            blocks[k].append(chunk)
+    ids = session.block_ids(n_parts)  # OTHER rows are split like every class (issue 17)
     base = prefix or session.name
     out = []
     for k in range(n_parts):
-        sel = np.sort(np.concatenate(blocks[k]))
+        sel = np.flatnonzero(ids == k)
         part = session.subset(sel, session_id=f"{base}-part{k + 1}of{n_parts}")
         part.meta["split_contiguous"] = {"part": k + 1, "of": n_parts, "parent": session.name}
         out.append(part)

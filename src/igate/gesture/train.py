@@ -153,8 +153,10 @@ def choose_reject_threshold(
         folds = list(sessions)
         how = f"leave-one-session-out over {len(folds)} sessions"
     else:
+        from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
+
         try:
-            folds = sessions[0].blocks(blocks)
+            folds = split_contiguous(sessions[0], blocks)
         except DatasetError as e:
             raise TrainError(f"reject threshold: {e}") from None
         how = f"leave-one-block-out over {blocks} contiguous per-class blocks of session {sessions[0].name!r}"
