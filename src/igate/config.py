@@ -87,6 +87,13 @@ class PerceptionConfig:
     # Legacy Hands keeps only the previous ROI (no timestamps, no smoothing): after a gap
     # longer than this the graph is reset and re-detects (0.5 s ~ 7 hand calls at 15 Hz).
     hand_retrack_gap_s: float = _f(0.5, float, "reset MediaPipe Hands tracking after a frame gap longer than this", lo=0.0, lo_open=True)
+    # Issue 17: face detections on hands are not embedded (igate.perception.face_filter, which
+    # documents the data these were chosen on).  0.2 s = 3 frames at 15 Hz hands: the latest
+    # hand is one frame older than the face frame (hands and faces run on alternate frames).
+    face_on_hand_max_age_s: float = _f(0.2, float, "a face whose centre is inside a hand box seen this recently is not embedded", lo=0.0)
+    face_min_eye_dist_frac: float = _f(0.15, float, "face geometry: min eye distance / face box width (real faces 0.19-0.45)", lo=0.0, hi=1.0)
+    face_max_eye_dist_frac: float = _f(0.70, float, "face geometry: max eye distance / face box width", lo=0.0, hi=2.0)
+    face_max_nose_eye_ratio: float = _f(1.6, float, "face geometry: max nose-to-eye-midpoint distance in eye distances (real 0.42-1.55)", lo=0.0, hi=10.0)
 
 
 @dataclass(frozen=True)

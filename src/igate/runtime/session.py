@@ -368,6 +368,7 @@ class FlightSession:
             pred = self.classifier.update(hand, t_s=frame.t_rx)
             cost_ms = (time.perf_counter() - t0) * 1000.0
             self._last_pred = pred
+            self._recent_hands = tuple(pr.hands.hands)  # issue 17: face-on-hand filter
             info.prediction = pred
             row[f"{self.classifier_name}_ms"] = cost_ms
             row["gesture"] = pred.label
@@ -384,6 +385,7 @@ class FlightSession:
             faces = pr.face_list
             row["face_ms"] = pr.faces.cost_ms
             row["n_faces"] = len(faces)
+            faces, row["faces_rejected"] = _drop_faces_on_hands(faces, getattr(self, "_recent_hands", ()), self.cfg)  # issue 17
             self._face_count = len(faces)
             if faces:
                 self._face_seen_t = frame.t_rx
@@ -724,3 +726,11 @@ class IdentityStep:
         if dx * dx + dy * dy > 0.25 ** 2:
             return None
         return best
+
+
+def _drop_faces_on_hands(faces: tuple, hands: tuple, cfg: Any) -> tuple[tuple, int]:
+    """Issue 17 hook: faces that lie on a hand or lack face geometry are not embedded (counted)."""
+    from igate.perception.face_filter import FaceFilterParams, filter_faces
+
+    res = filter_faces(faces, hands, params=FaceFilterParams.from_config(cfg.perception))
+    return res.kept, res.n_rejected
