@@ -42,7 +42,7 @@ import numpy as np
 from igate.analysis import stats
 from igate.errors import UserError
 from igate.gesture import features as feat
-from igate.gesture.labels import GESTURES, NONE
+from igate.gesture.labels import GESTURES, NONE, OTHER, TRAIN_LABELS
 
 __all__ = [
     "GestureEvalError",
@@ -160,10 +160,35 @@ def _as_label_array(labels: Any, *, where: str) -> np.ndarray:
             raise GestureEvalError(f"{where}: label indices must be in [0, {len(GESTURES) - 1}]")
         return np.array(GESTURES, dtype=object)[arr].astype(str)
     arr = arr.astype(str)
-    bad = sorted(set(arr.tolist()) - set(GESTURES))
+    bad = sorted(set(arr.tolist()) - set(TRAIN_LABELS))
     if bad:
-        raise GestureEvalError(f"{where}: unknown gesture label(s) {bad}; expected {', '.join(GESTURES)}")
+        raise GestureEvalError(f"{where}: unknown gesture label(s) {bad}; expected {', '.join(TRAIN_LABELS)}")
     return arr
+
+
+def _labels_present(*ys: np.ndarray) -> list[str]:
+    """The vocabulary order, restricted to labels that occur (OTHER last when present)."""
+    seen = set().union(*[set(np.asarray(y).astype(str).tolist()) for y in ys])
+    return [c for c in TRAIN_LABELS if c in seen]
+
+
+def macro_f1(conf: np.ndarray) -> float:
+    """Unweighted mean F1 over the rows (true classes) of a square confusion matrix.
+
+    A class never predicted and never true does not occur in ``conf``'s labels; a true
+    class never predicted has F1 0 (scikit-learn's ``zero_division=0``).
+    """
+    m = np.asarray(conf, dtype=float)
+    tp = np.diag(m)
+    prec_den, rec_den = m.sum(axis=0), m.sum(axis=1)
+    f1 = []
+    for i in range(m.shape[0]):
+        if rec_den[i] == 0:
+            continue
+        p = tp[i] / prec_den[i] if prec_den[i] else 0.0
+        r = tp[i] / rec_den[i]
+        f1.append(2 * p * r / (p + r) if p + r > 0 else 0.0)
+    return float(np.mean(f1)) if f1 else float("nan")
 
 
 # --------------------------------------------------------------------------- classifier
@@ -221,8 +246,11 @@ def within_session(
     except ValueError as e:  # too few frames for the requested test share
         raise GestureEvalError(f"{where}: cannot make a stratified {test_fraction:.0%} split: {e}") from None
     model = fit_classifier(X_tr, y_tr, C=C, gamma=gamma, where=where)
-    acc, _ = _score(model, X_te, y_te)
-    return {"accuracy": acc, "n_train": int(len(y_tr)), "n_test": int(len(y_te))}
+    acc, pred = _score(model, X_te, y_te)
+    labels = _labels_present(y)
+    conf = _confusion(y_te, pred, labels)
+    return {"accuracy": acc, "macro_f1": macro_f1(conf), "n_train": int(len(y_tr)), "n_test": int(len(y_te)),
+            "labels": labels, "confusion": conf.tolist()}
 
 
 def sampling_density(
@@ -269,7 +297,7 @@ def leave_one_session_out(
     *,
     C: float = 10.0,
     gamma: Any = "scale",
-    labels: Sequence[str] = GESTURES,
+    labels: Sequence[str] | None = None,
 ) -> dict[str, Any]:
     """Grouped K-fold with one fold per session: train on the rest, test on the held-out one.
 
@@ -279,6 +307,7 @@ def leave_one_session_out(
     """
     if len(Xs) < 2:
         raise GestureEvalError(f"leave-one-session-out needs >= 2 sessions; got {len(Xs)}")
+    labels = list(labels) if labels is not None else _labels_present(*ys)
     per, n_correct, n_total = {}, 0, 0
     conf = np.zeros((len(labels), len(labels)), dtype=int)
     for k, name in enumerate(names):
@@ -295,6 +324,7 @@ def leave_one_session_out(
         "per_session": per,
         "mean": float(np.mean(list(per.values()))),
         "pooled": n_correct / n_total,
+        "macro_f1": macro_f1(conf),
         "labels": list(labels),
         "confusion": conf.tolist(),
     }
@@ -420,7 +450,7 @@ def evaluate_sessions(
             {
                 "name": s.name,
                 "n": s.n,
-                "per_class": {c: int(np.sum(s.labels == c)) for c in GESTURES},
+                "per_class": {c: int(np.sum(s.labels == c)) for c in TRAIN_LABELS if c in GESTURES or np.any(s.labels == c)},
                 "background": s.meta.get("background"),
                 "illumination": s.meta.get("illumination"),
                 "palm_length_p5_p50_p95": None if p is None else [float(v) for v in np.percentile(p, [5, 50, 95])],
@@ -479,7 +509,9 @@ def evaluate_sessions(
     result["summary"] = {
         v: {
             "within_session_mean": r["within_session_mean"],
+            "within_session_macro_f1_mean": float(np.mean([v["macro_f1"] for v in r["within_session"].values()])),
             "loso_mean": r.get("loso", {}).get("mean"),
+            "loso_macro_f1": r.get("loso", {}).get("macro_f1"),
             "transfer_mean": r.get("transfer", {}).get("mean_off_diagonal"),
             "r_overlap_transfer": r.get("factors", {}).get("pearson_r_with_transfer", {}).get("hand_scale_overlap"),
         }
@@ -569,12 +601,12 @@ class HoldRecords:
         det = np.asarray(self.hand_detected, dtype=bool)
         pred = np.where(det, np.asarray(self.prediction).astype(str), NONE)
         cue = np.asarray(self.cue).astype(str)
-        bad = sorted(set(cue.tolist()) - set(GESTURES))
+        bad = sorted(set(cue.tolist()) - set(TRAIN_LABELS))
         if bad:
-            raise GestureEvalError(f"hold records: unknown cue label(s) {bad}; expected {', '.join(GESTURES)}")
-        badp = sorted(set(pred.tolist()) - set(GESTURES) - {NONE})
+            raise GestureEvalError(f"hold records: unknown cue label(s) {bad}; expected {', '.join(TRAIN_LABELS)}")
+        badp = sorted(set(pred.tolist()) - set(TRAIN_LABELS) - {NONE})
         if badp:
-            raise GestureEvalError(f"hold records: unknown prediction(s) {badp}; expected a gesture or {NONE!r}")
+            raise GestureEvalError(f"hold records: unknown prediction(s) {badp}; expected a gesture, {OTHER!r} or {NONE!r}")
         hid = np.asarray(self.hold_id)
         for h in np.unique(hid):
             if len(set(cue[hid == h].tolist())) != 1:
@@ -640,7 +672,7 @@ def _hold_vote(cue: str, preds: np.ndarray) -> tuple[str, bool]:
     winners = [str(l) for l, c in zip(labels, counts) if c == top]
     correct = winners == [cue]
     # Report a non-cue winner on a tie so the vote label agrees with "correct".
-    order = list(GESTURES) + [NONE]
+    order = list(TRAIN_LABELS) + [NONE]
     others = sorted((w for w in winners if w != cue), key=order.index)
     return (cue if correct else others[0]), correct
 
@@ -660,9 +692,14 @@ def score_cued_holds(
     bootstrap (holds resampled).  Per hold: majority vote over the hold's frames (no-hand
     frames vote "none"; a tie is not a win for the cue), Wilson interval over holds (the independent unit: one cue, one formed gesture).  Per class:
     recall (unconditioned) and recall given detection, precision, F1, detection rate.
-    The confusion matrix has rows = cue (``classes``), columns = ``classes`` + none.
+    The confusion matrix has rows = cue (``classes``), columns = ``classes`` + OTHER + none:
+    OTHER ("not a gesture", issue 17) is counted as its own answer, never as a command.
+    ``OTHER`` cues (a relaxed hand, cued) are scored like any class when present, and
+    ``false_command_rate`` = the share of OTHER-cued hand frames read as a motion command.
     """
     cue, pred, det, hid = records.cue, records.prediction, records.hand_detected, records.hold_id
+    if OTHER in set(cue.tolist()) and OTHER not in classes:
+        classes = list(classes) + [OTHER]
     correct = (pred == cue).astype(float)
     n = int(correct.size)
     k = int(correct.sum())
@@ -704,8 +741,16 @@ def score_cued_holds(
             "holds_wilson": list(stats.wilson_interval(sum(h["correct"] for h in c_holds), len(c_holds),
                                                        confidence=confidence)) if c_holds else None,
         }
-    cols = list(classes) + [NONE]
+    said = set(pred.tolist())
+    cols = (list(classes) + [c for c in GESTURES if c not in classes and c in said]
+            + [c for c in (OTHER, NONE) if c not in classes])
+    other_hand = (cue == OTHER) & det
+    motion = np.isin(pred, [g for g in GESTURES if g != "CENTER"])
+    macro = [v["f1"] for v in per_class.values() if v["f1"] is not None and v["n_frames"]]
     return {
+        "macro_f1": float(np.mean(macro)) if macro else None,
+        "false_command_rate": float(np.mean(motion[other_hand])) if other_hand.any() else None,
+        "n_other_hand_frames": int(other_hand.sum()),
         "per_frame": {"accuracy": k / n, "n": n, "correct": k, "wilson": [frame_lo, frame_hi],
                       "hold_bootstrap": [boot_lo, boot_hi], "n_boot": int(n_boot), "seed": int(seed)},
         "per_hold": {"accuracy": k_h / n_h, "n": n_h, "correct": int(k_h), "wilson": [hold_lo, hold_hi]},
@@ -862,6 +907,8 @@ def run_gesture_eval(
     mirror_left: bool | None = None,
     plots: bool = True,
     gesture_cfg: Any = None,
+    blocks: int | None = None,
+    nonvocab: Sequence[str | Path] = (),
 ) -> dict[str, Any]:
     """``igate eval gesture SESSION... --out DIR [--variant V] [--holds CSV...]``.
 
@@ -872,14 +919,32 @@ def run_gesture_eval(
     ``gesture_cfg`` (a :class:`igate.config.GestureConfig`) supplies the SVM's C and
     gamma, the held-out fraction and ``mirror_left``; without it the paper's defaults
     (C 10, gamma "scale", 25%, no mirroring).  Returns the JSON-ready result.
+
+    Issue 17: ``blocks`` K cuts a single session file into K contiguous per-class blocks
+    (``split_contiguous``) that stand in for sessions in protocol 2 (a blocked
+    leave-one-session-out); every protocol reports macro-F1 and its confusion.
+    ``nonvocab`` session files (hands that are not gestures, e.g.
+    ``tests/gesture/data/nonvocab_hands.npz``) add the ``intent`` section: each
+    classifier's vocabulary acceptance beside its false-command rate
+    (``igate.analysis.intent_eval``).
     """
     from igate.analysis import gesture_eval_report as report
 
     if not session_paths and not hold_records:
         raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files")
     result: dict[str, Any] = {"schema": SCHEMA, "seed": int(seed)}
+    if blocks is not None and len(session_paths) != 1:
+        raise GestureEvalError(f"--blocks splits ONE session file into contiguous blocks; got {len(session_paths)} files")
     if session_paths:
         sessions = _load_sessions(session_paths)
+        if blocks is not None:
+            from igate.gesture.dataset import DatasetError, load_session, split_contiguous
+
+            try:
+                parts = split_contiguous(load_session(Path(session_paths[0])), int(blocks))
+            except DatasetError as e:
+                raise GestureEvalError(f"--blocks {blocks}: {e}") from None
+            sessions = [EvalSession.from_dataset(b) for b in parts]
         kw: dict[str, Any] = {}
         if gesture_cfg is not None:
             kw = dict(C=float(gesture_cfg.svm_C), gamma=gesture_cfg.svm_gamma, test_fraction=float(gesture_cfg.test_fraction),
@@ -887,6 +952,24 @@ def run_gesture_eval(
         if mirror_left is not None:
             kw["mirror_left"] = bool(mirror_left)
         result = evaluate_sessions(sessions, variants=resolve_variants(variant, sessions), seed=seed, **kw)
+        if blocks is not None:
+            result["blocks"] = {"k": int(blocks), "parent": str(session_paths[0]),
+                                "note": "protocol 2's 'sessions' are contiguous per-class blocks of one file"}
+    if nonvocab:
+        import tempfile
+
+        from igate.analysis.intent_eval import evaluate_intent
+        from igate.config import GestureConfig
+        from igate.gesture.dataset import DatasetError, load_session
+
+        try:
+            vocab_s = [load_session(Path(p)) for p in session_paths]
+            nonvocab_s = [load_session(Path(p)) for p in nonvocab]
+        except DatasetError as e:
+            raise GestureEvalError(str(e)) from None
+        with tempfile.TemporaryDirectory() as work:
+            result["intent"] = evaluate_intent(vocab_s, nonvocab_s, gesture_cfg=gesture_cfg or GestureConfig(),
+                                               blocks=int(blocks or 4), work_dir=work)
     if hold_records:
         scored = {}
         recs = []

@@ -143,6 +143,7 @@ def markdown(result: Mapping[str, Any]) -> str:
                 lines.append(f"| {c['cue']} | {c['prediction']} | {c['n']} | "
                              + " | ".join(f"{c['extension'][d]:.3f}" for d in digits) + " |")
             lines.append("")
+    lines += _intent_markdown(result)
     gap = result.get("cued_hold_gap")
     if gap:
         lines += [f"## Accuracy gap {gap['a']} − {gap['b']}: {gap['gap']:.3f}", "",
@@ -152,6 +153,80 @@ def markdown(result: Mapping[str, Any]) -> str:
             lines.append(f"| {c} | {d['contribution']:+.3f} | {share} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _confusion_md(labels: list[str], m: list[list[int]], *, cols: list[str] | None = None) -> list[str]:
+    cols = cols or labels
+    out = ["| true \\ read as | " + " | ".join(cols) + " |", "|---|" + "---:|" * len(cols)]
+    for lab, row in zip(labels, m):
+        out.append(f"| {lab} | " + " | ".join(str(int(x)) for x in row) + " |")
+    return out + [""]
+
+
+def _intent_markdown(result: Mapping[str, Any]) -> list[str]:
+    """Issue 17: macro-F1 and confusion for every protocol, and the false-command rate."""
+    lines: list[str] = []
+    by_variant = result.get("by_variant") or {}
+    if by_variant:
+        lines += ["## Macro-F1 and confusion (every protocol)", ""]
+        if result.get("blocks"):
+            b = result["blocks"]
+            lines += [f"Protocol 2 runs on {b['k']} contiguous per-class blocks of {b['parent']} "
+                      "(a blocked leave-one-session-out).", ""]
+        lines += ["| Features | Within-session macro-F1 (mean) | LOSO macro-F1 |", "|---|---:|---:|"]
+        for v, sm in result.get("summary", {}).items():
+            lines.append(f"| {v} | {_f3(sm.get('within_session_macro_f1_mean'))} | {_f3(sm.get('loso_macro_f1'))} |")
+        lines.append("")
+        for v, r in by_variant.items():
+            if "loso" in r:
+                lines += [f"LOSO confusion, {v} (summed over folds)", ""]
+                lines += _confusion_md(r["loso"]["labels"], r["loso"]["confusion"])
+    for name, h in (result.get("cued_holds") or {}).items():
+        if h.get("macro_f1") is not None or h.get("false_command_rate") is not None:
+            lines += [f"Cued holds {name}: macro-F1 {_f3(h.get('macro_f1'))}; false-command rate on OTHER-cued hand "
+                      f"frames {_f3(h.get('false_command_rate'))} (n = {h.get('n_other_hand_frames', 0)})", ""]
+            c = h["confusion"]
+            lines += _confusion_md(c["rows"], c["matrix"], cols=c["cols"])
+    intent = result.get("intent")
+    if intent:
+        t = intent["targets"]
+        lines += ["## Command intent: false-command rate beside acceptance", "",
+                  f"Targets: false-command rate <= {t['false_command_rate_max']:.0%} of non-vocabulary hand frames, "
+                  f"acceptance >= {t['acceptance_min']:.0%}, <= {t['us_per_reading_max']:.0f} us per reading. "
+                  f"Non-vocabulary data: {', '.join(intent['nonvocab_sessions'])} (disjoint from what the rule's "
+                  "constants and the reject thresholds were chosen on).", "",
+                  "| Classifier | False-command rate | Motion / hand frames | Acceptance | us/reading (median) |",
+                  "|---|---:|---:|---:|---:|"]
+        for name in ("rule", "svm"):
+            r = intent.get(name)
+            if not r:
+                continue
+            fc = r.get("false_command") or {}
+            ac = r["acceptance"]
+            if "rate" not in ac:  # rule: per session
+                vals = [v for v in ac.values() if v.get("rate") is not None]
+                rate = sum(v["rate"] * v["n"] for v in vals) / max(1, sum(v["n"] for v in vals)) if vals else None
+            else:
+                rate = ac["rate"]
+            lines.append(f"| {name} | {_f3(fc.get('rate'))} [{_f3((fc.get('wilson95') or [None])[0])}, "
+                         f"{_f3((fc.get('wilson95') or [None, None])[1])}] | {fc.get('motion_frames')} / "
+                         f"{fc.get('n_frames')} | {_f3(rate)} | {_f3(r.get('us_per_reading_median'))} |")
+        lines.append("")
+        for name in ("rule", "svm"):
+            r = intent.get(name)
+            if not r:
+                continue
+            accs = r["acceptance"] if "rate" not in r["acceptance"] else {"held-out blocks": r["acceptance"]}
+            for sname, a in accs.items():
+                lines += [f"{name} acceptance per class ({sname})" + (f"; excluded: {a['excluded']}" if a.get("excluded") else ""),
+                          "", "| Class | Accepted | Rows | Answers |", "|---|---:|---:|---|"]
+                for c, d in a["per_class"].items():
+                    lines.append(f"| {c} | {d['accepted']:.3f} | {d['n']} | {d['answers']} |")
+                lines.append("")
+            if r.get("protocol"):
+                lines += [f"SVM protocol: {r['protocol']}; reject k_max thresholds per fold "
+                          f"{[round(x, 4) for x in r['reject_min_kernel_per_fold'] if x is not None]}", ""]
+    return lines
 
 
 def _matrix_png(path: Path, m: np.ndarray, rows: list[str], cols: list[str], *, title: str,

@@ -93,13 +93,28 @@ def eval_gesture(
     seed: Annotated[int, typer.Option(help="split seed")] = 42,
     config: ConfigOpt = None,
     set_: SetOpt = None,
+    blocks: Annotated[Optional[int], typer.Option("--blocks", help="split ONE session file into K contiguous per-class blocks: a blocked leave-one-session-out")] = None,
+    nonvocab: Annotated[Optional[list[str]], typer.Option("--nonvocab", help="session file of hands that are not gestures (repeatable): report the false-command rate beside vocabulary acceptance")] = None,
 ) -> None:
     """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
     from igate.analysis.gesture_eval import run_gesture_eval
 
     cfg = resolve(config, set_)
-    run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
-                     gesture_cfg=cfg.gesture)
+    res = run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
+                           gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [])
+    intent = res.get("intent")
+    if intent:
+        for name in ("rule", "svm"):
+            r = intent.get(name)
+            if r:
+                fc, ac = r["false_command"] or {}, r["acceptance"]
+                acc = ac["rate"] if "rate" in ac else None
+                if acc is None and isinstance(ac, dict):  # rule: per session
+                    vals = [v for v in ac.values() if isinstance(v, dict) and v.get("rate") is not None]
+                    acc = sum(v["rate"] * v["n"] for v in vals) / max(1, sum(v["n"] for v in vals)) if vals else None
+                typer.echo(f"{name}: false-command rate {fc.get('rate', float('nan')):.4f} of {fc.get('n_frames', 0)} "
+                           f"non-vocabulary hand frames; vocabulary acceptance "
+                           f"{'n/a' if acc is None else f'{acc:.4f}'}; {r['us_per_reading_median']:.1f} us/reading")
     typer.echo(f"{out}/gesture_eval.md")
 
 

@@ -1,0 +1,175 @@
+"""Command intent (issue 17): vocabulary acceptance beside the false-command rate.
+
+``false_command_rate`` = the share of **non-vocabulary hand frames** that produce a motion
+command (a label among LEFT, RIGHT, UP, DOWN, FORWARD, BACK; CENTER is a hover and OTHER
+is "not a gesture", neither moves the aircraft).  ``acceptance`` = the share of
+vocabulary frames read as their own label.  Both on data disjoint from what the rule's
+pose constants and the SVM's reject threshold were chosen on:
+
+* **rule**: the constants were chosen on the bundled pointing photo and Google's victory /
+  thumbs samples (``igate.gesture.pose``); it is scored on the sessions given (e.g.
+  notbowen's rows) and the non-vocabulary sessions.  The rule's vocabulary in a static
+  dataset is UP, DOWN, LEFT, RIGHT and CENTER: its FORWARD/BACK are depth changes over
+  time, which a labelled still pose cannot show, so rows cued FORWARD/BACK are excluded
+  from its acceptance (and reported as excluded).
+* **svm**: blocked leave-one-"session"-out: each vocabulary session is cut into ``blocks``
+  contiguous per-class blocks (``split_contiguous``; with several sessions, the sessions
+  themselves are the folds); each fold's model is trained — reject threshold included,
+  chosen on that fold's own training blocks only — without the held-out block, scored
+  on it, and every fold's model reads every non-vocabulary frame.
+
+Rows are fed in order to one classifier per session (the rule's pose hysteresis and
+smoothing run as live), reset at class changes (a new cue).  A session whose metadata
+says its rows are independent stills (``meta["rows"]``, the shipped non-vocabulary set)
+is read as each still held for ``still_readings`` consecutive readings, and every
+reading counts.  Per-reading cost (median µs, ``time.perf_counter``) is reported too.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Sequence
+
+import numpy as np
+
+from igate.gesture.labels import GESTURES, OTHER
+
+MOTION: tuple[str, ...] = tuple(g for g in GESTURES if g != "CENTER")
+RULE_STATIC_VOCAB: tuple[str, ...] = ("UP", "DOWN", "LEFT", "RIGHT", "CENTER")
+STILL_READINGS = 3  # a still photo read as a hand held for 3 readings (200 ms at 15 Hz)
+
+
+def _is_stills(session: Any) -> bool:
+    return isinstance(session.meta.get("rows"), list)
+
+
+def read_session(clf: Any, session: Any, *, still_readings: int = STILL_READINGS) -> tuple[np.ndarray, np.ndarray, list[float]]:
+    """(true label per reading, predicted label per reading, per-reading cost in µs)."""
+    from igate.perception.hands import hand_reading_from_landmarks  # noqa: PLC0415
+
+    wh = session.image_wh_px
+    true, pred, cost = [], [], []
+    stills = _is_stills(session)
+    prev = None
+    t = 0.0
+    for i in range(session.n):
+        lm = session.landmarks[i]
+        lab = str(session.labels[i])
+        if stills or lab != prev:
+            clf.reset()
+        prev = lab
+        reading = hand_reading_from_landmarks(lm, handedness=str(session.handedness[i]), score=1.0, seq=i, t_rx=t,
+                                              image_wh_px=wh)
+        for _ in range(still_readings if stills else 1):
+            t += 1.0 / 15.0
+            t0 = time.perf_counter()
+            p = clf.update(reading, t_s=t)
+            cost.append((time.perf_counter() - t0) * 1e6)
+            true.append(lab)
+            pred.append(p.label)
+    return np.array(true), np.array(pred), cost
+
+
+def false_command_rate(pred: np.ndarray) -> dict[str, Any]:
+    pred = np.asarray(pred).astype(str)
+    n = int(pred.size)
+    k = int(np.isin(pred, MOTION).sum())
+    from igate.analysis import stats  # noqa: PLC0415
+
+    lo, hi = stats.wilson_interval(k, n) if n else (None, None)
+    labels, counts = np.unique(pred, return_counts=True)
+    return {"rate": k / n if n else None, "motion_frames": k, "n_frames": n, "wilson95": [lo, hi],
+            "answers": {str(a): int(c) for a, c in zip(labels, counts)}}
+
+
+def acceptance(true: np.ndarray, pred: np.ndarray, *, vocab: Sequence[str]) -> dict[str, Any]:
+    true, pred = np.asarray(true).astype(str), np.asarray(pred).astype(str)
+    m = np.isin(true, list(vocab))
+    per = {}
+    for c in vocab:
+        mc = true == c
+        if mc.any():
+            u, k = np.unique(pred[mc], return_counts=True)
+            per[c] = {"accepted": float(np.mean(pred[mc] == c)), "n": int(mc.sum()),
+                      "answers": {str(a): int(b) for a, b in zip(u, k)}}
+    return {"rate": float(np.mean(pred[m] == true[m])) if m.any() else None, "n": int(m.sum()),
+            "per_class": per, "excluded": {c: int(np.sum(true == c)) for c in sorted(set(true.tolist()) - set(vocab))}}
+
+
+def _median(xs: list[float]) -> float | None:
+    return float(np.median(xs)) if xs else None
+
+
+def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any) -> dict[str, Any]:
+    from igate.gesture.rule import RuleClassifier  # noqa: PLC0415
+
+    out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples (igate.gesture.pose)"}
+    costs: list[float] = []
+    acc = {}
+    for s in vocab_sessions:
+        t, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
+        costs += c
+        acc[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
+    out["acceptance"] = acc
+    preds = []
+    for s in nonvocab_sessions:
+        _, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
+        costs += c
+        preds.append(p)
+    out["false_command"] = false_command_rate(np.concatenate(preds)) if preds else None
+    out["us_per_reading_median"] = _median(costs)
+    return out
+
+
+def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
+                 work_dir: Any) -> dict[str, Any]:
+    from pathlib import Path  # noqa: PLC0415
+
+    from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
+    from igate.gesture.svm import SvmClassifier  # noqa: PLC0415
+    from igate.gesture.train import train_from_sessions  # noqa: PLC0415
+
+    folds = list(vocab_sessions) if len(vocab_sessions) >= 2 else split_contiguous(vocab_sessions[0], blocks)
+    variant = gesture_cfg.feature_variant
+    if any(not s.has_depth for s in vocab_sessions) and variant != "kinivi2d":
+        variant = "kinivi2d"
+    true_all, pred_all, nv_all, costs, thresholds = [], [], [], [], []
+    for i, test in enumerate(folds):
+        train = [f for j, f in enumerate(folds) if j != i]
+        path = Path(work_dir) / f"intent-fold{i}.npz"
+        res = train_from_sessions(train if len(train) > 1 else train, path, feature_variant=variant,
+                                  mirror_left=gesture_cfg.mirror_left, C=gesture_cfg.svm_C, gamma=gesture_cfg.svm_gamma,
+                                  reject_keep_quantile=gesture_cfg.svm_reject_keep_quantile or None,
+                                  reject_blocks=gesture_cfg.svm_reject_blocks)
+        thresholds.append((res.metadata.get("reject") or {}).get("min_kernel"))
+        clf = SvmClassifier.from_artifact(str(path))
+        t, p, c = read_session(clf, test)
+        true_all.append(t)
+        pred_all.append(p)
+        costs += c
+        for s in nonvocab_sessions:
+            _, p, c = read_session(clf, s)
+            nv_all.append(p)
+            costs += c
+    vocab = sorted(set(np.concatenate(true_all).tolist()) - {OTHER}, key=list(GESTURES).index)
+    return {
+        "protocol": (f"leave-one-session-out over {len(folds)} sessions" if len(vocab_sessions) >= 2 else
+                     f"blocked leave-one-out over {blocks} contiguous per-class blocks of {vocab_sessions[0].name!r}"),
+        "feature_variant": variant,
+        "reject_min_kernel_per_fold": thresholds,
+        "acceptance": acceptance(np.concatenate(true_all), np.concatenate(pred_all), vocab=vocab),
+        "false_command": false_command_rate(np.concatenate(nv_all)) if nv_all else None,
+        "us_per_reading_median": _median(costs),
+    }
+
+
+def evaluate_intent(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
+                    work_dir: Any) -> dict[str, Any]:
+    """Both classifiers (module docstring); dataset ``Session`` objects in, a JSON-ready dict out."""
+    return {
+        "targets": {"false_command_rate_max": 0.01, "acceptance_min": 0.95, "us_per_reading_max": 100.0},
+        "nonvocab_sessions": [s.name for s in nonvocab_sessions],
+        "rule": evaluate_rule(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg),
+        "svm": evaluate_svm(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg, blocks=blocks, work_dir=work_dir)
+        if vocab_sessions else None,
+    }

@@ -1,0 +1,98 @@
+"""`igate eval gesture` for command intent (issue 17): macro-F1, --blocks, the false-command rate."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path
+from igate.analysis.gesture_eval import GestureEvalError, HoldRecords, macro_f1, run_gesture_eval, score_cued_holds
+from igate.analysis.intent_eval import false_command_rate
+from igate.gesture.dataset import save_session
+from igate.gesture.importers import import_kinivi_csv
+
+pytestmark = MEDIAPIPE_WARNINGS
+# The notbowen evaluation costs ~20-40 s (4 SVM folds x 4 inner reject fits): slow.
+slow = pytest.mark.slow
+NONVOCAB = Path(__file__).resolve().parent / "data" / "nonvocab_hands.npz"
+
+
+@pytest.fixture(scope="module")
+def notbowen_file(tmp_path_factory):
+    p = tmp_path_factory.mktemp("nb") / "notbowen.npz"
+    save_session(p, import_kinivi_csv(data_path("landmarks", "notbowen_tello7", "keypoint.csv")))
+    return p
+
+
+@pytest.fixture(scope="module")
+def result(notbowen_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ev")
+    return run_gesture_eval([notbowen_file], out_dir=out, variant="kinivi2d", blocks=4, nonvocab=[NONVOCAB], plots=False), out
+
+
+@slow
+def test_blocks_make_a_blocked_leave_one_session_out_with_macro_f1(result):
+    res, out = result
+    assert res["blocks"]["k"] == 4
+    v = res["by_variant"]["kinivi2d"]
+    loso = v["loso"]
+    assert len(loso["per_session"]) == 4 and all("-part" in n for n in loso["per_session"])
+    conf = np.array(loso["confusion"])
+    assert conf.sum() == 1201 and loso["labels"] == ["CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK"]
+    assert loso["macro_f1"] == pytest.approx(macro_f1(conf))
+    for w in v["within_session"].values():
+        assert np.array(w["confusion"]).sum() == w["n_test"] and 0.0 <= w["macro_f1"] <= 1.0
+    md = (out / "gesture_eval.md").read_text()
+    assert "macro-F1" in md and "false-command rate" in md
+
+
+@slow
+def test_false_command_rate_beside_acceptance(result):
+    res, _ = result
+    intent = res["intent"]
+    rule, svm = intent["rule"], intent["svm"]
+    # The rule: no non-vocabulary hand frame of the shipped public set gives a motion command.
+    assert rule["false_command"]["n_frames"] == 3 * 46 and rule["false_command"]["rate"] == 0.0
+    acc = rule["acceptance"][next(iter(rule["acceptance"]))]
+    # notbowen's open palms read CENTER; its Left/Right rows (index AND little finger out) are
+    # not the pointing pose, so the rule reads them OTHER; FORWARD/BACK are excluded (depth).
+    assert acc["per_class"]["CENTER"]["accepted"] > 0.9
+    assert acc["per_class"]["LEFT"]["accepted"] == 0.0 and acc["excluded"] == {"BACK": 231, "FORWARD": 142}
+    # The SVM trained on notbowen alone: high acceptance on held-out blocks, and its false-command
+    # rate is reported, not hidden (no OTHER class in that data; see docs/reliability.md).
+    assert svm["acceptance"]["rate"] > 0.95 and svm["acceptance"]["n"] == 1201
+    fc = svm["false_command"]
+    assert fc["n_frames"] == 4 * 3 * 46 and fc["motion_frames"] == sum(
+        c for a, c in fc["answers"].items() if a not in ("CENTER", "OTHER"))
+    assert rule["us_per_reading_median"] < 1000 and svm["us_per_reading_median"] < 1000  # sanity; bench in docs
+
+
+@slow
+def test_blocks_need_exactly_one_file(notbowen_file, tmp_path):
+    with pytest.raises(GestureEvalError, match="ONE session file"):
+        run_gesture_eval([notbowen_file, notbowen_file], out_dir=tmp_path, blocks=4)
+
+
+def test_macro_f1_matches_scikit_learn():
+    from sklearn.metrics import confusion_matrix, f1_score
+
+    rng = np.random.default_rng(3)
+    y = rng.choice(["UP", "DOWN", "OTHER"], 200)
+    p = np.where(rng.random(200) < 0.7, y, rng.choice(["UP", "DOWN", "OTHER"], 200))
+    labels = ["UP", "DOWN", "OTHER"]
+    assert macro_f1(confusion_matrix(y, p, labels=labels)) == pytest.approx(f1_score(y, p, average="macro"))
+
+
+def test_cued_holds_count_other():
+    cue = np.array(["UP"] * 6 + ["OTHER"] * 6)
+    pred = np.array(["UP", "UP", "OTHER", "UP", "UP", "UP", "OTHER", "OTHER", "LEFT", "CENTER", "OTHER", "OTHER"])
+    rec = HoldRecords(hold_id=np.array(["h1"] * 6 + ["h2"] * 6), cue=cue, prediction=pred,
+                      hand_detected=np.ones(12, dtype=bool))
+    sc = score_cued_holds(rec, classes=["UP"])
+    assert sc["confusion"]["cols"] == ["UP", "OTHER", "CENTER", "LEFT", "none"]
+    assert sc["confusion"]["rows"] == ["UP", "OTHER"]
+    assert sc["confusion"]["matrix"] == [[5, 1, 0, 0, 0], [0, 4, 1, 1, 0]]
+    assert sc["false_command_rate"] == pytest.approx(1 / 6) and sc["n_other_hand_frames"] == 6
+    assert false_command_rate(pred[6:])["motion_frames"] == 1
