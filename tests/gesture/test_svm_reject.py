@@ -105,3 +105,28 @@ def test_svm_uses_the_readings_own_frame_size(photo_session):
     r = hand_reading_from_landmarks(lm, handedness="Right", score=1.0, seq=0, t_rx=0.0, image_wh_px=(1280, 720))
     p = clf.update(r, t_s=0.0)
     assert p.margin == pytest.approx(model.predict_one_margin(kinivi2d_features(lm, image_wh_px=(1280, 720)))[2])
+
+
+def test_igate_train_shows_the_reject_and_the_other_class(tmp_path, capsys):
+    """The Kazuhito00 subset (Open = CENTER, Close = OTHER) through the CLI: the printed
+    reject was chosen on held-out blocks, and the OTHER class is named."""
+    from igate.cli.main import main
+
+    kaz = Path(__file__).resolve().parent / "data" / "kazuhito00" / "keypoint.csv"
+    sess = tmp_path / "kaz.npz"
+    assert main(["dataset", "import", str(kaz), "--out", str(sess), "--label-map", "kazuhito00"]) == 0
+    assert main(["train", str(sess), "--out", str(tmp_path / "m.npz")]) == 0
+    out = capsys.readouterr().out
+    assert "open-set reject: k_max <" in out and "4 contiguous per-class blocks" in out
+    assert "OTHER class: 39 training rows" in out
+
+
+def test_hand_detector_readings_carry_the_frame_size(static_hands):
+    import cv2
+
+    from shared_testdata import data_path
+
+    img = cv2.imread(str(data_path("images", "google_samples", "pointing_up.jpg")))
+    view = cv2.resize(img, (640, 360))
+    (h,) = static_hands.detect_image(view)
+    assert h.image_wh_px == (640, 360)

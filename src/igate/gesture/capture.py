@@ -30,7 +30,7 @@ import numpy as np
 from igate.errors import UserError
 from igate.clock import Clock
 from igate.gesture.dataset import DatasetError, Session, SessionWriter
-from igate.gesture.labels import GESTURES, check_label
+from igate.gesture.labels import GESTURES, check_train_label
 from igate.perception import overlay
 from igate.perception.types import Frame
 
@@ -93,7 +93,7 @@ def capture_session(
     if not classes:
         raise CaptureError("classes: nothing to capture")
     for c in classes:
-        check_label(c, where="capture classes")
+        check_train_label(c, where="capture classes")  # OTHER: record "not a gesture" hands (issue 17)
     it: Iterator[Frame] = iter(frames)
     m = {"background": "", "illumination": "", "notes": "", "source": "capture"}
     m.update(meta or {})

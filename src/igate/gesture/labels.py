@@ -49,5 +49,5 @@ def check_label(label: str, *, where: str = "label") -> str:
 def check_train_label(label: str, *, where: str = "label") -> str:
     """Return ``label`` if it is one of :data:`TRAIN_LABELS` (a gesture or ``OTHER``)."""
     if label not in TRAIN_LABELS:
-        raise LabelError(f"{where}: unknown label {label!r}; expected one of {', '.join(TRAIN_LABELS)}")
+        raise LabelError(f"{where}: unknown gesture label {label!r}; expected one of {', '.join(TRAIN_LABELS)}")
     return label
