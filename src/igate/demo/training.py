@@ -7,10 +7,12 @@ canvas (views of real photos; no coordinate is jittered synthetically).
 
 Vocabulary: the pointing hand rotated gives UP / LEFT / DOWN / RIGHT (what the demo's
 scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbowen
-convention), three open palms (HaGRID "four" crops) give CENTER, and OTHER — hands
-that are not gestures — comes from the thumbs-down photo in four rotations (so also
-thumbs-up and sideways thumbs) and three HaGRID "call" crops (see the assets'
-ATTRIBUTION.md).  Eight classes; the open-set reject threshold is chosen by
+convention), three open palms (HaGRID "four" crops, four rotations: a palm is a palm
+at any tilt) give CENTER, and OTHER — hands that are not gestures — comes from the
+thumbs-down photo in four rotations (so also thumbs-up and sideways thumbs) and three
+HaGRID "call" crops in four rotations (see the assets' ATTRIBUTION.md).  On the shipped
+non-vocabulary set (other photos) 6 of 138 hand frames give a motion (4.3%; upright-only
+palms and calls gave 9, 6.5%): docs/reliability.md.  Eight classes; the open-set reject threshold is chosen by
 ``igate train``'s leave-one-block-out over these views.
 """
 
@@ -23,9 +25,9 @@ import numpy as np
 # rotation (deg, counter-clockwise on screen) -> label, per photo
 POINTING = {0.0: "UP", 90.0: "LEFT", 180.0: "DOWN", 270.0: "RIGHT"}
 VICTORY = {0.0: "FORWARD", 180.0: "BACK"}
-UPRIGHT_CENTER = {0.0: "CENTER"}
+PALM_CENTER = {0.0: "CENTER", 90.0: "CENTER", 180.0: "CENTER", 270.0: "CENTER"}  # a palm is a palm at any tilt
 THUMB_OTHER = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
-UPRIGHT_OTHER = {0.0: "OTHER"}
+CALL_OTHER = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
 JITTER_DEG = (-12.0, 0.0, 12.0)  # small real rotations of the same photos
 SCALES = (0.45, 0.55)  # photo height / canvas height
 POSITIONS = ((0.35, 0.5), (0.65, 0.5))
@@ -42,8 +44,8 @@ def demo_training_session():
     photos = bundled_hand_photos()
     read = lambda name: cv2.imread(str(photos[name]), cv2.IMREAD_COLOR)  # noqa: E731
     sources = [(hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)]
-    sources += [(read(n), UPRIGHT_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
-    sources += [(read(n), UPRIGHT_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
+    sources += [(read(n), PALM_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
+    sources += [(read(n), CALL_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
     lms, labels, hands = [], [], []
     for image, table in sources:
         for base, label in table.items():
