@@ -87,6 +87,13 @@ class PerceptionConfig:
     # Legacy Hands keeps only the previous ROI (no timestamps, no smoothing): after a gap
     # longer than this the graph is reset and re-detects (0.5 s ~ 7 hand calls at 15 Hz).
     hand_retrack_gap_s: float = _f(0.5, float, "reset MediaPipe Hands tracking after a frame gap longer than this", lo=0.0, lo_open=True)
+    # Issue 17: face detections on hands are not embedded (igate.perception.face_filter, which
+    # documents the data these were chosen on).  0.2 s = 3 frames at 15 Hz hands: the latest
+    # hand is one frame older than the face frame (hands and faces run on alternate frames).
+    face_on_hand_max_age_s: float = _f(0.2, float, "a face whose centre is inside a hand box seen this recently is not embedded", lo=0.0)
+    face_min_eye_dist_frac: float = _f(0.15, float, "face geometry: min eye distance / face box width (real faces 0.19-0.45)", lo=0.0, hi=1.0)
+    face_max_eye_dist_frac: float = _f(0.70, float, "face geometry: max eye distance / face box width", lo=0.0, hi=2.0)
+    face_max_nose_eye_ratio: float = _f(1.6, float, "face geometry: max nose-to-eye-midpoint distance in eye distances (real 0.42-1.55)", lo=0.0, hi=10.0)
 
 
 @dataclass(frozen=True)
@@ -114,6 +121,21 @@ class GestureConfig:
     samples_per_class: int = _f(400, int, "capture: frames recorded per class", lo=1, hi=100000)
     # 3 s lets a person change pose between cued classes at a webcam; 0 for recorded video.
     capture_cue_s: float = _f(3.0, float, "capture: seconds of cue before each class records", lo=0.0, hi=60.0)
+    # Issue 17: the rule reads a direction only from a pointing hand (gesture.pose): digit
+    # flexion = sum of the 3 joint angles, degrees.  Chosen on the bundled pointing photo
+    # (index 23-32 deg, other fingers 179-199 deg at the demo's distances and 4 rotations)
+    # and Google's victory/thumbs samples; see igate.gesture.pose for the table.
+    pose_extended_max_deg: float = _f(60.0, float, "rule: a digit is extended when its flexion is <= this (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_extended_hold_max_deg: float = _f(75.0, float, "rule: an entered pose keeps a digit extended up to this flexion (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_flexed_min_deg: float = _f(120.0, float, "rule: a finger is flexed when its flexion is >= this (deg)", lo=0.0, hi=360.0)
+    pose_flexed_hold_min_deg: float = _f(100.0, float, "rule: an entered pose keeps a finger flexed down to this flexion (deg)", lo=0.0, hi=360.0)
+    # 2 readings = 133 ms at the deployed 15 Hz hand rate: one transitional frame never commands.
+    pose_enter_readings: int = _f(2, int, "rule: consecutive readings a pose needs before it commands", lo=1, hi=100)
+    # False reproduces the paper's rule as deployed (a direction from ANY hand): figures only.
+    rule_intent: bool = _f(True, bool, "rule: read directions only from a pointing hand, CENTER from an open palm, else OTHER")
+    # Issue 17: the SVM's open-set reject keeps this share of held-out vocabulary rows (0 = no reject).
+    svm_reject_keep_quantile: float = _f(0.99, float, "SVM reject: share of held-out-session vocabulary rows the threshold keeps (0 = off)", lo=0.0, hi=1.0)
+    svm_reject_blocks: int = _f(4, int, "SVM reject: contiguous per-class blocks held out in turn when training on one session", lo=2, hi=100)
 
 
 @dataclass(frozen=True)

@@ -93,13 +93,28 @@ def eval_gesture(
     seed: Annotated[int, typer.Option(help="split seed")] = 42,
     config: ConfigOpt = None,
     set_: SetOpt = None,
+    blocks: Annotated[Optional[int], typer.Option("--blocks", help="split ONE session file into K contiguous per-class blocks: a blocked leave-one-session-out")] = None,
+    nonvocab: Annotated[Optional[list[str]], typer.Option("--nonvocab", help="session file of hands that are not gestures (repeatable): report the false-command rate beside vocabulary acceptance")] = None,
 ) -> None:
     """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
     from igate.analysis.gesture_eval import run_gesture_eval
 
     cfg = resolve(config, set_)
-    run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
-                     gesture_cfg=cfg.gesture)
+    res = run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
+                           gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [])
+    intent = res.get("intent")
+    if intent:
+        for name in ("rule", "svm"):
+            r = intent.get(name)
+            if r:
+                fc, ac = r["false_command"] or {}, r["acceptance"]
+                acc = ac["rate"] if "rate" in ac else None
+                if acc is None and isinstance(ac, dict):  # rule: per session
+                    vals = [v for v in ac.values() if isinstance(v, dict) and v.get("rate") is not None]
+                    acc = sum(v["rate"] * v["n"] for v in vals) / max(1, sum(v["n"] for v in vals)) if vals else None
+                typer.echo(f"{name}: false-command rate {fc.get('rate', float('nan')):.4f} of {fc.get('n_frames', 0)} "
+                           f"non-vocabulary hand frames; vocabulary acceptance "
+                           f"{'n/a' if acc is None else f'{acc:.4f}'}; {r['us_per_reading_median']:.1f} us/reading")
     typer.echo(f"{out}/gesture_eval.md")
 
 
@@ -292,14 +307,22 @@ def dataset_import(
     out: Annotated[str, typer.Option(help="session file to write (.npz)")],
     labels: Annotated[Optional[str], typer.Option(help="label CSV (default: keypoint_classifier_label.csv beside the CSV)")] = None,
     session_id: Annotated[Optional[str], typer.Option("--session-id")] = None,
+    label_map: Annotated[str, typer.Option("--label-map", help="preset (notbowen, kinivi, kazuhito00), NAME=GESTURE,... or a file of NAME,GESTURE lines; GESTURE may be OTHER (not a gesture) or IGNORE")] = "notbowen",
+    mirrored_labels: Annotated[Optional[bool], typer.Option("--mirrored-labels/--camera-view-labels", help="LEFT/RIGHT labels name a mirrored (selfie) preview, or the camera's own view (default: the preset's documented convention; required for a custom map with LEFT/RIGHT)")] = None,
 ) -> None:
     """Import a kinivi keypoint.csv as a session (labels mapped to IGate's vocabulary; trains a 2-D model)."""
     from igate.gesture.dataset import save_session
     from igate.gesture.importers import import_kinivi_csv
 
-    sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id)
+    sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id, label_map=label_map,
+                             mirrored_labels=mirrored_labels)
     path = save_session(out, sess)
-    typer.echo(f"{path}: {len(sess.labels)} samples")
+    m = sess.meta
+    conv = {True: "mirrored preview (file Left = camera-view RIGHT)", False: "camera view", None: "no LEFT/RIGHT labels"}
+    counts = ", ".join(f"{k} {v}" for k, v in sess.class_counts().items() if v)
+    typer.echo(f"{path}: {len(sess.labels)} samples ({counts}); label map {m['label_map_source']}; "
+               f"LEFT/RIGHT convention: {conv[m['mirrored_labels']]}"
+               + (f"; ignored rows {m['ignored_rows']}" if m["ignored_rows"] else ""))
 
 
 @app.command("train")
@@ -324,6 +347,12 @@ def train(
     typer.echo(f"{res.path}  sha256 {res.sha256}")
     typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
                f"variant {res.feature_variant})")
+    rej = res.metadata.get("reject")
+    typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER (keeps {rej['keep_quantile']:.0%} of "
+               f"{rej['n_heldout_rows']} held-out vocabulary rows; chosen on {rej['chosen_on']})" if rej else
+               "open-set reject: off (gesture.svm_reject_keep_quantile = 0)")
+    if "OTHER" in res.class_counts:
+        typer.echo(f"OTHER class: {res.class_counts['OTHER']} training rows of hands that are not gestures")
 
 
 @app.command("capture")
