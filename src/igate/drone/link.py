@@ -289,6 +289,9 @@ class TelloLink:
         self._t_last_rehandshake = -1e9
         self._t_last_reply = -1e9
         self.commands: collections.deque[CommandRecord] = collections.deque(maxlen=100_000)
+        # The last takeoff/land/emergency sent and when: a landing at shutdown looks for the
+        # ground first only when no takeoff can be in progress (igate.drone.landing).
+        self.last_motion: tuple[str, float] | None = None
         # Taps set before connect()/streamon() (igate fly): every telemetry sample, and every
         # video access unit (``VideoReceiver.on_access_unit``), from the receive threads.
         self.state_tap: Callable[[StateSample], None] | None = None
@@ -575,6 +578,7 @@ class TelloLink:
             self.rc.pause()
             try:
                 for attempt in range(1, max_attempts + 1):
+                    self.last_motion = (name, self._clock.now())
                     before = self.state.latest() if self.state is not None else None
                     if before is not None and self.state is not None and self.state.age_s() > 1.0:
                         before = None  # stale telemetry cannot prove anything
@@ -629,6 +633,7 @@ class TelloLink:
         if s is None:
             raise NotConnected("emergency: the link is not connected")
         t = self._clock.now()
+        self.last_motion = ("emergency", t)
         for _ in range(2):  # sent twice: one lost datagram must not keep the motors on
             try:
                 s.sendto(b"emergency", (self.drone_ip, self.command_port))

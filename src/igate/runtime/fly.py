@@ -11,8 +11,11 @@ Start-up order (nothing arms until every step has passed):
 4. start the embedder process; enrol the operator (N accepted face crops);
 5. take off (unless ``--no-takeoff`` or ``--drone none``) and run the loop.
 
-Ctrl-C lands (the loop is interrupted, a ``land`` is sent, then everything is
-closed with bounded joins).  The template lives only inside the identity step.
+Ctrl-C and SIGTERM land in every phase after the run directory exists (connect,
+enrolment, the whole takeoff, flight): ``land`` is retried until acknowledged or the
+telemetry shows the ground (:mod:`igate.drone.landing`, bounded by
+``link.land_retry_bound_s``), then everything is closed with bounded joins; exit
+status 0 once landed, 3 if no landing could be confirmed.  The template lives only inside the identity step.
 
 Operator interface: the overlay window (:mod:`igate.runtime.overlay_window`; not
 with ``--headless``) and its keys (:mod:`igate.runtime.keys`: land, emergency, quit,
@@ -41,6 +44,12 @@ log = logging.getLogger(__name__)
 
 class FlyError(UserError):
     """A start-up check failed: the aircraft is not armed."""
+
+
+class LandingUnconfirmed(UserError):
+    """The shutdown could not confirm a landing within ``link.land_retry_bound_s``."""
+
+    exit_code = 3
 
 
 @dataclass
@@ -181,14 +190,23 @@ class _InterruptsLand:
         import signal
 
         self._old: dict[int, Any] = {}
+        self.fired = 0
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._old[sig] = signal.signal(sig, self._raise)
         return self
 
-    @staticmethod
-    def _raise(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt(f"signal {signum}")
+    def _raise(self, signum: int, frame: Any) -> None:
+        # Only the first signal interrupts: a second Ctrl-C must not abort the landing
+        # the first one started (that landing is bounded by link.land_retry_bound_s).
+        self.fired += 1
+        if self.fired == 1:
+            raise KeyboardInterrupt(f"signal {signum}")
+        log.warning("signal %d again: still landing (bounded by link.land_retry_bound_s)", signum)
+
+    def shield(self) -> None:
+        """The shutdown has begun: later signals are logged, never raised."""
+        self.fired = max(self.fired, 1)
 
     def __exit__(self, *exc: object) -> None:
         import signal
@@ -203,12 +221,12 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
 
     SIGINT (Ctrl-C) and SIGTERM land the aircraft (see :class:`_InterruptsLand`).
     """
-    with _InterruptsLand():
-        return _run_fly(cfg, opts, progress=progress, session_hook=session_hook)
+    with _InterruptsLand() as guard:
+        return _run_fly(cfg, opts, progress=progress, session_hook=session_hook, guard=guard)
 
 
 def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
-             session_hook: Callable[[Any], None] | None = None) -> Path:
+             session_hook: Callable[[Any], None] | None = None, guard: "_InterruptsLand | None" = None) -> Path:
     from igate.drone.rc import RcSender
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.enrol import enrol_from_config
@@ -287,6 +305,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
     recorder = None
     window = None
     holds = None
+    interrupted = False
+    landing = None
     try:
         run.write_manifest(build_manifest(
             config=cfg.to_dict(), command_line=opts.command_line,
@@ -403,14 +423,17 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         say("flying: Ctrl-C lands" + ("" if opts.headless else "; " + _keys_help()))
         for p in protocols:
             p.start(run, session.t_start)
-        try:
-            session.run_loop(max_duration_s=opts.max_duration_s,
-                             until=(lambda: holds.done(clock.now())) if holds is not None else None)
-        except KeyboardInterrupt:
-            say("interrupted (Ctrl-C / SIGTERM): landing")
-            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
-        return run.path
+        session.run_loop(max_duration_s=opts.max_duration_s,
+                         until=(lambda: holds.done(clock.now())) if holds is not None else None)
+    except KeyboardInterrupt:
+        # Any phase after the run directory exists: connecting, enrolling, inside
+        # link.takeoff() (its ~2.7 s), flying.  The shutdown below lands.
+        interrupted = True
+        say("interrupted (Ctrl-C / SIGTERM): landing")
+        run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
     finally:
+        if guard is not None:
+            guard.shield()  # from here on a signal cannot abort the landing below
         if holds is not None:
             try:
                 from igate.runtime.protocols import HOLDS_FILE
@@ -422,10 +445,15 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             window.close()
         if session is not None:
             session.action_done(timeout_s=25.0)
-        _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
-                  perception=perception, narrator=narrator, source=source, clock=clock)
+        landing = _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
+                            perception=perception, narrator=narrator, source=source, clock=clock,
+                            cfg=cfg, interrupted=interrupted)
         if recorder is not None:
             recorder.close()
+    if landing is not None and not landing.landed:
+        raise LandingUnconfirmed(f"landing not confirmed: {landing.detail or landing.outcome} "
+                                 f"({landing.attempts} land attempts); see {run.path}/events.csv")
+    return run.path
 
 
 def _vocabulary(classifier: Any, default: tuple[str, ...]) -> tuple[str, ...]:
@@ -533,11 +561,13 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
         link.connect()
         say(f"battery {link.battery_pct()}%")
         link.streamon()
-    except LinkError as e:
+    except BaseException as e:  # a LinkError, or an interrupt while connecting: nothing has taken off
         link.close()
         if emulator is not None and opts.emulator is None:
             emulator.stop()
-        raise FlyError(f"cannot connect to the drone: {e}") from None
+        if isinstance(e, LinkError):
+            raise FlyError(f"cannot connect to the drone: {e}") from None
+        raise
     return link, emulator
 
 
@@ -579,16 +609,30 @@ def _airborne(link: Any) -> bool:
 
 
 def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, perception: Any,
-              narrator: Any, source: Any, clock: Clock) -> None:
+              narrator: Any, source: Any, clock: Clock, cfg: Config, interrupted: bool) -> Any:
+    """Land if the aircraft may be off the ground, then close everything; returns the
+    landing's :class:`~igate.drone.landing.LandingOutcome` (None: no landing was needed)."""
+    from igate.drone.landing import LandingPolicy, land_until_down
+
     summary: dict[str, Any] = {"t_end": clock.now()}
+    landing = None
     try:
         if link is not None and link.connected:
             try:
                 if session is not None and not session.landing_done(timeout_s=0.0):
-                    session.landing_done(timeout_s=25.0)
-                elif _airborne(link):
-                    link.land()
-                    run.write("events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
+                    session.landing_done(timeout_s=25.0)  # a failsafe landing under way finishes first
+                # A takeoff sent (maybe still in progress: h <= 10 cm for its first second),
+                # height in telemetry, or an interrupt: land, retried until down (bounded).
+                if interrupted or link.last_motion is not None or _airborne(link):
+                    watch_first = link.last_motion is None or link.last_motion[0] != "takeoff"
+                    run.write("events", {"t": clock.now(), "kind": "land",
+                                         "detail": "shutdown: land until down" + (" (interrupt)" if interrupted else "")})
+                    landing = land_until_down(
+                        link, policy=LandingPolicy.from_config(cfg.link), clock=clock, watch_first=watch_first,
+                        event=lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind,
+                                                                        "detail": f"shutdown: {detail}"}))
+                    summary["landing"] = {"outcome": landing.outcome, "attempts": landing.attempts,
+                                          "refusals": landing.refusals, "elapsed_s": landing.elapsed_s}
             except Exception as e:
                 log.error("land at shutdown failed: %s", e)
                 run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
@@ -623,3 +667,4 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
                                    "pending_replaced": st.pending_replaced}
         run.write_summary(summary)
         run.close()
+    return landing
