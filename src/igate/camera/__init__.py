@@ -1,6 +1,7 @@
 """Frame sources other than the drone: video files and webcams (the paper's webcam harness).
 
-Every source offers the latest-frame-buffer contract of ``igate.drone.video``:
-``get(newer_than_seq=..., timeout_s=...) -> FrameRead | None``, plus ``start()``,
-``close()`` and ``exhausted`` (a file that has ended).
+Every source implements :class:`igate.frames.FrameSource`:
+``get(newer_than_seq=..., timeout_s=...) -> FrameRead | None``, ``start()``,
+``stop()`` (``close()`` is the same), ``with source:`` and ``exhausted`` (a file
+that has ended).
 """

@@ -22,9 +22,8 @@ from typing import Iterator
 import numpy as np
 
 from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
-from igate.drone.video import FrameRead, LatestFrameBuffer
 from igate.errors import UserError
-from igate.perception.types import Frame
+from igate.frames import Frame, FrameRead, LatestFrameBuffer, SourceLifecycle
 
 
 class VideoFileError(UserError):
@@ -83,7 +82,7 @@ def iter_video_frames(path: str | Path) -> Iterator[tuple[float, np.ndarray]]:
         raise VideoFileError(f"video file {str(p)!r} contains no decodable video frame")
 
 
-class VideoFileSource:
+class VideoFileSource(SourceLifecycle):
     """Frames of a file, deterministic on a FakeClock or paced in real time."""
 
     def __init__(self, path: str | Path, *, clock: Clock, realtime: bool = False) -> None:
@@ -153,6 +152,8 @@ class VideoFileSource:
         return self._exhausted and self._pending is None
 
     def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None:
+        if self._stop.is_set() or self._iter is None:  # stopped, or never started
+            return None
         if self.realtime:
             assert self._buffer is not None
             return self._buffer.get(newer_than_seq=newer_than_seq, timeout_s=timeout_s)
@@ -173,14 +174,7 @@ class VideoFileSource:
         clock.advance(max(0.0, timeout_s))
         return None
 
-    def close(self) -> None:
+    def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
-
-    def __enter__(self) -> "VideoFileSource":
-        self.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

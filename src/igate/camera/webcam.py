@@ -9,9 +9,8 @@ from __future__ import annotations
 import threading
 
 from igate.clock import SYSTEM_CLOCK, Clock
-from igate.drone.video import FrameRead, LatestFrameBuffer
 from igate.errors import UserError
-from igate.perception.types import Frame
+from igate.frames import Frame, FrameRead, LatestFrameBuffer, SourceLifecycle
 
 #: consecutive failed reads before the webcam is declared gone (~0.3 s at 30 fps)
 MAX_CONSECUTIVE_FAILURES = 10
@@ -21,7 +20,7 @@ class WebcamError(UserError):
     """A webcam that cannot be opened."""
 
 
-class WebcamSource:
+class WebcamSource(SourceLifecycle):
     def __init__(self, index: int = 0, *, clock: Clock = SYSTEM_CLOCK, width_px: int = 960, height_px: int = 720) -> None:
         self.index = index
         self._clock = clock
@@ -67,9 +66,11 @@ class WebcamSource:
         return self._exhausted
 
     def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None:
+        if self._stop.is_set():
+            return None
         return self._buffer.get(newer_than_seq=newer_than_seq, timeout_s=timeout_s)
 
-    def close(self) -> None:
+    def stop(self) -> None:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)

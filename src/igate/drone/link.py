@@ -296,6 +296,8 @@ class TelloLink:
         # video access unit (``VideoReceiver.on_access_unit``), from the receive threads.
         self.state_tap: Callable[[StateSample], None] | None = None
         self.video_tap: Callable[..., None] | None = None
+        # Every CommandRecord as it is made (igate fly's commands table), from the calling thread.
+        self.command_tap: Callable[[CommandRecord], None] | None = None
         # counters
         self.link_rehandshakes = 0
         self.stale_replies = 0
@@ -414,6 +416,15 @@ class TelloLink:
 
     # ------------------------------------------------------------------ low level
 
+    def _record(self, rec: CommandRecord) -> None:
+        self.commands.append(rec)
+        tap = self.command_tap
+        if tap is not None:
+            try:
+                tap(rec)
+            except Exception:  # a logging callback must never break the command channel
+                log.exception("link: command_tap failed")
+
     def _require_sock(self) -> socket.socket:
         if self._sock is None:
             raise NotConnected("the link is not connected; call connect() first")
@@ -478,7 +489,7 @@ class TelloLink:
                 fresh = sample is not None and sample.t_rx > t_ok
                 if fresh and verifier is not None and verifier._done_now(sample.state):  # type: ignore[union-attr]
                     self._t_last_reply = now
-                    self.commands.append(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
+                    self._record(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
                     return ok_reply, None
                 if fresh and sample.t_rx > t_ok + _OK_CONFIRM_S:  # type: ignore[union-attr]
                     self.stale_replies += 1
@@ -487,15 +498,15 @@ class TelloLink:
                     pending_ok = None
                 elif not fresh and (now - t_ok > _OK_TRUST_S or remaining <= 0):
                     self._t_last_reply = now
-                    self.commands.append(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
+                    self._record(CommandRecord(t_sent, text, attempt, "ok", ok_reply.text, now))
                     return ok_reply, None
             if verifier is not None and self.state is not None:
                 verdict = verifier.update(self.state.latest())
                 if verdict is not None:
-                    self.commands.append(CommandRecord(t_sent, text, attempt, "state_" + verdict, None, now))
+                    self._record(CommandRecord(t_sent, text, attempt, "state_" + verdict, None, now))
                     return None, verdict
             if remaining <= 0:
-                self.commands.append(CommandRecord(t_sent, text, attempt, "timeout", None, now))
+                self._record(CommandRecord(t_sent, text, attempt, "timeout", None, now))
                 return None, None
             sock.settimeout(real_seconds(self._clock, min(remaining, _POLL_S) if verifier is not None else remaining))
             try:
@@ -525,7 +536,7 @@ class TelloLink:
             if verifier is not None and reply.ok:
                 continue  # a second ok while one awaits telemetry: a duplicate
             self._t_last_reply = self._clock.now()
-            self.commands.append(CommandRecord(t_sent, text, attempt, reply.kind, reply.text, self._clock.now()))
+            self._record(CommandRecord(t_sent, text, attempt, reply.kind, reply.text, self._clock.now()))
             return reply, None
 
     # ------------------------------------------------------------------ commands
@@ -639,7 +650,7 @@ class TelloLink:
                 s.sendto(b"emergency", (self.drone_ip, self.command_port))
             except OSError as e:
                 log.error("link: emergency send failed: %s", e)
-        self.commands.append(CommandRecord(t, "emergency", 1, "sent", None, self._clock.now()))
+        self._record(CommandRecord(t, "emergency", 1, "sent", None, self._clock.now()))
 
     def set_rc(self, *, roll: int, pitch: int, throttle: int, yaw: int, t_setpoint: float) -> None:
         """Hand a setpoint to the RC sender (transmitted at the next 10 Hz tick)."""

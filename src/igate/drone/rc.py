@@ -191,6 +191,15 @@ class RcSender:
         with self._lock:
             return self._setpoint
 
+    @property
+    def on_record(self) -> Callable[[RcSendRecord], None] | None:
+        """Called once per transmission with its record (any thread); settable."""
+        return self._on_record
+
+    @on_record.setter
+    def on_record(self, cb: Callable[[RcSendRecord], None] | None) -> None:
+        self._on_record = cb
+
     def suppress_transmit(self, on: bool) -> None:
         """Hover lock: transmit zeros while on; records keep the commanded values."""
         self._suppress_flag = bool(on)

@@ -257,6 +257,15 @@ class ProcessRcSender:
     def setpoint(self) -> RcSetpoint | None:
         return self._setpoint
 
+    @property
+    def on_record(self) -> Callable[[RcSendRecord], None] | None:
+        """Called once per transmission with its record (any thread); settable."""
+        return self._on_record
+
+    @on_record.setter
+    def on_record(self, cb: Callable[[RcSendRecord], None] | None) -> None:
+        self._on_record = cb
+
     def suppress_transmit(self, on: bool) -> None:
         self._suppress_flag = bool(on)
         self._shared.write(suppressed=1.0 if on else 0.0)

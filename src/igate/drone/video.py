@@ -50,7 +50,7 @@ from av.codec.context import Flags as _CodecFlags
 
 from igate.threads import join_bounded
 from igate.clock import SYSTEM_CLOCK, Clock, real_seconds
-from igate.perception.types import Frame
+from igate.frames import Frame, FrameRead, LatestFrameBuffer  # noqa: F401  (re-exported: the contract lives in igate.frames)
 
 log = logging.getLogger(__name__)
 
@@ -315,74 +315,6 @@ class H264Decoder:
 
 # --------------------------------------------------------------------------- latest-frame buffer
 
-
-@dataclass(frozen=True, slots=True)
-class FrameRead:
-    """What the consumer gets: the newest frame and how old it was when handed out."""
-
-    frame: Frame
-    age_s: float  # now - frame.t_rx at hand-out
-    t_consumed: float
-
-
-class LatestFrameBuffer:
-    """Single-slot (depth 1) frame buffer: a newer frame replaces an unconsumed one.
-
-    Bounding the depth to one bounds staleness: the consumer always gets the newest
-    decoded frame, never a backlog.  Thread-safe.
-    """
-
-    def __init__(self, *, clock: Clock = SYSTEM_CLOCK) -> None:
-        self._clock = clock
-        self._cond = threading.Condition()
-        self._frame: Frame | None = None
-        self._consumed = True
-        self.frames_put = 0
-        self.frames_taken = 0
-        self.frames_dropped = 0  # overwritten before anyone consumed them
-
-    def put(self, frame: Frame) -> None:
-        with self._cond:
-            if self._frame is not None and not self._consumed:
-                self.frames_dropped += 1
-            self._frame = frame
-            self._consumed = False
-            self.frames_put += 1
-            self._cond.notify_all()
-
-    def peek(self) -> Frame | None:
-        """The newest frame without consuming it (may be one already handed out)."""
-        with self._cond:
-            return self._frame
-
-    def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None:
-        """The newest frame if its seq is > ``newer_than_seq`` (any frame if None).
-
-        Waits up to ``timeout_s`` of clock time (real seconds divided by a scaled
-        clock's speed) for one (0 = do not wait) and returns None if there is none.
-        Marks the frame consumed.
-        """
-
-        def ready() -> bool:
-            return self._frame is not None and (newer_than_seq is None or self._frame.seq > newer_than_seq)
-
-        with self._cond:
-            if not ready() and timeout_s > 0:
-                self._cond.wait_for(ready, timeout=real_seconds(self._clock, timeout_s))
-            if not ready():
-                return None
-            frame = self._frame
-            assert frame is not None
-            if not self._consumed:
-                self.frames_taken += 1
-            self._consumed = True
-        now = self._clock.now()
-        return FrameRead(frame, now - frame.t_rx, now)
-
-    def clear(self) -> None:
-        with self._cond:
-            self._frame = None
-            self._consumed = True
 
 
 # --------------------------------------------------------------------------- receiver

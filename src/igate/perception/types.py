@@ -13,23 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-@dataclass(frozen=True, slots=True)
-class Frame:
-    """One decoded video frame as handed out by the latest-frame buffer."""
-
-    seq: int  # monotonically increasing per link (never reused, even across decoder reopens)
-    image_bgr: np.ndarray  # H x W x 3 uint8, BGR (OpenCV order)
-    t_rx: float  # arrival of the last datagram of this frame
-    t_decoded: float  # when decoding finished
-    decode_ms: float  # decoder cost for this frame
-
-    @property
-    def height_px(self) -> int:
-        return int(self.image_bgr.shape[0])
-
-    @property
-    def width_px(self) -> int:
-        return int(self.image_bgr.shape[1])
+from igate.frames import Frame  # noqa: E402  (the frame contract lives in igate.frames)
 
 
 @dataclass(frozen=True, slots=True)

@@ -325,16 +325,22 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         # 3. link / source
         from igate.runtime.session import TelemetryLogger
 
+        from igate.runtime.session import CommandLogger
+
         telemetry = TelemetryLogger(run)
+        sdk_log = CommandLogger(run)
         if recording is not None and recording["kind"] == "drone":
             from igate.runtime.recorder import VideoRecorder
 
             recorder = VideoRecorder(run)
         if opts.drone in ("tello", "emulator"):
             link, emulator = _connect(cfg, opts, clock=clock, say=say, state_tap=telemetry,
-                                      video_tap=recorder)
+                                      video_tap=recorder, command_tap=sdk_log)
         if kind == "drone":
-            source = _LinkSource(link)
+            from igate.drone.source import DroneFrameSource
+
+            source = DroneFrameSource(link)
+            source.start()
         elif kind == "webcam":
             from igate.camera.webcam import WebcamSource
 
@@ -411,7 +417,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             telemetry_logger=telemetry if link is not None else None,
             on_frame=ui.on_frame, on_step=ui.on_step,
         )
-        rc._on_record = session.on_rc_record  # one commands row per transmission
+        rc.on_record = session.on_rc_record  # one commands row per transmission
         if session_hook is not None:
             session_hook(session)
 
@@ -517,23 +523,16 @@ def build_perception(cfg: Config):
                       faces_phase=pc.faces_phase)
 
 
-class _LinkSource:
-    def __init__(self, link: Any) -> None:
-        self.link = link
+def _LinkSource(link: Any):  # noqa: N802 - the old name (igate enrol --camera drone)
+    from igate.drone.source import DroneFrameSource
 
-    def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0):
-        return self.link.get_frame(newer_than_seq=newer_than_seq, timeout_s=timeout_s)
-
-    @property
-    def exhausted(self) -> bool:
-        return False
-
-    def close(self) -> None:
-        pass
+    src = DroneFrameSource(link)
+    src.start()
+    return src
 
 
 def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None],
-             state_tap: Any = None, video_tap: Any = None):
+             state_tap: Any = None, video_tap: Any = None, command_tap: Any = None):
     from igate.drone.link import LinkError, TelloLink
 
     emulator = None
@@ -556,6 +555,7 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
     link = TelloLink.from_config(cfg, clock=clock, **overrides)
     link.state_tap = state_tap  # every telemetry packet, from the first one
     link.video_tap = video_tap  # --record-video: every access unit, from streamon
+    link.command_tap = command_tap  # every SDK command attempt, from `command` on
     try:
         say(f"connecting to the Tello at {link.drone_ip}")
         link.connect()

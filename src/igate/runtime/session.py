@@ -48,7 +48,8 @@ from igate.config import Config
 from igate.control.arbiter import ArbiterState, Decision, arbitrate
 from igate.control.inputs import ArbiterInputs, FaceTarget
 from igate.drone.rc import RcSender, RcSendRecord
-from igate.drone.video import FrameRead
+from igate.drone.drivers import Link, RcSink
+from igate.frames import FrameRead, FrameSource
 from igate.gesture.labels import NONE as NO_GESTURE
 from igate.gesture.prediction import GestureClassifier, GesturePrediction
 from igate.identity.gate import GateState, SchmittGate, ScoredCrop
@@ -90,11 +91,24 @@ class TelemetryLogger:
             self.rows += 1
 
 
-class FrameSource(Protocol):
-    def get(self, *, newer_than_seq: int | None = None, timeout_s: float = 0.0) -> FrameRead | None: ...
+def sdk_row(rec: Any) -> dict[str, Any]:
+    """The ``commands`` row of one SDK command attempt (a ``CommandRecord``)."""
+    return {"t_sent": rec.t_sent, "channel": "sdk", "text": rec.text, "reply": rec.reply_text,
+            "t_reply": rec.t_done, "outcome": rec.outcome}
 
-    @property
-    def exhausted(self) -> bool: ...
+
+class CommandLogger:
+    """One ``commands`` row per SDK command attempt: ``TelloLink.command_tap``.
+
+    Installed before ``connect()`` so ``command``/``battery?``/``streamon`` are logged;
+    called from the thread that sent the command (``RunWriter`` is thread-safe).
+    """
+
+    def __init__(self, run: RunWriter) -> None:
+        self.run = run
+
+    def __call__(self, rec: Any) -> None:
+        self.run.write("commands", sdk_row(rec))
 
 
 @dataclass
@@ -128,9 +142,9 @@ class FlightSession:
         classifier_name: str,
         run: RunWriter,
         identity: "IdentityStep | None",
-        rc: RcSender,
+        rc: RcSink,
         drive_rc: bool,
-        link: Any = None,
+        link: Link | None = None,
         narrator: Any = None,
         on_frame: Callable[[FrameRead, PerceptionResult, GestureStepInfo, GateState, Decision], None] | None = None,
         expect_telemetry: bool = True,
@@ -180,7 +194,6 @@ class FlightSession:
         self._follow: FaceTarget | None = None
         self._video_t: float | None = None
         self._last_telemetry_t: float | None = None
-        self._sdk_logged = 0
         self._landing_thread: threading.Thread | None = None
         self._landed_after_failsafe = False
         self._stop = threading.Event()
@@ -227,13 +240,8 @@ class FlightSession:
                 self._last_telemetry_t = st.t_rx
                 self.counters.telemetry_rows += 1
                 self.run.write("telemetry", telemetry_row(st))
-        cmds = list(link.commands)
-        for rec in cmds[self._sdk_logged:]:
-            self.run.write("commands", {
-                "t_sent": rec.t_sent, "channel": "sdk", "text": rec.text, "reply": rec.reply_text,
-                "t_reply": rec.t_done, "outcome": rec.outcome,
-            })
-        self._sdk_logged = len(cmds)
+        if link.command_tap is None:  # a link built without igate fly's CommandLogger
+            link.command_tap = CommandLogger(self.run)
         rc = link.video_reconnects
         if rc != self._last_reconnects:
             self.run.write("events", {"t": now, "kind": "video_reconnect", "detail": f"total {rc}"})
