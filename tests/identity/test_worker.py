@@ -17,7 +17,7 @@ from igate.config import IdentityConfig
 from igate.identity.embedder import EmbedderSpec, EmbedderWorkerError
 from igate.identity.enrol import Template
 from igate.identity.gate import SchmittGate
-from igate.identity.live import LiveIdentity
+from igate.identity.live import IdentityStep
 from igate.identity.worker import EmbedderWorker
 from igate.perception.types import FaceDetection
 
@@ -149,19 +149,26 @@ def test_live_identity_opens_for_the_same_person(dlib_worker, dlib_embedder, sha
     e = dlib_embedder.embed(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), largest_face(face_detector, img))
     tpl = Template.from_embeddings(e[None], embedder_id=dlib_embedder.embedder_id)
     gate = SchmittGate.from_config(IdentityConfig(max_crop_age_s=30.0))  # freshness tested in test_gate
-    live = LiveIdentity(dlib_worker, tpl, gate, clock=dlib_worker.clock)
+    live = IdentityStep(dlib_worker, tpl, gate, clock=dlib_worker.clock)
     dlib_worker.poll()
     while dlib_worker.busy:
         dlib_worker.poll()
         time.sleep(0.005)
     rgb, det = face
-    state = live.step(rgb, [with_time(det, seq=1, t_rx=dlib_worker.clock.now())])
-    assert not state.authorized and state.n_faces == 1
+    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    state, upd = live.step(bgr, (with_time(det, seq=1, t_rx=dlib_worker.clock.now()),),
+                           now=dlib_worker.clock.now(), step_index=0, seq=1)
+    assert not state.authorized and state.n_faces == 1 and upd.submitted == 0
+    assert live.submit_deferred() == 1  # live: the faces go out after the step's setpoint
     deadline = time.monotonic() + WAIT_S
+    i = 1
     while state.score is None and time.monotonic() < deadline:
         time.sleep(0.005)
-        state = live.step(None, [])
+        state, upd = live.step(None, (), now=dlib_worker.clock.now(), step_index=i)
+        i += 1
     assert state.authorized and state.score >= 0.95 and state.detection_age_s >= 0.0
+    (score,) = [s for s in upd.scores] or [None]
+    assert score is not None and score.to_record()["score"] == state.score and score.det_seq == 1
 
 
 def test_startup_error_in_the_child_is_a_typed_error(tmp_path):

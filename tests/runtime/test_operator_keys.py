@@ -14,6 +14,8 @@ from igate.runlog import load_run
 from igate.runlog.manifest import build_manifest
 from igate.runlog.writer import RunWriter
 from igate.runtime.keys import KeyAction, apply_key, key_action
+from igate.drone.protocol import TelloState
+from igate.drone.state import StateSample
 from igate.runtime.session import FlightSession
 
 
@@ -26,7 +28,8 @@ class StandInLink:
         self.commands: list = []
         self.video_reconnects = 0
         self.link_rehandshakes = 0
-        self.state = None
+        self.command_tap = None
+        self.state = None  # a _Telemetry (set by _session)
 
     def land(self) -> None:
         self.calls.append("land")
@@ -39,7 +42,19 @@ class StandInLink:
         self.calls.append("emergency")
 
 
-def _session(tmp_path: Path, battery: list[float | None]):
+class _Telemetry:
+    """The aircraft's telemetry, airborne at 0.8 m, with the test's battery value."""
+
+    def __init__(self, battery: list[float], clock: FakeClock) -> None:
+        self.battery, self.clock = battery, clock
+
+    def latest(self) -> StateSample:
+        st = TelloState(pitch=0, roll=0, yaw=0, vgx=0, vgy=0, vgz=0, templ=40, temph=43, tof=90, h=80,
+                        bat=int(self.battery[0]), baro=0.0, time=5, agx=0, agy=0, agz=-1000)
+        return StateSample(state=st, t_rx=self.clock.now())
+
+
+def _session(tmp_path: Path, battery: list[float]):
     cfg = load_config()
     clock = FakeClock(start_s=100.0)
     run = RunWriter.create(tmp_path, name="keys")
@@ -47,7 +62,8 @@ def _session(tmp_path: Path, battery: list[float | None]):
     link = StandInLink()
     s = FlightSession(cfg, clock=clock, source=None, perception=None, classifier=None, classifier_name="rule",
                       run=run, identity=None, rc=RcSender.from_config(cfg, lambda t: None, clock=clock),
-                      drive_rc=False, link=link, telemetry_fn=lambda: (battery[0], clock.now(), True))
+                      drive_rc=False, link=link)
+    link.state = _Telemetry(battery, clock)
     return s, link, clock, run
 
 

@@ -209,6 +209,11 @@ class EmbedderWorker:
         return self._in_flight is not None
 
     @property
+    def waiting(self) -> bool:
+        """A job in flight or one queued behind it (a synchronous caller waits for both)."""
+        return self._in_flight is not None or self._pending is not None
+
+    @property
     def healthy(self) -> bool:
         return self.error is None and self._proc is not None and self._proc.is_alive()
 

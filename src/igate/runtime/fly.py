@@ -236,7 +236,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
     from igate.perception.pipeline import Perception
     from igate.runlog.manifest import build_manifest, sha256_file
     from igate.runlog.writer import RunWriter
-    from igate.runtime.session import FlightSession, IdentityStep
+    from igate.identity.live import IdentityStep
+    from igate.runtime.session import FlightSession
 
     say = progress or (lambda msg: log.info(msg))
     kind, cam = _parse_camera(opts.camera)
@@ -377,8 +378,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         if kind == "file":
             source.start()
 
-        identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock,
-                                sync=deterministic, sink=lambda row: run.write("embeds", row))
+        identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock, sync=deterministic)
         perception = build_perception(cfg)
 
         narrator = _narrator(cfg, run, clock)
@@ -488,10 +488,11 @@ class _OperatorUi:
         self.rearm_step_pct = rearm_step_pct
         self._shown_seq: int | None = None
 
-    def on_frame(self, read: Any, pr: Any, info: Any, gate: Any, decision: Any) -> None:
-        self.view.update(read, pr, gate, decision)
+    def on_frame(self, recs: Any) -> None:
+        read, pr = recs.read, recs.perception
+        self.view.update(read, pr, recs.gate, recs.decision)
         if self.holds is not None:
-            pred = info.prediction.label if info.prediction is not None else None
+            pred = recs.prediction.label if recs.prediction is not None else None
             self.holds.on_frame(seq=read.frame.seq, t_rx=read.frame.t_rx, hands_ran=pr.hands.ran,
                                 hand=pr.hand, prediction=pred)
 
@@ -637,7 +638,7 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
                 log.error("land at shutdown failed: %s", e)
                 run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
             if session is not None:
-                session._log_link(clock.now())
+                session.log_link(clock.now())
     finally:
         for obj, how in ((narrator, "close"), (worker, "close"), (perception, "close"), (source, "close"),
                          (link, "close")):

@@ -101,49 +101,6 @@ def needs_reembed(changed: Mapping[str, Any]) -> list[str]:
     return [k for k in changed if k in REEMBED_KEYS or k.startswith("perception.")]
 
 
-# ---------------------------------------------------------------------------- identity
-
-
-class RecordedIdentityStep:
-    """Applies the recorded ``embeds`` rows on their recorded identity steps through a new gate.
-
-    Same interface as :class:`igate.runtime.session.IdentityStep` (``step``,
-    ``follow_target``); the best-face bookkeeping for the follow target is the same code.
-    """
-
-    def __init__(self, rows: Sequence[Mapping[str, Any]], gate: Any, *,
-                 sink: Callable[[dict[str, Any]], None] | None = None) -> None:
-        from igate.runtime.session import IdentityStep
-
-        self._impl = IdentityStep(worker=None, template=None, gate=gate, clock=FakeClock(0.0), sink=None)
-        self.gate = gate
-        self.sink = sink
-        self._by_step: dict[int, list[Mapping[str, Any]]] = {}
-        for r in rows:
-            self._by_step.setdefault(int(r["step_index"]), []).append(r)
-        self.applied = 0
-
-    def step(self, image_bgr: Any, faces: tuple, *, now: float, step_index: int = 0, seq: int | None = None):
-        from igate.identity.gate import ScoredCrop  # noqa: F401  (type of the scored list)
-        from igate.runtime.session import IdentityStepInfo
-
-        scored: list = []
-        info = IdentityStepInfo()
-        for r in self._by_step.get(step_index, ()):
-            self._impl._apply(scored, score=float(r["score"]), t_rx=float(r["det_t_rx"]), seq=int(r["det_seq"]),
-                              cx=float(r["det_cx"]), cy=float(r["det_cy"]))
-            info.embed_ms = r.get("compute_ms")
-            info.results += 1
-            self.applied += 1
-            if self.sink is not None:
-                self.sink({**dict(r), "step_index": step_index, "t_apply": now, "seq_applied": seq})
-        gate = self.gate.update(scored, now=now, n_faces=len(faces))
-        return gate, info
-
-    def follow_target(self, faces: tuple, *, now: float):
-        return self._impl.follow_target(faces, now=now)
-
-
 # ---------------------------------------------------------------------------- frames
 
 
@@ -202,7 +159,7 @@ class ReplayResult:
 
 def _enrol_frames(run: Any, recording: Mapping[str, Any], t_start: float) -> Iterator[Any]:
     """Frames the live run could enrol from: before arming (drone), or the enrolment file."""
-    from igate.perception.types import Frame
+    from igate.frames import Frame
 
     if recording.get("kind") == "file":
         from igate.camera.file import iter_video_frames
@@ -226,15 +183,15 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                reembed: bool = False, command_line: Sequence[str] | None = None,
                progress: Callable[[str], None] | None = None) -> ReplayResult:
     """Replay ``run_dir`` under ``overrides`` into a new run directory (see the module doc)."""
-    from igate.drone.rc import RcSender
+    from igate.frames import Frame, FrameRead
     from igate.identity.gate import SchmittGate
-    from igate.perception.types import Frame
-    from igate.drone.video import FrameRead
+    from igate.identity.live import IdentityStepper, RecordedIdentityStep
     from igate.runlog import load_run
     from igate.runlog.manifest import build_manifest
     from igate.runlog.writer import RunWriter
     from igate.runtime.fly import build_classifier, build_perception
-    from igate.runtime.session import FlightSession
+    from igate.runtime.session import session_start_event
+    from igate.runtime.step import FlightStep, StepRecords, Telemetry
 
     say = progress or (lambda msg: log.info(msg))
     src = load_run(run_dir)
@@ -296,27 +253,33 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
 
         clock = FakeClock(start_s=t_start)
         gate = SchmittGate.from_config(cfg)
+        identity: IdentityStepper
         if mode == "recorded":
-            identity: Any = RecordedIdentityStep(src.tables["embeds"], gate,
-                                                 sink=lambda row: out.write("embeds", row))
+            identity = RecordedIdentityStep(src.tables["embeds"], gate)
         else:
-            identity, worker = _reembed_identity(cfg, src, recording, t_start, clock, gate, out, say)
+            identity, worker = _reembed_identity(cfg, src, recording, t_start, clock, gate, say)
         perception = build_perception(cfg)
-        current: dict[str, Any] = {}
-        session = FlightSession(
-            cfg, clock=clock, source=None, perception=perception, classifier=classifier,  # type: ignore[arg-type]
-            classifier_name=name, run=out, identity=identity,
-            rc=RcSender.from_config(cfg, lambda text: None, clock=clock), drive_rc=False,
-            link=None, narrator=None, expect_telemetry=expect_telemetry,
-            telemetry_fn=lambda: (current.get("battery_pct"), current.get("telemetry_t_rx"),
-                                  bool(current.get("airborne"))),
-            setpoint_time=lambda: float(current["t"]),
-        )
+        # The same step igate fly drives; the recorded telemetry and setpoint times go in
+        # as its arguments (the RC sender and the narrator do not feed back into decisions).
+        step = FlightStep(cfg, clock=clock, perception=perception, classifier=classifier, classifier_name=name,
+                          identity=identity, t_start=t_start, expect_telemetry=expect_telemetry)
+        out.write("events", session_start_event(t_start, expect_telemetry))
+        mode_counts: dict[str, int] = {}
+
+        def write(recs: StepRecords) -> None:
+            for e in recs.embeds:
+                out.write("embeds", e.to_record())
+            out.write("decisions", recs.decision_record.to_record())
+            if recs.frame_record is not None:
+                out.write("frames", recs.frame_record.to_record())
+            m = str(recs.decision.mode)
+            mode_counts[m] = mode_counts.get(m, 0) + 1
+
         cursor = _FrameCursor(_source_frames(src, recording), str(src.path))
         n_frames = 0
         for k, d in enumerate(decisions):
-            current.clear()
-            current.update(d)
+            telemetry = Telemetry(battery_pct=d.get("battery_pct"), t_rx=d.get("telemetry_t_rx"),
+                                  airborne=bool(d.get("airborne")))
             if d.get("source") == "frame":
                 seq = int(d["seq"])
                 fr = frames_by_seq.get(seq)
@@ -326,18 +289,19 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                 _set(clock, t_consume)
                 img = cursor.get(seq)
                 frame = Frame(seq, img, float(fr["t_rx"]), float(fr["t_rx"]), float(fr.get("decode_ms") or 0.0))
-                session.process_frame(FrameRead(frame, t_consume - frame.t_rx, t_consume))
+                write(step.on_frame(FrameRead(frame, t_consume - frame.t_rx, t_consume), telemetry,
+                                    t_setpoint=float(d["t"])))
                 n_frames += 1
             else:
                 t = float(d["t"])
                 _set(clock, t)
-                session.tick(t)
+                write(step.on_tick(t, telemetry))
             _set(clock, float(d["t"]))
         out.write("events", {"t": clock.now(), "kind": "replay_done",
                              "detail": f"{len(decisions)} decisions, {n_frames} frames, identity {mode}"})
         out.write_summary({"t_end": clock.now(), "frames": n_frames, "decisions": len(decisions),
                            "replay_of": src.path.name, "identity": mode,
-                           "mode_counts": session.counters.mode_counts})
+                           "mode_counts": mode_counts})
         return ReplayResult(out.path, mode, changed, len(decisions), n_frames)
     finally:
         for obj in (perception, worker):
@@ -355,12 +319,12 @@ def _set(clock: FakeClock, t: float) -> None:
 
 
 def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_start: float, clock: FakeClock,
-                      gate: Any, out: Any, say: Callable[[str], None]):
+                      gate: Any, say: Callable[[str], None]):
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.enrol import enrol_from_config
     from igate.identity.worker import EmbedderWorker
     from igate.perception.faces import FaceDetector
-    from igate.runtime.session import IdentityStep
+    from igate.identity.live import IdentityStep
 
     say("re-enrolling the operator from the recording and re-embedding synchronously")
     detector = FaceDetector.from_config(cfg.perception)
@@ -373,8 +337,7 @@ def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_sta
         detector.close()
     worker = EmbedderWorker.from_config(cfg, clock=clock)
     worker.start(wait=True)
-    return IdentityStep(worker, template, gate, clock=clock, sync=True,
-                        sink=lambda row: out.write("embeds", row)), worker
+    return IdentityStep(worker, template, gate, clock=clock, sync=True), worker
 
 
 # ---------------------------------------------------------------------------- comparison and figures
