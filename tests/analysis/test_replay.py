@@ -171,7 +171,7 @@ def test_replay_of_an_emulator_flight_over_udp_is_exact(tmp_path: Path) -> None:
     """Real H.264 over loopback UDP, the embedder asynchronous in its own process."""
     from igate.clock import SYSTEM_CLOCK
     from igate.demo.scene import build_scene
-    from igate.runtime.fly import start_local_emulator
+    from igate.emulator.local import start_local_emulator
 
     scene, script = build_scene(clock=SYSTEM_CLOCK)
     emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=scene)

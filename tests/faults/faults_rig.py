@@ -97,7 +97,7 @@ class SessionRig:
         from igate.clock import SYSTEM_CLOCK
         from igate.config import load_config
         from igate.demo.scene import build_scene
-        from igate.runtime.fly import start_local_emulator
+        from igate.emulator.local import start_local_emulator
 
         self.scene, self.script = build_scene(clock=SYSTEM_CLOCK)
         self.script.done = True  # no demo choreography: the test moves the cast

@@ -12,7 +12,7 @@ import pytest
 from igate.clock import SYSTEM_CLOCK
 from igate.demo.scene import HAND_CUTOUT_HEIGHT_M, hand_images
 from igate.emulator.camera import Billboard, Scene
-from igate.runtime.fly import start_local_emulator
+from igate.emulator.local import start_local_emulator
 
 
 @pytest.mark.slow

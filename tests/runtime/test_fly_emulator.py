@@ -11,7 +11,8 @@ import pytest
 from igate.clock import SYSTEM_CLOCK
 from igate.config import load_config
 from igate.demo.scene import build_scene
-from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
+from igate.emulator.local import start_local_emulator
+from igate.runtime.fly import FlyOptions, run_fly
 
 
 @pytest.mark.slow

@@ -21,7 +21,7 @@ import pytest
 
 from igate.clock import SYSTEM_CLOCK
 from igate.demo.scene import fly_scene
-from igate.runtime.fly import start_local_emulator
+from igate.emulator.local import start_local_emulator
 
 
 @pytest.mark.slow

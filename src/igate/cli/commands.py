@@ -50,6 +50,10 @@ def fly(
                       headless=headless, realtime=realtime, prereg=prereg, enrol_from=enrol_from,
                       max_duration_s=duration, drone_ip=drone_ip, record_video=record_video,
                       protocol=protocol, trials=trials, rearm_step_pct=rearm_step)
+    if drone == "emulator":  # the CLI injects the emulator and its scene (runtime imports neither)
+        from igate.demo.scene import start_fly_emulator
+
+        opts.emulator_factory = start_fly_emulator
     path = run_fly(cfg, opts, progress=_progress)
     typer.echo(str(path))
 

@@ -53,7 +53,8 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
     from igate.analysis.check import main_check
     from igate.analysis.report import main_report
     from igate.demo.scene import build_scene
-    from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
+    from igate.emulator.local import start_local_emulator
+    from igate.runtime.fly import FlyOptions, run_fly
 
     say = progress or (lambda m: log.info(m))
     if not opts.headless:

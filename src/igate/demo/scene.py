@@ -268,3 +268,14 @@ def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
                         clock=clock, **kw)
     scene.script = script
     return scene, script
+
+
+def start_fly_emulator(clock: Any):
+    """`igate fly --drone emulator`: a started loopback emulator staging the fly scene
+    (the CLI injects this into run_fly; the caller of run_fly's factory stops it)."""
+    from igate.emulator.local import start_local_emulator
+
+    scene, script = fly_scene(clock=clock)
+    emu = start_local_emulator(clock=clock, scene=scene)
+    script.emulator = emu
+    return emu

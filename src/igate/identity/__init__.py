@@ -8,7 +8,7 @@ Modules (import what you need; nothing heavy is imported here):
   worker        EmbedderWorker: the embedder in a spawned process, latest-wins, non-blocking
   gate          SchmittGate: Eq. 2 + freshness (Delta_max) + absence close; GateState records
   enrol         enrol() -> Template (memory only: refuses pickling/copy, prints no components)
-  live          LiveIdentity: worker + template + gate, one step per control tick
+  live          IdentityStep: worker + template + gate, one step per frame/tick (+ RecordedIdentityStep)
   scan          scan_for_template(run_dir, vectors): leak scan (binary and text)
   cache         on-disk cache of evaluation-image embeddings (never a template)
   evaluate      evaluate_faces(): FTA, EER, FNMR@FMR + Wilson, Table IV, hysteresis, figures

@@ -27,7 +27,7 @@ is logged per packet from the listener thread (``TelloLink.state_tap``).
 
 from __future__ import annotations
 
-import hashlib
+import contextlib
 import logging
 import sys
 import threading
@@ -73,7 +73,10 @@ class FlyOptions:
     holds_rounds: int = 6  # cued holds: rounds of every class once (6 x 7 = 42 holds)
     drone_ip: str | None = None
     local_ip: str | None = None
-    emulator: Any = None  # an already running emulator (demo/tests)
+    emulator: Any = None  # an already running emulator (demo/tests); the caller stops it
+    # --drone emulator from the CLI: called with the host's clock, returns a started
+    # emulator that run_fly stops at the end (runtime imports neither igate.emulator nor igate.demo).
+    emulator_factory: Callable[[Clock], Any] | None = None
     # The clock the host runs on when not deterministic; the demo passes the
     # ScaledClock it shares with its emulator (``igate demo --speed``).
     clock: Clock | None = None
@@ -225,21 +228,30 @@ def run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | 
         return _run_fly(cfg, opts, progress=progress, session_hook=session_hook, guard=guard)
 
 
-def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
-             session_hook: Callable[[Any], None] | None = None, guard: "_InterruptsLand | None" = None) -> Path:
-    from igate.drone.rc import RcSender
-    from igate.identity.embedder import EmbedderSpec
-    from igate.identity.enrol import enrol_from_config
-    from igate.identity.gate import SchmittGate
-    from igate.identity.worker import EmbedderWorker
-    from igate.perception.faces import FaceDetector
-    from igate.perception.pipeline import Perception
-    from igate.runlog.manifest import build_manifest, sha256_file
-    from igate.runlog.writer import RunWriter
-    from igate.identity.live import IdentityStep
-    from igate.runtime.session import FlightSession
+@dataclass
+class Preflight:
+    """The arming checks' outcome: everything validated before anything starts."""
 
-    say = progress or (lambda msg: log.info(msg))
+    kind: str  # drone | webcam | file
+    cam: Any
+    deterministic: bool
+    clock: Clock
+    script: Any
+    classifier: Any
+    classifier_name: str
+    clf_info: dict[str, Any]
+    prereg_sha: str | None
+    spec: Any
+    emb_info: dict[str, Any]
+    recording: dict[str, Any] | None
+
+
+def preflight(cfg: Config, opts: FlyOptions) -> Preflight:
+    """The arming checks, separate from the assembly: options, display, trial script,
+    classifier self-test, preregistration and model hashes.  Raises FlyError; starts nothing."""
+    from igate.identity.embedder import EmbedderSpec
+    from igate.runlog.manifest import sha256_file
+
     kind, cam = _parse_camera(opts.camera)
     if opts.drone not in ("tello", "emulator", "none"):
         raise FlyError(f"--drone {opts.drone!r}: expected tello, emulator or none")
@@ -266,8 +278,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         from igate.runtime.protocols import load_trial_script
 
         script = load_trial_script(opts.trials)
-
-    # 1. classifier, validated before anything else starts
+    if opts.drone == "emulator" and opts.emulator is None and opts.emulator_factory is None:
+        raise FlyError("--drone emulator: no emulator was given (igate fly's CLI starts one)")
     name = opts.classifier or cfg.gesture.classifier
     classifier, clf_info = build_classifier(cfg, name=name, model_path=opts.model_path,
                                             model_sha256=opts.model_sha256)
@@ -286,176 +298,213 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         p = frm.face_recognition_model_location()
         emb_info["model_path"] = p
         emb_info["model_sha256"] = sha256_file(p)
-
     recording: dict[str, Any] | None = None
     if opts.record_video:
         from igate.runtime.recorder import VIDEO_FILE, file_recording_info
 
         recording = (file_recording_info(cam) if kind == "file"
                      else {"kind": "drone", "file": VIDEO_FILE, "index": "video_index.csv"})
+    return Preflight(kind=kind, cam=cam, deterministic=deterministic, clock=clock, script=script,
+                     classifier=classifier, classifier_name=name, clf_info=clf_info, prereg_sha=prereg_sha,
+                     spec=spec, emb_info=emb_info, recording=recording)
 
-    # 2. run directory + manifest, before arming
-    run = RunWriter.create(cfg.run.runs_dir)
-    perception = None
-    worker = None
-    link = None
-    emulator = None
-    narrator = None
-    source = None
-    session = None
-    recorder = None
-    window = None
+
+@dataclass
+class _Parts:
+    """What the assembly built so far (the shutdown callbacks read it)."""
+
+    link: Any = None
+    emulator: Any = None
+    worker: Any = None
+    session: Any = None
+    interrupted: bool = False
+    landing: Any = None
+    landed: bool = False
+
+
+def _closing(stack: contextlib.ExitStack, what: str, fn: Callable[[], Any]) -> None:
+    """Register ``fn`` on the stack; on the way out it may fail but never stops the rest."""
+
+    def close() -> None:
+        try:
+            fn()
+        except Exception as e:  # never hang or crash on the way out
+            log.warning("shutdown: %s failed: %s", what, e)
+
+    stack.callback(close)
+
+
+def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] | None = None,
+             session_hook: Callable[[Any], None] | None = None, guard: "_InterruptsLand | None" = None) -> Path:
+    """Arming checks, then the assembly: every component is registered on an ExitStack
+    as it is built, so shutdown runs in reverse order of construction (session and
+    landing first, the run directory last)."""
+    from igate.drone.rc import RcSender
+    from igate.identity.enrol import enrol_from_config
+    from igate.identity.gate import SchmittGate
+    from igate.identity.live import IdentityStep
+    from igate.identity.worker import EmbedderWorker
+    from igate.perception.faces import FaceDetector
+    from igate.runlog.manifest import build_manifest
+    from igate.runlog.writer import RunWriter
+    from igate.runtime.session import CommandLogger, FlightSession, TelemetryLogger
+
+    say = progress or (lambda msg: log.info(msg))
+    pf = preflight(cfg, opts)
+    kind, cam, clock, deterministic = pf.kind, pf.cam, pf.clock, pf.deterministic
+    parts = _Parts()
     holds = None
-    interrupted = False
-    landing = None
-    try:
-        run.write_manifest(build_manifest(
-            config=cfg.to_dict(), command_line=opts.command_line,
-            seeds={"run": cfg.run.seed, "split": cfg.gesture.split_seed},
-            classifier=clf_info, embedder=emb_info, prereg_sha256=prereg_sha,
-            biometric_video=opts.record_video,
-            extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
-                           "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
-                           # seconds of run time per real second (1.0 unless `igate demo --speed`)
-                           "time_scale": float(getattr(clock, "speed", 1.0)),
-                           "protocol": opts.protocol, "trials": opts.trials},
-                   "recording": recording},
-        ))
-        say(f"run directory {run.path}")
+    with contextlib.ExitStack() as stack:
+        # 2. run directory + manifest, before arming (closed last, after the summary)
+        run = RunWriter.create(cfg.run.runs_dir)
+        stack.callback(run.close)
+        _closing(stack, "summary", lambda: run.write_summary(_summary(clock, parts)))
+        try:
+            run.write_manifest(build_manifest(
+                config=cfg.to_dict(), command_line=opts.command_line,
+                seeds={"run": cfg.run.seed, "split": cfg.gesture.split_seed},
+                classifier=pf.clf_info, embedder=pf.emb_info, prereg_sha256=pf.prereg_sha,
+                biometric_video=opts.record_video,
+                extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
+                               "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
+                               # seconds of run time per real second (1.0 unless `igate demo --speed`)
+                               "time_scale": float(getattr(clock, "speed", 1.0)),
+                               "protocol": opts.protocol, "trials": opts.trials},
+                       "recording": pf.recording},
+            ))
+            say(f"run directory {run.path}")
 
-        # 3. link / source
-        from igate.runtime.session import TelemetryLogger
+            # 3. link / source
+            telemetry = TelemetryLogger(run)
+            recorder = None
+            if pf.recording is not None and pf.recording["kind"] == "drone":
+                from igate.runtime.recorder import VideoRecorder
 
-        from igate.runtime.session import CommandLogger
+                recorder = VideoRecorder(run)
+                _closing(stack, "video recorder", recorder.close)
+            if opts.drone in ("tello", "emulator"):
+                factory = opts.emulator_factory
+                if opts.drone == "emulator" and opts.emulator is None and factory is not None:
+                    parts.emulator = factory(clock)
+                    _closing(stack, "emulator", parts.emulator.stop)
+                emu = opts.emulator or parts.emulator
+                parts.link = _connect(cfg, opts, clock=clock, say=say, emulator=emu, state_tap=telemetry,
+                                      video_tap=recorder, command_tap=CommandLogger(run))
+                _closing(stack, "link", parts.link.close)
+                # Land before the link closes, in every phase from here on (issue 18.1).
+                stack.callback(_land_at_shutdown, run, parts, cfg, clock)
+            link = parts.link
+            if kind == "drone":
+                from igate.drone.source import DroneFrameSource
 
-        telemetry = TelemetryLogger(run)
-        sdk_log = CommandLogger(run)
-        if recording is not None and recording["kind"] == "drone":
-            from igate.runtime.recorder import VideoRecorder
+                source: Any = DroneFrameSource(link)
+            elif kind == "webcam":
+                from igate.camera.webcam import WebcamSource
 
-            recorder = VideoRecorder(run)
-        if opts.drone in ("tello", "emulator"):
-            link, emulator = _connect(cfg, opts, clock=clock, say=say, state_tap=telemetry,
-                                      video_tap=recorder, command_tap=sdk_log)
-        if kind == "drone":
-            from igate.drone.source import DroneFrameSource
+                source = WebcamSource(cam, clock=clock)
+            else:
+                from igate.camera.file import VideoFileSource
 
-            source = DroneFrameSource(link)
-            source.start()
-        elif kind == "webcam":
-            from igate.camera.webcam import WebcamSource
+                source = VideoFileSource(cam, clock=clock, realtime=opts.realtime)
+            if kind != "file":
+                source.start()
+            _closing(stack, "frame source", source.stop)
 
-            source = WebcamSource(cam, clock=clock)
-            source.start()
-        else:
-            from igate.camera.file import VideoFileSource
+            # 4. embedder process and enrolment
+            say("starting the embedder process")
+            parts.worker = worker = EmbedderWorker.from_config(cfg, clock=clock)
+            _closing(stack, "embedder", worker.close)
+            worker.start(wait=True)
+            say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
+            face_detector = FaceDetector.from_config(cfg.perception)
+            embedder = pf.spec.build()
+            if kind == "file":
+                from igate.camera.file import VideoFileSource
 
-            source = VideoFileSource(cam, clock=clock, realtime=opts.realtime)
+                enrol_clock = FakeClock(start_s=0.0)
+                with VideoFileSource(opts.enrol_from or cam, clock=enrol_clock) as enrol_src:
+                    frames = iter_frames(enrol_src, clock=enrol_clock)
+                    template = enrol_from_config(frames, face_detector, embedder, cfg, clock=enrol_clock)
+            else:
+                frames = iter_frames(source, clock=clock, limit_s=cfg.identity.enrol_timeout_s)
+                template = enrol_from_config(frames, face_detector, embedder, cfg, clock=clock)
+            face_detector.close()
+            del embedder
+            run.write("events", {"t": clock.now(), "kind": "enrolled", "detail": f"{cfg.identity.enrol_n} crops"})
+            say("operator enrolled (template in memory only)")
+            if kind == "file":
+                source.start()
 
-        # 4. embedder process and enrolment
-        say("starting the embedder process")
-        worker = EmbedderWorker.from_config(cfg, clock=clock)
-        worker.start(wait=True)
-        say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
-        face_detector = FaceDetector.from_config(cfg.perception)
-        embedder = spec.build()
-        if kind == "file":
-            from igate.camera.file import VideoFileSource
+            identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock, sync=deterministic)
+            perception = build_perception(cfg)
+            _closing(stack, "perception", perception.close)
+            narrator = _narrator(cfg, run, clock)
+            if narrator is not None:
+                _closing(stack, "narrator", narrator.close)
 
-            enrol_clock = FakeClock(start_s=0.0)
-            enrol_src = VideoFileSource(opts.enrol_from or cam, clock=enrol_clock)
-            enrol_src.start()
-            frames = iter_frames(enrol_src, clock=enrol_clock)
-            template = enrol_from_config(frames, face_detector, embedder, cfg, clock=enrol_clock)
-            enrol_src.close()
-        else:
-            frames = iter_frames(source, clock=clock, limit_s=cfg.identity.enrol_timeout_s)
-            template = enrol_from_config(frames, face_detector, embedder, cfg, clock=clock)
-        face_detector.close()
-        del embedder
-        run.write("events", {"t": clock.now(), "kind": "enrolled", "detail": f"{cfg.identity.enrol_n} crops"})
-        say("operator enrolled (template in memory only)")
-        if kind == "file":
-            source.start()
+            rc = link.rc if link is not None else RcSender.from_config(cfg, lambda text: None, clock=clock)
+            if opts.hover_lock:
+                # Hover lock sits at the transmit boundary only: zeros go on the wire,
+                # the logged command is what the arbiter computed.
+                rc.suppress_transmit(True)
+            from igate.runtime.overlay_window import OverlayModel, OverlayWindow
 
-        identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock, sync=deterministic)
-        perception = build_perception(cfg)
+            view = OverlayModel(hover_lock=opts.hover_lock)
+            window = None
+            if not opts.headless:
+                window = OverlayWindow()  # no display: a clear error before arming
+                _closing(stack, "overlay window", window.close)
+            protocols: list[Any] = []
+            if opts.protocol == "cued-holds":
+                from igate.gesture.labels import GESTURES
+                from igate.runtime.protocols import HOLDS_FILE, CuedHoldProtocol
 
-        narrator = _narrator(cfg, run, clock)
+                holds = CuedHoldProtocol(seed=cfg.run.seed, classes=_vocabulary(pf.classifier, GESTURES),
+                                         rounds=opts.holds_rounds, say=say)
+                _closing(stack, "hold records", lambda: holds.write_holds_csv(run.path / HOLDS_FILE))
+                protocols.append(holds)
+            if pf.script is not None:
+                from igate.runtime.protocols import ScriptedTrials
 
-        if link is not None:
-            rc = link.rc
-        else:
-            rc = RcSender.from_config(cfg, lambda text: None, clock=clock)
-        if opts.hover_lock:
-            # Hover lock sits at the transmit boundary only: zeros go on the wire,
-            # the logged command is what the arbiter computed.
-            rc.suppress_transmit(True)
-        from igate.runtime.overlay_window import OverlayModel, OverlayWindow
+                protocols.append(ScriptedTrials(pf.script))
+            ui = _OperatorUi(view=view, window=window, protocols=protocols, holds=holds,
+                             rearm_step_pct=opts.rearm_step_pct)
+            parts.session = session = FlightSession(
+                cfg, clock=clock, source=source, perception=perception, classifier=pf.classifier,
+                classifier_name=pf.classifier_name, run=run, identity=identity, rc=rc, drive_rc=link is None,
+                link=link, narrator=narrator, expect_telemetry=link is not None,
+                telemetry_logger=telemetry if link is not None else None,
+                on_frame=ui.on_frame, on_step=ui.on_step,
+            )
+            rc.on_record = session.on_rc_record  # one commands row per transmission
+            if link is not None:
+                # The landing again, now first of all (after the operator's actions finish):
+                # the first registration above then finds it done.
+                stack.callback(_land_at_shutdown, run, parts, cfg, clock)
+            _closing(stack, "operator action", lambda: session.action_done(timeout_s=25.0))
+            if session_hook is not None:
+                session_hook(session)
 
-        view = OverlayModel(hover_lock=opts.hover_lock)
-        if not opts.headless:
-            window = OverlayWindow()  # no display: a clear error before arming
-        protocols: list[Any] = []
-        if opts.protocol == "cued-holds":
-            from igate.gesture.labels import GESTURES
-            from igate.runtime.protocols import CuedHoldProtocol
-
-            holds = CuedHoldProtocol(seed=cfg.run.seed, classes=_vocabulary(classifier, GESTURES),
-                                     rounds=opts.holds_rounds, say=say)
-            protocols.append(holds)
-        if script is not None:
-            from igate.runtime.protocols import ScriptedTrials
-
-            protocols.append(ScriptedTrials(script))
-        ui = _OperatorUi(view=view, window=window, protocols=protocols, holds=holds,
-                         rearm_step_pct=opts.rearm_step_pct)
-        session = FlightSession(
-            cfg, clock=clock, source=source, perception=perception, classifier=classifier,
-            classifier_name=name, run=run, identity=identity, rc=rc, drive_rc=link is None,
-            link=link, narrator=narrator, expect_telemetry=link is not None,
-            telemetry_logger=telemetry if link is not None else None,
-            on_frame=ui.on_frame, on_step=ui.on_step,
-        )
-        rc.on_record = session.on_rc_record  # one commands row per transmission
-        if session_hook is not None:
-            session_hook(session)
-
-        # 5. arm
-        if link is not None and not opts.no_takeoff:
-            say("taking off")
-            run.write("events", {"t": clock.now(), "kind": "takeoff", "detail": ""})
-            link.takeoff()
-        say("flying: Ctrl-C lands" + ("" if opts.headless else "; " + _keys_help()))
-        for p in protocols:
-            p.start(run, session.t_start)
-        session.run_loop(max_duration_s=opts.max_duration_s,
-                         until=(lambda: holds.done(clock.now())) if holds is not None else None)
-    except KeyboardInterrupt:
-        # Any phase after the run directory exists: connecting, enrolling, inside
-        # link.takeoff() (its ~2.7 s), flying.  The shutdown below lands.
-        interrupted = True
-        say("interrupted (Ctrl-C / SIGTERM): landing")
-        run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
-    finally:
-        if guard is not None:
-            guard.shield()  # from here on a signal cannot abort the landing below
-        if holds is not None:
-            try:
-                from igate.runtime.protocols import HOLDS_FILE
-
-                holds.write_holds_csv(run.path / HOLDS_FILE)
-            except Exception as e:
-                log.warning("could not write the hold records: %s", e)
-        if window is not None:
-            window.close()
-        if session is not None:
-            session.action_done(timeout_s=25.0)
-        landing = _shutdown(run, session=session, link=link, emulator=emulator, worker=worker,
-                            perception=perception, narrator=narrator, source=source, clock=clock,
-                            cfg=cfg, interrupted=interrupted)
-        if recorder is not None:
-            recorder.close()
+            # 5. arm
+            if link is not None and not opts.no_takeoff:
+                say("taking off")
+                run.write("events", {"t": clock.now(), "kind": "takeoff", "detail": ""})
+                link.takeoff()
+            say("flying: Ctrl-C lands" + ("" if opts.headless else "; " + _keys_help()))
+            for p in protocols:
+                p.start(run, session.t_start)
+            session.run_loop(max_duration_s=opts.max_duration_s,
+                             until=(lambda: holds.done(clock.now())) if holds is not None else None)
+        except KeyboardInterrupt:
+            # Any phase after the run directory exists: connecting, enrolling, inside
+            # link.takeoff() (its ~2.7 s), flying.  The stack's landing below lands.
+            parts.interrupted = True
+            say("interrupted (Ctrl-C / SIGTERM): landing")
+            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
+        finally:
+            if guard is not None:
+                guard.shield()  # from here on a signal cannot abort the landing
+    landing = parts.landing
     if landing is not None and not landing.landed:
         raise LandingUnconfirmed(f"landing not confirmed: {landing.detail or landing.outcome} "
                                  f"({landing.attempts} land attempts); see {run.path}/events.csv")
@@ -532,20 +581,12 @@ def _LinkSource(link: Any):  # noqa: N802 - the old name (igate enrol --camera d
     return src
 
 
-def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None],
+def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str], None], emulator: Any = None,
              state_tap: Any = None, video_tap: Any = None, command_tap: Any = None):
     from igate.drone.link import LinkError, TelloLink
 
-    emulator = None
     overrides: dict[str, Any] = {}
-    if opts.drone == "emulator":
-        emulator = opts.emulator
-        if emulator is None:
-            from igate.demo.scene import fly_scene
-
-            scene, script = fly_scene(clock=clock)
-            emulator = start_local_emulator(clock=clock, scene=scene)
-            script.emulator = emulator
+    if emulator is not None:  # injected by the CLI, the demo or a test: runtime never builds one
         overrides = dict(drone_ip=emulator.ip, local_ip="127.0.0.1",
                          command_port=emulator.command_address[1],
                          state_port=emulator.drone.state_port, video_port=emulator.drone.video_port)
@@ -564,33 +605,10 @@ def _connect(cfg: Config, opts: FlyOptions, *, clock: Clock, say: Callable[[str]
         link.streamon()
     except BaseException as e:  # a LinkError, or an interrupt while connecting: nothing has taken off
         link.close()
-        if emulator is not None and opts.emulator is None:
-            emulator.stop()
         if isinstance(e, LinkError):
             raise FlyError(f"cannot connect to the drone: {e}") from None
         raise
-    return link, emulator
-
-
-def free_udp_port(ip: str = "127.0.0.1") -> int:
-    """A currently free UDP port on ``ip`` (for a loopback emulator's state/video)."""
-    import socket
-
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        s.bind((ip, 0))
-        return int(s.getsockname()[1])
-
-
-def start_local_emulator(*, clock: Clock = SYSTEM_CLOCK, ip: str = "127.0.0.2", **kw: Any):
-    """An emulator on loopback ``ip`` with an ephemeral command port and free
-    state/video ports on 127.0.0.1 (so several can run side by side)."""
-    from igate.emulator.server import Emulator
-
-    kw.setdefault("state_port", free_udp_port())
-    kw.setdefault("video_port", free_udp_port())
-    emu = Emulator(ip=ip, command_port=0, clock=clock, **kw)
-    emu.start()
-    return emu
+    return link
 
 
 def _narrator(cfg: Config, run: Any, clock: Clock):
@@ -609,63 +627,55 @@ def _airborne(link: Any) -> bool:
     return st is not None and st.state.h > 10
 
 
-def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, perception: Any,
-              narrator: Any, source: Any, clock: Clock, cfg: Config, interrupted: bool) -> Any:
-    """Land if the aircraft may be off the ground, then close everything; returns the
-    landing's :class:`~igate.drone.landing.LandingOutcome` (None: no landing was needed)."""
+def _land_at_shutdown(run: Any, parts: _Parts, cfg: Config, clock: Clock) -> None:
+    """Land if the aircraft may be off the ground (once; registered twice on the stack)."""
     from igate.drone.landing import LandingPolicy, land_until_down
 
-    summary: dict[str, Any] = {"t_end": clock.now()}
-    landing = None
+    link, session = parts.link, parts.session
+    if parts.landed or link is None:
+        return
+    parts.landed = True
     try:
-        if link is not None and link.connected:
-            try:
-                if session is not None and not session.landing_done(timeout_s=0.0):
-                    session.landing_done(timeout_s=25.0)  # a failsafe landing under way finishes first
-                # A takeoff sent (maybe still in progress: h <= 10 cm for its first second),
-                # height in telemetry, or an interrupt: land, retried until down (bounded).
-                if interrupted or link.last_motion is not None or _airborne(link):
-                    watch_first = link.last_motion is None or link.last_motion[0] != "takeoff"
-                    run.write("events", {"t": clock.now(), "kind": "land",
-                                         "detail": "shutdown: land until down" + (" (interrupt)" if interrupted else "")})
-                    landing = land_until_down(
-                        link, policy=LandingPolicy.from_config(cfg.link), clock=clock, watch_first=watch_first,
-                        event=lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind,
-                                                                        "detail": f"shutdown: {detail}"}))
-                    summary["landing"] = {"outcome": landing.outcome, "attempts": landing.attempts,
-                                          "refusals": landing.refusals, "elapsed_s": landing.elapsed_s}
-            except Exception as e:
-                log.error("land at shutdown failed: %s", e)
-                run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
-            if session is not None:
-                session.log_link(clock.now())
+        if not link.connected:
+            return
+        if session is not None and not session.landing_done(timeout_s=0.0):
+            session.landing_done(timeout_s=25.0)  # a failsafe landing under way finishes first
+        # A takeoff sent (maybe still in progress: h <= 10 cm for its first second),
+        # height in telemetry, or an interrupt: land, retried until down (bounded).
+        if parts.interrupted or link.last_motion is not None or _airborne(link):
+            watch_first = link.last_motion is None or link.last_motion[0] != "takeoff"
+            run.write("events", {"t": clock.now(), "kind": "land",
+                                 "detail": "shutdown: land until down" + (" (interrupt)" if parts.interrupted else "")})
+            parts.landing = land_until_down(
+                link, policy=LandingPolicy.from_config(cfg.link), clock=clock, watch_first=watch_first,
+                event=lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind,
+                                                                "detail": f"shutdown: {detail}"}))
+    except Exception as e:
+        log.error("land at shutdown failed: %s", e)
+        run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
     finally:
-        for obj, how in ((narrator, "close"), (worker, "close"), (perception, "close"), (source, "close"),
-                         (link, "close")):
-            if obj is not None:
-                try:
-                    getattr(obj, how)()
-                except Exception as e:  # never hang or crash on the way out
-                    log.warning("shutdown: %s.%s failed: %s", type(obj).__name__, how, e)
-        if emulator is not None:
-            try:
-                emulator.stop()
-            except Exception as e:
-                log.warning("shutdown: emulator stop failed: %s", e)
         if session is not None:
-            c = session.counters
-            summary.update({"frames": c.frames, "decisions": c.decisions, "rc_sends": c.rc_sends,
-                            "ticks_without_frame": c.ticks_without_frame, "telemetry_rows": c.telemetry_rows,
-                            "embed_submissions": c.embed_submissions, "embed_results": c.embed_results,
-                            "mode_counts": c.mode_counts})
-        if link is not None:
-            summary.update({"video_reconnects": link.video_reconnects,
-                            "link_rehandshakes": link.link_rehandshakes})
-        if worker is not None:
-            st = worker.stats
-            summary["embedder"] = {"submissions": st.submissions, "results": st.results,
-                                   "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
-                                   "pending_replaced": st.pending_replaced}
-        run.write_summary(summary)
-        run.close()
-    return landing
+            session.log_link(clock.now())
+
+
+def _summary(clock: Clock, parts: _Parts) -> dict[str, Any]:
+    summary: dict[str, Any] = {"t_end": clock.now()}
+    session, link, worker, landing = parts.session, parts.link, parts.worker, parts.landing
+    if landing is not None:
+        summary["landing"] = {"outcome": landing.outcome, "attempts": landing.attempts,
+                              "refusals": landing.refusals, "elapsed_s": landing.elapsed_s}
+    if session is not None:
+        c = session.counters
+        summary.update({"frames": c.frames, "decisions": c.decisions, "rc_sends": c.rc_sends,
+                        "ticks_without_frame": c.ticks_without_frame, "telemetry_rows": c.telemetry_rows,
+                        "embed_submissions": c.embed_submissions, "embed_results": c.embed_results,
+                        "mode_counts": c.mode_counts})
+    if link is not None:
+        summary.update({"video_reconnects": link.video_reconnects,
+                        "link_rehandshakes": link.link_rehandshakes})
+    if worker is not None:
+        st = worker.stats
+        summary["embedder"] = {"submissions": st.submissions, "results": st.results,
+                               "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
+                               "pending_replaced": st.pending_replaced}
+    return summary

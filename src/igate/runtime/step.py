@@ -61,11 +61,6 @@ class Telemetry:
     t_rx: float | None
     airborne: bool
 
-    NONE: "Telemetry" = None  # type: ignore[assignment]  # set below
-
-
-Telemetry.NONE = Telemetry(battery_pct=None, t_rx=None, airborne=False)
-
 
 @dataclass(frozen=True)
 class Setpoint:
