@@ -139,7 +139,7 @@ def test_pause_sends_nothing_and_resume_continues():
 def test_invalid_setpoints_raise_clear_errors():
     clk = FakeClock(0.0)
     s, _ = make(clk)
-    with pytest.raises(RcError, match="pitch must be in -100..100, got 101"):
+    with pytest.raises(RcError, match="pitch must be an int in -100..100, got 101"):
         s.set_setpoint(roll=0, pitch=101, throttle=0, yaw=0, t_setpoint=0.0)
     with pytest.raises(RcError, match="yaw must be an int"):
         RcSetpoint(0, 0, 0, 1.5, 0.0)  # type: ignore[arg-type]

@@ -111,3 +111,56 @@ def test_control_never_imports_the_narrator():
         if hits or "igate.narrator" in f.read_text(encoding="utf-8"):
             readers[str(f.relative_to(SRC))] = hits or ["(mentioned by name)"]
     assert readers == {}, f"control reads narrator output: {readers}"
+
+
+# ---------------------------------------------------------------- the rest of the import graph (issue 15)
+
+
+def _reach(package: str) -> dict[str, list[str]]:
+    files = sorted((SRC / package).rglob("*.py"))
+    assert files, f"igate.{package} has no modules"
+    return _closure(files)
+
+
+def _bad(chains: dict[str, list[str]], forbidden: tuple[str, ...]) -> dict[str, list[str]]:
+    return {m: c for m, c in chains.items() if any(m == x or m.startswith(x + ".") for x in forbidden)}
+
+
+def test_runtime_never_imports_the_demo_or_the_emulator():
+    """The CLI and the demo inject the emulator and its scene; the runtime reaches neither
+    (transitively: through any igate module it imports)."""
+    chains = _reach("runtime")
+    assert "igate.runtime.step" in chains and "igate.drone.link" in chains
+    assert _bad(chains, ("igate.demo", "igate.emulator")) == {}
+
+
+def test_perception_never_imports_control():
+    assert _bad(_reach("perception"), ("igate.control",)) == {}
+
+
+def test_the_wire_protocol_never_imports_sockets():
+    tree = ast.parse((SRC / "drone" / "protocol.py").read_text(encoding="utf-8"))
+    names = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+    assert not names & {"socket", "socketserver", "asyncio"}
+    assert _bad(_closure([SRC / "drone" / "protocol.py"]), ("igate.drone.link", "igate.drone.state",
+                                                           "igate.drone.video", "igate.drone.rc")) == {}
+
+
+def test_src_never_imports_tests():
+    hits = {}
+    for f in sorted(SRC.rglob("*.py")):
+        tree = ast.parse(f.read_text(encoding="utf-8"))
+        for n in ast.walk(tree):
+            mods = [a.name for a in n.names] if isinstance(n, ast.Import) else (
+                [n.module or ""] if isinstance(n, ast.ImportFrom) and not n.level else [])
+            bad = [m for m in mods if m == "tests" or m.startswith("tests.") or m in ("conftest", "shared_testdata")]
+            if bad:
+                hits[str(f.relative_to(SRC))] = bad
+    assert hits == {}
+
+
+def test_the_frame_contract_and_vocabulary_are_neutral():
+    """igate.frames (the frame contract) depends on no role package."""
+    chains = _closure([SRC / "frames.py"])
+    assert _bad(chains, ("igate.drone", "igate.camera", "igate.perception", "igate.runtime", "igate.control")) == {}

@@ -24,11 +24,10 @@ from typing import Final
 
 from igate.gesture.labels import GESTURES, NONE
 
-RC_LIMIT: Final[int] = 100  # the SDK's range for every rc axis
+from igate.vocab import RC_LIMIT, RcRangeError, check_rc_axis  # noqa: E402  (one RC range check)
 
-
-class RcCommandError(ValueError):
-    """An RC axis that is not an int in -100..100 (or a non-finite value to clamp)."""
+#: The one error type of an RC axis (igate.vocab): out of range, not an int, not finite.
+RcCommandError = RcRangeError
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,11 +41,7 @@ class RcCommand:
 
     def __post_init__(self) -> None:
         for name in ("roll", "pitch", "throttle", "yaw"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or not -RC_LIMIT <= v <= RC_LIMIT:
-                raise RcCommandError(
-                    f"RcCommand.{name}: expected an int in -{RC_LIMIT}..{RC_LIMIT}, got {v!r}"
-                )
+            check_rc_axis(name, getattr(self, name), where="RcCommand.")
 
     @classmethod
     def clamped(

@@ -30,6 +30,7 @@ cm, angles deg, speeds cm/s; state ``tof``/``h`` cm, ``baro`` m (float),
 
 from __future__ import annotations
 
+from igate.vocab import RC_LIMIT
 import math
 import numbers
 import re
@@ -144,7 +145,7 @@ _DEG = _Int(1, 360, "angle (deg)")
 _XYZ = _Int(-500, 500, "coordinate (cm)")
 _GO_SPEED = _Int(10, 100, "speed (cm/s)")
 _CURVE_SPEED = _Int(10, 60, "speed (cm/s)")
-_RC = _Int(-100, 100, "rc value")
+_RC = _Int(-RC_LIMIT, RC_LIMIT, "rc value")  # the wire text; RcCommand/RcSetpoint: igate.vocab.check_rc_axis
 # Mission pads m1..m8; SDK 3.0 adds m-1 (nearest pad) and m-2 (the other camera).
 _MID = _Choice(tuple(f"m{i}" for i in range(1, 9)) + ("m-1", "m-2"), "mission pad")
 _PORT = _Int(1025, 65535, "port")

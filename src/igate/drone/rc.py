@@ -43,6 +43,8 @@ import threading
 from dataclasses import dataclass
 from typing import Callable
 
+from igate.vocab import RcRangeError, check_rc_axis
+
 from igate.threads import join_bounded
 from igate.clock import SYSTEM_CLOCK, Clock, is_real_time, real_seconds
 from igate.drone.protocol import format_command
@@ -54,16 +56,12 @@ ZERO_RC: RcValues = (0, 0, 0, 0)
 _FUTURE_TOLERANCE_S = 0.01  # setpoints stamped by another thread a hair after our now()
 
 
-class RcError(ValueError):
-    """An invalid RC setpoint (names the axis and the allowed range)."""
+#: The one error type of an RC axis (igate.vocab.RcRangeError).
+RcError = RcRangeError
 
 
 def _check_axis(name: str, v: object) -> int:
-    if isinstance(v, bool) or not isinstance(v, int):
-        raise RcError(f"rc {name} must be an int in -100..100, got {v!r}")
-    if not -100 <= v <= 100:
-        raise RcError(f"rc {name} must be in -100..100, got {v}")
-    return v
+    return check_rc_axis(name, v, where="rc ")
 
 
 @dataclass(frozen=True, slots=True)

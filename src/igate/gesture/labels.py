@@ -13,19 +13,8 @@ for the SVM whatever static pose the training data cued.
 
 from __future__ import annotations
 
-from igate.errors import UserError
+# The vocabulary lives in igate.vocab (outside control/ and drone/ so the narrator may
+# import it); this module re-exports the gesture half so existing imports keep working.
+from igate.vocab import ALL_LABELS, GESTURES, NONE, LabelError, check_label
 
-GESTURES: tuple[str, ...] = ("CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK")
-NONE: str = "none"
-ALL_LABELS: tuple[str, ...] = GESTURES + (NONE,)
-
-
-class LabelError(UserError, ValueError):
-    """A label outside the vocabulary."""
-
-
-def check_label(label: str, *, where: str = "label") -> str:
-    """Return ``label`` if it is one of :data:`GESTURES`, else raise :class:`LabelError`."""
-    if label not in GESTURES:
-        raise LabelError(f"{where}: unknown gesture label {label!r}; expected one of {', '.join(GESTURES)}")
-    return label
+__all__ = ["ALL_LABELS", "GESTURES", "NONE", "LabelError", "check_label"]

@@ -30,16 +30,8 @@ from typing import Any, Mapping
 from igate.gesture.labels import GESTURES
 from igate.narrator.errors import FactsError
 
-#: The arbiter's modes, highest priority first (igate.control.modes.PRIORITY).
-MODES: tuple[str, ...] = (
-    "BATTERY_FAILSAFE",
-    "LINK_LOST",
-    "VIDEO_STALE",
-    "GESTURE",
-    "FACE_FOLLOW",
-    "SEARCH",
-    "HOVER",
-)
+#: The arbiter's modes, highest priority first: the one vocabulary (igate.vocab).
+from igate.vocab import MODES  # noqa: E402
 
 _REASON_RE = re.compile(r"^[A-Za-z0-9_.:\-]{1,64}$")
 
