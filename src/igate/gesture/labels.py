@@ -22,32 +22,11 @@ for the SVM whatever static pose the training data cued.
 
 from __future__ import annotations
 
-from igate.errors import UserError
+# The vocabulary lives in igate.vocab (outside control/ and drone/ so the narrator may
+# import it); this module re-exports the gesture half so existing imports keep working.
+from igate.vocab import (
+    ALL_LABELS, GESTURES, NONE, NOT_A_COMMAND, OTHER, TRAIN_LABELS, LabelError, check_label, check_train_label,
+)
 
-GESTURES: tuple[str, ...] = ("CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK")
-OTHER: str = "OTHER"
-NONE: str = "none"
-#: Labels a session / training set may carry: the commands and the "not a gesture" class.
-TRAIN_LABELS: tuple[str, ...] = GESTURES + (OTHER,)
-#: Labels a classifier may output.
-ALL_LABELS: tuple[str, ...] = GESTURES + (OTHER, NONE)
-#: Outputs that never command motion and that the arbiter treats as "no reading".
-NOT_A_COMMAND: frozenset[str] = frozenset({OTHER, NONE})
-
-
-class LabelError(UserError, ValueError):
-    """A label outside the vocabulary."""
-
-
-def check_label(label: str, *, where: str = "label") -> str:
-    """Return ``label`` if it is one of :data:`GESTURES`, else raise :class:`LabelError`."""
-    if label not in GESTURES:
-        raise LabelError(f"{where}: unknown gesture label {label!r}; expected one of {', '.join(GESTURES)}")
-    return label
-
-
-def check_train_label(label: str, *, where: str = "label") -> str:
-    """Return ``label`` if it is one of :data:`TRAIN_LABELS` (a gesture or ``OTHER``)."""
-    if label not in TRAIN_LABELS:
-        raise LabelError(f"{where}: unknown gesture label {label!r}; expected one of {', '.join(TRAIN_LABELS)}")
-    return label
+__all__ = ["ALL_LABELS", "GESTURES", "NONE", "NOT_A_COMMAND", "OTHER", "TRAIN_LABELS", "LabelError",
+           "check_label", "check_train_label"]

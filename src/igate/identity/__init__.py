@@ -8,7 +8,7 @@ Modules (import what you need; nothing heavy is imported here):
   worker        EmbedderWorker: the embedder in a spawned process, latest-wins, non-blocking
   gate          SchmittGate: Eq. 2 + freshness (Delta_max) + absence close; GateState records
   enrol         enrol() -> Template (memory only: refuses pickling/copy, prints no components)
-  live          LiveIdentity: worker + template + gate, one step per control tick
+  live          IdentityStep: worker + template + gate, one step per frame/tick (+ RecordedIdentityStep)
 
 Offline evaluation (evaluate, calibrate, sweep, ...) lives in igate.analysis.faces.
 """
