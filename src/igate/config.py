@@ -257,6 +257,67 @@ class RunConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """Face and hand tracks (igate/perception/tracks.py) and per-track identity (igate/identity/tracks.py).
+
+    Sizes are in the detection's own size (face-box width for faces, palm length wrist-to-middle-MCP
+    for hands), so the limits do not depend on range.  A track ends (and never comes back: a rejoin is
+    a new id, which must reach tau_on again) on a gap or on a jump beyond these limits.
+    """
+
+    # Faces run every 4th frame (133 ms at 30 fps; ~0.48 s at the paper's 8.4 fps in flight):
+    # 0.6 s survives one missed detection at 30 fps and none at 8.4 fps.
+    face_max_gap_s: float = _f(0.6, float, "a face track ends when unmatched for longer than this", lo=0.0, lo_open=True)
+    # 1 m/s sideways at 1.3 m in the emulator's 39 deg field is ~6 face widths/s: 0.8 fw per 133 ms.
+    face_max_jump_widths: float = _f(1.0, float, "largest face-centre move between two matched detections, in face widths", lo=0.0, lo_open=True)
+    face_max_scale_ratio: float = _f(1.5, float, "largest face-width ratio between two matched detections", lo=1.0, lo_open=True)
+    # Hands run every 2nd frame; 0.5 s = hand_retrack_gap_s = gesture_max_age_s (one missed inference at 8.4 fps).
+    hand_max_gap_s: float = _f(0.5, float, "a hand track ends when unmatched for longer than this", lo=0.0, lo_open=True)
+    # A palm (wrist to middle MCP) is ~0.09 m: 2 palms per 67 ms is ~2.7 m/s, faster than a gesture.
+    hand_max_jump_sizes: float = _f(2.0, float, "largest wrist move between two matched readings, in palm lengths", lo=0.0, lo_open=True)
+    hand_max_scale_ratio: float = _f(1.6, float, "largest palm-length ratio between two matched readings", lo=1.0, lo_open=True)
+    # Authorization rides on the track between embeddings but lapses when its last confirming
+    # (>= tau_on) fresh score is older than this: a swap the tracker merges keeps her
+    # authorization for at most 2.0 s (= identity.gate_absence_close_s, today's bound).
+    operator_confirm_max_age_s: float = _f(2.0, float, "operator track: authorization lapses this long after its last fresh score >= tau_on", lo=0.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class BindingConfig:
+    """Hand -> person binding (igate/binding.py); lengths in face widths (fw) of the candidate face.
+
+    Measured on 24 single-person real photos (shared images): wrist at dx -1.7..+3.1 fw and
+    dy -0.7..+2.7 fw from the face centre; palm length / face width 0.33..0.69.
+    """
+
+    # Reach envelope: an ellipse centred envelope_centre_dy_fw below the face centre (the
+    # shoulders), semi-axes reach_x_fw sideways, reach_up_fw up and reach_down_fw down.  An arm
+    # (shoulder to wrist ~0.6 m) is ~4 face widths of ~0.15 m.
+    envelope_centre_dy_fw: float = _f(1.0, float, "reach envelope centre below the face centre, face widths", lo=-5.0, hi=5.0)
+    reach_x_fw: float = _f(4.5, float, "reach envelope half-width, face widths", lo=0.0, lo_open=True)
+    reach_up_fw: float = _f(3.5, float, "reach envelope extent above its centre, face widths", lo=0.0, lo_open=True)
+    reach_down_fw: float = _f(5.0, float, "reach envelope extent below its centre, face widths", lo=0.0, lo_open=True)
+    # Same depth: palm length / face width was 0.33..0.69 on the photos; a hand held towards the
+    # camera is larger, one much smaller is behind the person (another, farther person's).
+    palm_face_ratio_min: float = _f(0.25, float, "smallest palm length / face width of a hand of that person", lo=0.0)
+    palm_face_ratio_max: float = _f(1.2, float, "largest palm length / face width of a hand of that person", lo=0.0, lo_open=True)
+    # Side: MediaPipe's label on the un-mirrored image puts a 'Right' hand on the image right of
+    # its face; one photo crossed the midline by 0.67 fw (thumbs_up).
+    cross_body_max_fw: float = _f(1.0, float, "a hand may cross its face's midline by at most this, face widths", lo=0.0)
+    min_handedness_score: float = _f(0.8, float, "the side test applies only when MediaPipe's handedness score is at least this", lo=0.0, hi=1.0)
+    # With one face in reach the binding's margin is its score; below this it is too close to the envelope's edge.
+    min_margin: float = _f(0.05, float, "smallest score margin over the next face for a binding", lo=0.0, hi=1.0)
+    # Body evidence (MediaPipe Pose, full model, on a region around each candidate face).
+    pose_enabled: bool = _f(True, bool, "run MediaPipe Pose where geometry is ambiguous (else: no command there)")
+    pose_nose_match_fw: float = _f(0.6, float, "a pose belongs to a face when its nose is within this of the face centre, face widths", lo=0.0, lo_open=True)
+    pose_wrist_match_fw: float = _f(0.6, float, "a pose wrist meets the hand's wrist within this, face widths", lo=0.0, lo_open=True)
+    pose_wrist_reject_fw: float = _f(1.5, float, "every other candidate's pose wrist must be at least this far, face widths", lo=0.0, lo_open=True)
+    pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
+    # Region around a face track given to Pose: the reach envelope plus margin (face widths).
+    pose_region_margin_fw: float = _f(1.0, float, "margin added around the reach envelope for the pose region, face widths", lo=0.0)
+
+
+@dataclass(frozen=True)
 class Config:
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
     gesture: GestureConfig = field(default_factory=GestureConfig)
@@ -265,6 +326,8 @@ class Config:
     link: LinkConfig = field(default_factory=LinkConfig)
     narrator: NarratorConfig = field(default_factory=NarratorConfig)
     run: RunConfig = field(default_factory=RunConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+    binding: BindingConfig = field(default_factory=BindingConfig)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -394,6 +457,17 @@ def _cross_check(obj: Any, prefix: str) -> None:
             raise ConfigError(
                 f"invalid configuration value for {prefix + 'backend'!r}: {b!r}; expected "
                 "'template', 'embedded', 'gguf:PATH' or 'openai:URL'"
+            )
+    if isinstance(obj, BindingConfig):
+        if obj.palm_face_ratio_min >= obj.palm_face_ratio_max:
+            raise ConfigError(
+                f"invalid configuration value for {prefix + 'palm_face_ratio_min'!r}: {obj.palm_face_ratio_min}; "
+                f"expected below {prefix + 'palm_face_ratio_max'} ({obj.palm_face_ratio_max})"
+            )
+        if obj.pose_wrist_match_fw >= obj.pose_wrist_reject_fw:
+            raise ConfigError(
+                f"invalid configuration value for {prefix + 'pose_wrist_match_fw'!r}: {obj.pose_wrist_match_fw}; "
+                f"expected below {prefix + 'pose_wrist_reject_fw'} ({obj.pose_wrist_reject_fw})"
             )
 
 

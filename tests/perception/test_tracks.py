@@ -1,0 +1,198 @@
+"""Face and hand tracks: Hypothesis invariants of the tracker and known answers on real video.
+
+Cost: ~6 s (one pass of face detection + hands over the 195-frame test video at 640x360,
+cached for the module).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from igate.config import Config
+from igate.perception.tracks import (
+    END_GAP,
+    END_JUMP,
+    END_RESET,
+    Geometry,
+    TrackLimits,
+    Tracker,
+    face_tracker,
+    hand_tracker,
+)
+from shared_testdata import MEDIAPIPE_WARNINGS, small_video_frames
+
+pytestmark = MEDIAPIPE_WARNINGS
+
+LIMITS = TrackLimits(max_gap_s=0.5, max_jump_sizes=1.0, max_scale_ratio=1.5)
+
+
+def _geo(d: tuple[float, float, float]) -> Geometry:
+    x, y, s = d
+    return Geometry(centre_px=(x, y), size_px=s, box_px=(x - s / 2, y - s / 2, x + s / 2, y + s / 2))
+
+
+# --------------------------------------------------------------------------- invariants
+
+detection = st.tuples(st.floats(0, 600), st.floats(0, 400), st.floats(10, 80))
+frames = st.lists(
+    st.tuples(st.floats(0.0, 0.8), st.lists(detection, max_size=4)),  # (dt since last frame, detections)
+    min_size=1,
+    max_size=40,
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(frames)
+def test_ids_never_reused_and_no_track_survives_a_jump_or_gap(seq) -> None:
+    tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
+    t = 0.0
+    last_obs: dict[int, tuple[float, Geometry]] = {}
+    dead: set[int] = set()
+    max_id = 0
+    for dt, dets in seq:
+        t += dt
+        before = {tk.id for tk in tr.tracks}
+        up = tr.update(dets, now=t)
+        after = {tk.id for tk in up.tracks}
+        assert not (after & dead), "an ended id came back"
+        dead |= before - after
+        assert {i for i, _ in up.ended} == before - after
+        if up.started:  # nothing unmatched coasts beside a newcomer
+            assert set(up.matched) | set(up.started) == after
+        for tid in up.started:
+            assert tid > max_id, "a new track must get a fresh id"
+            max_id = tid
+        assert len(set(up.assignment)) == len(dets), "one detection per track per frame"
+        for j, tid in enumerate(up.assignment):
+            g = _geo(dets[j])
+            if tid in last_obs and tid not in up.started:
+                t_prev, g_prev = last_obs[tid]
+                # the association never carries an id across a jump or a gap
+                assert LIMITS.allows(g_prev, g), (g_prev, g)
+                assert t - t_prev <= LIMITS.max_gap_s
+            last_obs[tid] = (t, g)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(0, 500), st.floats(0, 300), st.floats(10, 80), st.floats(1.0001, 20.0), st.floats(0, 6.283))
+def test_a_jump_beyond_the_limit_always_ends_the_track(x, y, s, k, angle) -> None:
+    tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
+    first = tr.update([(x, y, s)], now=0.0).assignment[0]
+    d = k * LIMITS.max_jump_sizes * s
+    moved = (x + d * np.cos(angle), y + d * np.sin(angle), s)
+    up = tr.update([moved], now=0.1)
+    assert up.assignment[0] != first  # a new id ...
+    assert (first, END_JUMP) in up.ended  # ... and the old track ended on the same update
+    assert first not in {tk.id for tk in up.tracks}
+
+
+def test_time_going_backwards_ends_every_track() -> None:
+    tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
+    a = tr.update([(10, 10, 20)], now=5.0).assignment[0]
+    up = tr.update([(10, 10, 20)], now=1.0)
+    assert (a, END_RESET) in up.ended and up.assignment[0] != a
+
+
+def test_limits_refuse_nonsense() -> None:
+    with pytest.raises(ValueError):
+        TrackLimits(max_gap_s=0.0, max_jump_sizes=1.0, max_scale_ratio=1.5)
+    with pytest.raises(ValueError):
+        TrackLimits(max_gap_s=0.5, max_jump_sizes=1.0, max_scale_ratio=1.0)
+
+
+def test_two_crossing_tracks_keep_their_ids_by_assignment() -> None:
+    # Two faces 1.5 sizes apart moving towards each other by 0.4 sizes per frame: the
+    # optimal assignment keeps each id on its own face (a greedy nearest-first matcher
+    # would also do here; the point is the ids follow the motion).
+    tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
+    up = tr.update([(100, 100, 40), (160, 100, 40)], now=0.0)
+    a, b = up.assignment
+    for k in range(1, 4):
+        up = tr.update([(160 - 8 * k, 100, 40), (100 + 8 * k, 100, 40)], now=0.1 * k)
+        assert up.assignment == (b, a)
+
+
+# --------------------------------------------------------------------------- real video
+
+
+@pytest.fixture(scope="module")
+def video_detections():
+    """Faces and hands of every frame of the shared video (640x360, 25 fps), computed once."""
+    from igate.perception.faces import FaceDetector
+    from igate.perception.hands import HandDetector
+
+    out = []
+    with FaceDetector() as fd, HandDetector(max_num_hands=1) as hd:  # one hand in the clip; 2 re-runs palm detection every frame
+        for f in small_video_frames():
+            out.append((f.t_rx, f.image_bgr.shape[1::-1], fd.detect(f), hd.detect(f)))
+    return out
+
+
+def test_the_womans_face_is_one_track_through_the_video(video_detections) -> None:
+    tr = face_tracker(Config())
+    ids = set()
+    for t, _, faces, _ in video_detections:
+        up = tr.update(faces, now=t)
+        ids |= set(up.assignment)
+    n_with_face = sum(1 for _, _, faces, _ in video_detections if faces)
+    assert n_with_face > 150
+    assert len(ids) == 1  # one person, one id, for the whole clip
+
+
+def test_a_detection_gap_longer_than_the_limit_is_a_new_face_track(video_detections) -> None:
+    cfg = Config()
+    tr = face_tracker(cfg)
+    ids_before, ids_after, ended = set(), set(), []
+    t_cut = video_detections[80][0]
+    for t, _, faces, _ in video_detections:
+        if t_cut <= t < t_cut + cfg.tracking.face_max_gap_s + 0.1:  # nothing detected for 0.7 s
+            continue
+        up = tr.update(faces, now=t)
+        ended += up.ended
+        (ids_before if t < t_cut else ids_after).update(up.assignment)
+    assert len(ids_before) == 1 and len(ids_after) == 1 and ids_before != ids_after
+    assert ended and ended[0] == (next(iter(ids_before)), END_GAP)
+
+
+def test_a_jump_of_the_face_is_a_new_track(video_detections) -> None:
+    """Shift the detections by 1.5 face widths from frame 100 on (another person taking her place)."""
+    from dataclasses import replace
+
+    tr = face_tracker(Config())
+    ids = []
+    for k, (t, _, faces, _) in enumerate(video_detections):
+        if k >= 100:
+            faces = [replace(f, box_norm=(f.box_norm[0] + 1.5 * f.box_norm[2], *f.box_norm[1:])) for f in faces]
+        up = tr.update(faces, now=t)
+        ids.append((k, set(up.assignment)))
+    before = set().union(*(s for k, s in ids if k < 100))
+    after = set().union(*(s for k, s in ids if k >= 100))
+    assert len(before) == 1 and len(after) == 1 and not (before & after)
+
+
+def test_the_hand_is_one_track_while_it_is_up(video_detections) -> None:
+    wh = video_detections[0][1]
+    tr = hand_tracker(Config(), image_wh_px=wh)
+    per_frame = []
+    for t, _, _, hands in video_detections:
+        up = tr.update(hands, now=t)
+        per_frame.append(up.assignment)
+    ids = [a for frame in per_frame[60:] for a in frame]
+    assert len(ids) > 100
+    # MediaPipe loses the hand briefly a few times; with the 0.5 s gap a long-held hand keeps
+    # its id: the most common id covers nearly all readings.
+    top = max(set(ids), key=ids.count)
+    assert ids.count(top) / len(ids) > 0.9
+
+
+def test_per_track_state_lives_and_dies_with_its_track() -> None:
+    tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
+    up = tr.update([(10, 10, 20)], now=0.0)
+    up.tracks[0].state["ema"] = 42
+    up = tr.update([(12, 10, 20)], now=0.1)
+    assert up.tracks[0].state == {"ema": 42}
+    up = tr.update([(12, 10, 20)], now=1.0)  # after the gap: a new track, a fresh slot
+    assert up.tracks[0].state == {} and up.tracks[0].id == 2
