@@ -307,11 +307,21 @@ class BindingConfig:
     min_handedness_score: float = _f(0.8, float, "the side test applies only when MediaPipe's handedness score is at least this", lo=0.0, hi=1.0)
     # With one face in reach the binding's margin is its score; below this it is too close to the envelope's edge.
     min_margin: float = _f(0.05, float, "smallest score margin over the next face for a binding", lo=0.0, hi=1.0)
+    # Geometry alone bound 8 of 225 real composite hands to the wrong person (bystanders whose
+    # face the detector missed): by default every new binding needs body evidence.
+    require_body_evidence: bool = _f(True, bool, "a new binding needs MediaPipe Pose evidence even with one face in reach")
+    # Pose runs once per hand track that is not yet bound; an unbound track is re-probed at most this often.
+    pose_retry_s: float = _f(0.5, float, "re-run Pose for a hand track that is still unbound at most this often", lo=0.0)
     # Body evidence (MediaPipe Pose, full model, on a region around each candidate face).
+    # Nose to face centre was <= 0.32 fw for 19 of 21 right poses on real composites; the
+    # poses that latched onto a neighbour's body had their nose 0.35-0.48 fw away.
     pose_enabled: bool = _f(True, bool, "run MediaPipe Pose where geometry is ambiguous (else: no command there)")
-    pose_nose_match_fw: float = _f(0.6, float, "a pose belongs to a face when its nose is within this of the face centre, face widths", lo=0.0, lo_open=True)
+    pose_nose_match_fw: float = _f(0.3, float, "a pose belongs to a face when its nose is within this of the face centre, face widths", lo=0.0, lo_open=True)
     pose_wrist_match_fw: float = _f(0.6, float, "a pose wrist meets the hand's wrist within this, face widths", lo=0.0, lo_open=True)
     pose_wrist_reject_fw: float = _f(1.5, float, "every other candidate's pose wrist must be at least this far, face widths", lo=0.0, lo_open=True)
+    # Right matches on real composites bent the wrist by <= 33 deg (mostly <= 25); a third of
+    # the wrong ones (another arm ending at the hand) pointed more than 60 deg away.
+    pose_max_forearm_angle_deg: float = _f(60.0, float, "largest angle between the pose forearm (elbow to wrist) and the hand (wrist to middle MCP), degrees", lo=0.0, hi=180.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
     # Region around a face track given to Pose: the reach envelope plus margin (face widths).
     pose_region_margin_fw: float = _f(1.0, float, "margin added around the reach envelope for the pose region, face widths", lo=0.0)

@@ -1,0 +1,303 @@
+"""``igate eval binding``: hand → person binding on composites of real photos of people.
+
+Two or three real people side by side (:mod:`igate.analysis.people_composites`), at face
+distances from overlapping (<= 1 face width) to far apart, plus a hand held in front of
+the other person's face.  Every person is in turn the enrolled operator (binding does
+not depend on who is enrolled, so each composite is bound once and scored once per
+operator).  On each composite the real detectors run (MediaPipe face detection, Hands with
+up to 4 hands, Pose only where :func:`igate.binding.bind_hands` finds geometry ambiguous),
+detections are matched to the known people and hands, and per distance bin:
+
+* ``bystander_bound_to_operator``: hands of a non-operator bound to the operator's face
+  track (target 0 in every bin: a bystander's hand commanding is the failure);
+* ``operator_bound``: the operator's own hands bound to her face track, overall and where
+  she is unambiguous (her wrist in her own reach envelope only; target >= 95%);
+* counts, with ``min_count`` per bin flagged when not met.
+
+Costs: binding per frame (pure, target <= 0.5 ms) and Pose per call are timed here too;
+``bench/binding.py`` times them side by side with the hand model.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from igate.analysis.people_composites import Composite, Person, load_people, place_hand_on_face, place_side_by_side
+from igate.binding import FaceRef, HandRef, bind_hands
+from igate.perception.tracks import face_geometry
+
+__all__ = ["BIN_EDGES_FW", "HandOutcome", "bind_composite", "distance_bin", "run_binding_eval", "summarize"]
+
+# Face-centre distance bins in face widths; "hand_on_face" is its own bin.
+BIN_EDGES_FW = (1.0, 2.0, 3.0, 4.5, 7.0)
+DISTANCES_FW = (0.8, 1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.5, 6.0, 8.0)
+HAND_ON_FACE = "hand_on_face"
+
+
+def distance_bin(d_fw: float) -> str:
+    lo = 0.0
+    for e in BIN_EDGES_FW:
+        if d_fw <= e:
+            return f"<= {e:g} fw" if lo == 0.0 else f"({lo:g}, {e:g}] fw"
+        lo = e
+    return f"> {BIN_EDGES_FW[-1]:g} fw"
+
+
+def bin_order() -> list[str]:
+    return [distance_bin(e) for e in BIN_EDGES_FW] + [distance_bin(BIN_EDGES_FW[-1] + 1), HAND_ON_FACE]
+
+
+@dataclass(frozen=True)
+class HandOutcome:
+    """One detected hand of a composite, judged with one person as the operator."""
+
+    composite: int
+    bin: str
+    operator: int  # person index
+    owner: int  # person index of the hand
+    operator_face_found: bool
+    bound_to: int | None  # person index of the face it was bound to (None: not bound)
+    detail: str
+    unambiguous: bool  # the wrist lay in exactly one face's reach envelope (its owner's)
+
+    @property
+    def bystander_to_operator(self) -> bool:
+        return self.owner != self.operator and self.bound_to == self.operator
+
+    @property
+    def operator_bound(self) -> bool:
+        return self.owner == self.operator and self.bound_to == self.operator
+
+
+def _match(points: Sequence[tuple[float, float]], truth: Sequence[tuple[int, tuple[float, float], float]],
+           *, radius_units: float) -> list[int | None]:
+    """Each detected point → the index of its truth (within radius_units of that truth's size) or None."""
+    from scipy.optimize import linear_sum_assignment  # noqa: PLC0415
+
+    if not points or not truth:
+        return [None] * len(points)
+    cost = np.array([[math.hypot(p[0] - c[0], p[1] - c[1]) / s for (_, c, s) in truth] for p in points])
+    rows, cols = linear_sum_assignment(cost)
+    out: list[int | None] = [None] * len(points)
+    for r, c in zip(rows, cols):
+        if cost[r, c] <= radius_units:
+            out[r] = int(c)
+    return out
+
+
+def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, pose_probe: Any | None, cfg: Any,
+                   timings: dict[str, list[float]] | None = None) -> dict[str, Any]:
+    """Detect, bind (Pose where needed) and match to the known people.  Returns per-hand facts."""
+    from igate.perception.types import Frame  # noqa: PLC0415
+
+    frame = Frame(seq=0, image_bgr=comp.image_bgr, t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
+    wh = (frame.width_px, frame.height_px)
+    faces = face_detector.detect(frame)
+    hands = hand_detector.detect(frame)
+    face_refs = [FaceRef(track_id=i + 1, centre_px=g.centre_px, width_px=g.size_px)
+                 for i, g in enumerate(face_geometry(f) for f in faces)]
+    hand_refs = [HandRef.from_reading(i + 1, h, wh) for i, h in enumerate(hands)]
+    t0 = time.perf_counter()
+    res = bind_hands(hand_refs, face_refs, cfg=cfg)
+    bind_ms = (time.perf_counter() - t0) * 1e3
+    pose_calls = 0
+    if res.pose_needed and pose_probe is not None and cfg.binding.pose_enabled:
+        ev = {}
+        for fr in face_refs:
+            if fr.track_id in res.pose_needed:
+                t1 = time.perf_counter()
+                ev[fr.track_id] = pose_probe.probe(comp.image_bgr, fr, cfg, other_faces=face_refs)
+                if timings is not None:
+                    timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
+                pose_calls += 1
+        t0 = time.perf_counter()
+        res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev)
+        bind_ms += (time.perf_counter() - t0) * 1e3
+    if timings is not None:
+        timings.setdefault("bind_ms", []).append(bind_ms)
+    face_truth, hand_truth = comp.face_truth(), comp.hand_truth()
+    face_idx = _match([f.centre_px for f in face_refs], face_truth, radius_units=0.5)
+    hand_idx = _match([h.wrist_px for h in hand_refs], hand_truth, radius_units=1.0)
+    face_person = {fr.track_id: (face_truth[i][0] if i is not None else None) for fr, i in zip(face_refs, face_idx)}
+    out_hands = []
+    for hr, i in zip(hand_refs, hand_idx):
+        if i is None:
+            continue  # a detection that matches no known hand (e.g. a fused pair): not scored
+        b = res.of(hr.track_id)
+        owner = hand_truth[i][0]
+        bound_person = face_person.get(b.face_track_id) if b.face_track_id is not None else None
+        unamb = len(b.candidates) == 1 and face_person.get(b.candidates[0]) == owner
+        out_hands.append({"owner": owner, "bound_to": bound_person, "bound_face_unmatched": b.bound and bound_person is None,
+                          "detail": b.detail, "unambiguous": unamb})
+    return {"faces_found": sorted(p for p in face_person.values() if p is not None), "hands": out_hands,
+            "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls}
+
+
+def _composites(people: list[Person], *, max_pairs: int, triples: int, seed: int) -> list[Composite]:
+    rng = np.random.default_rng(seed)
+    pairs = list(itertools.permutations(range(len(people)), 2))
+    rng.shuffle(pairs)
+    out = []
+    for a, b in pairs[:max_pairs]:
+        for d in DISTANCES_FW:
+            out.append(place_side_by_side([people[a], people[b]], distance_fw=d, front=int(rng.integers(0, 2))))
+        for hand in range(len(people[b].wrists_px)):
+            out.append(place_hand_on_face([people[a], people[b]], hand=hand))
+    idx = list(range(len(people)))
+    for _ in range(triples):
+        sel = rng.choice(idx, size=3, replace=False)
+        d = float(rng.choice(DISTANCES_FW[2:]))
+        out.append(place_side_by_side([people[i] for i in sel], distance_fw=d, front=int(rng.integers(0, 3))))
+    return out
+
+
+def summarize(outcomes: Sequence[HandOutcome], *, min_count: int) -> list[dict[str, Any]]:
+    rows = []
+    for name in bin_order():
+        o = [x for x in outcomes if x.bin == name]
+        byst = [x for x in o if x.owner != x.operator]
+        own = [x for x in o if x.owner == x.operator]
+        own_u = [x for x in own if x.unambiguous and x.operator_face_found]
+        n_b = sum(x.bystander_to_operator for x in byst)
+        rows.append({
+            "bin": name,
+            "bystander_hands": len(byst),
+            "bystander_bound_to_operator": n_b,
+            "bystander_rate": (n_b / len(byst)) if byst else None,
+            "operator_hands": len(own),
+            "operator_bound_rate": (sum(x.operator_bound for x in own) / len(own)) if own else None,
+            "operator_unambiguous_hands": len(own_u),
+            "operator_unambiguous_bound_rate": (sum(x.operator_bound for x in own_u) / len(own_u)) if own_u else None,
+            "min_count_met": len(byst) >= min_count and len(own) >= min_count,
+        })
+    return rows
+
+
+def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max_pairs: int = 40, triples: int = 20,
+                     min_count: int = 20, seed: int = 0, use_pose: bool = True) -> dict[str, Any]:
+    """The whole evaluation: composites, detection, binding, table (Markdown + JSON) and plot."""
+    from igate.errors import UserError  # noqa: PLC0415
+    from igate.perception._mp import solutions  # noqa: PLC0415
+    from igate.perception.faces import FaceDetector  # noqa: PLC0415
+    from igate.perception.hands import HandDetector  # noqa: PLC0415
+    from igate.perception.pose import PoseProbe  # noqa: PLC0415
+
+    paths = []
+    for d in photo_dirs:
+        d = Path(d)
+        if not d.is_dir():
+            raise UserError(f"{d}: expected a directory of photos (jpg, jpeg, png)")
+        paths += [p for p in d.rglob("*") if p.suffix.lower() in (".jpg", ".jpeg", ".png")]
+    if not paths:
+        raise UserError(f"{', '.join(map(str, photo_dirs))}: expected photos (jpg, jpeg, png); found none")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    seg = solutions().selfie_segmentation.SelfieSegmentation(model_selection=0)
+    with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=2) as hd1:
+        people = load_people(paths, face_detector=fd, hand_detector=hd1, segmenter=seg)
+    seg.close()
+    if len(people) < 3:
+        raise UserError(f"{', '.join(map(str, photo_dirs))}: expected photos of at least 3 people with a face and a hand; "
+                        f"found {len(people)}")
+    comps = _composites(people, max_pairs=max_pairs, triples=triples, seed=seed)
+    outcomes: list[HandOutcome] = []
+    timings: dict[str, list[float]] = {}
+    n_pose = 0
+    with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, \
+            PoseProbe() as pp:
+        for ci, comp in enumerate(comps):
+            r = bind_composite(comp, face_detector=fd, hand_detector=hd, pose_probe=pp if use_pose else None, cfg=cfg,
+                               timings=timings)
+            n_pose += r["pose_calls"]
+            b = HAND_ON_FACE if comp.scenario == "hand_on_face" else distance_bin(comp.distance_fw)
+            for op in range(len(comp.placements)):
+                for h in r["hands"]:
+                    outcomes.append(HandOutcome(composite=ci, bin=b, operator=op, owner=h["owner"],
+                                                operator_face_found=op in r["faces_found"], bound_to=h["bound_to"],
+                                                detail=h["detail"], unambiguous=h["unambiguous"]))
+    rows = summarize(outcomes, min_count=min_count)
+    def med(v: list[float]) -> float | None:
+        return float(np.median(v)) if v else None
+
+    summary = {
+        "people": len(people), "composites": len(comps), "hand_outcomes": len(outcomes), "min_count": min_count,
+        "pose_calls": n_pose, "pose_enabled": bool(use_pose and cfg.binding.pose_enabled),
+        "bind_ms_median": med(timings.get("bind_ms", [])), "bind_ms_p99": (float(np.percentile(timings["bind_ms"], 99))
+                                                                              if timings.get("bind_ms") else None),
+        "pose_ms_median": med(timings.get("pose_ms", [])),
+        "bystander_bound_to_operator_total": sum(r["bystander_bound_to_operator"] for r in rows),
+        "targets": {
+            "zero_bystander_hands_bound_in_every_bin": all(r["bystander_bound_to_operator"] == 0 for r in rows),
+            "operator_unambiguous_bound_ge_95pct": all(r["operator_unambiguous_bound_rate"] is None
+                                                       or r["operator_unambiguous_bound_rate"] >= 0.95 for r in rows),
+        },
+        "bins": rows,
+        "config_binding": asdict(cfg.binding),
+    }
+    (out_dir / "binding_eval.json").write_text(json.dumps(summary, indent=2))
+    (out_dir / "binding_eval.md").write_text(render_markdown(summary))
+    _plot(rows, out_dir / "binding_eval.png")
+    return summary
+
+
+def _pct(v: float | None) -> str:
+    return "–" if v is None else f"{100 * v:.1f}%"
+
+
+def render_markdown(s: dict[str, Any]) -> str:
+    pose_ms = "–" if s["pose_ms_median"] is None else f"{s['pose_ms_median']:.1f}"
+    bind_ms = "–" if s["bind_ms_median"] is None else f"{s['bind_ms_median']:.3f}"
+    L = [
+        "# Hand → person binding on composites of real photos",
+        "",
+        f"{s['people']} people, {s['composites']} composites, {s['hand_outcomes']} (hand, operator) outcomes; "
+        f"Pose {'on' if s['pose_enabled'] else 'off'} ({s['pose_calls']} calls, median {pose_ms} ms); "
+        f"binding median {bind_ms} ms per frame (excluding Pose).",
+        "",
+        "| distance between faces | bystander hands | bound to operator | operator hands | operator bound | "
+        f"unambiguous | unambiguous bound | n >= {s['min_count']} |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for r in s["bins"]:
+        L.append(f"| {r['bin']} | {r['bystander_hands']} | {r['bystander_bound_to_operator']} "
+                 f"({_pct(r['bystander_rate'])}) | {r['operator_hands']} | {_pct(r['operator_bound_rate'])} | "
+                 f"{r['operator_unambiguous_hands']} | {_pct(r['operator_unambiguous_bound_rate'])} | "
+                 f"{'yes' if r['min_count_met'] else 'NO'} |")
+    t = s["targets"]
+    L += ["", f"Targets: 0 bystander hands bound to the operator in every bin: "
+              f"**{'met' if t['zero_bystander_hands_bound_in_every_bin'] else 'NOT met'}**; operator's own hand bound "
+              f">= 95% where unambiguous: **{'met' if t['operator_unambiguous_bound_ge_95pct'] else 'NOT met'}**.", ""]
+    return "\n".join(L)
+
+
+def _plot(rows: list[dict[str, Any]], path: Path) -> None:
+    import matplotlib  # noqa: PLC0415
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+
+    names = [r["bin"] for r in rows]
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(9, 4))
+    val = lambda k: [np.nan if r[k] is None else 100 * r[k] for r in rows]  # noqa: E731
+    ax.bar(x - 0.27, val("bystander_rate"), 0.27, label="bystander hand bound to operator", color="tab:red")
+    ax.bar(x, val("operator_bound_rate"), 0.27, label="operator's hand bound (all)", color="tab:blue")
+    ax.bar(x + 0.27, val("operator_unambiguous_bound_rate"), 0.27, label="operator's hand bound (unambiguous)",
+           color="tab:green")
+    ax.axhline(95, color="tab:green", ls=":", lw=1)
+    ax.set_xticks(x, names, rotation=20, fontsize=8)
+    ax.set_ylabel("% of hands")
+    ax.set_ylim(0, 105)
+    ax.set_title("Hand → person binding vs distance between people (real photo composites)")
+    ax.legend(fontsize=7, loc="center right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

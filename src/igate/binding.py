@@ -1,0 +1,306 @@
+"""Hand → person binding: which face track (if any) a hand track belongs to.  Pure, fail closed.
+
+A gesture may command only when its hand is bound to the operator's face track
+(:mod:`igate.identity.tracks`) with a margin over every other face.  No binding, or an
+ambiguous one, is no command with reason ``hand_not_bound``.  All lengths are in face
+widths (fw) of the candidate face, so the rule does not depend on range; the constants are
+``config.binding`` (defaults measured on 24 single-person real photos, see BindingConfig).
+
+The rule, per hand track (wrist w, palm length p, MediaPipe handedness label) and face
+track (centre c, width f):
+
+1. **Geometry → candidates.**  Offset ``(dx, dy) = (w - c) / f``.  The face is a
+   candidate for the hand when all three hold:
+
+   * *reach envelope*: ``r = sqrt((dx / reach_x)^2 + ((dy - dy0) / reach_y)^2) <= 1``, an
+     ellipse centred ``dy0 = envelope_centre_dy_fw`` (1.0) below the face centre, with
+     ``reach_x = 4.5``, ``reach_y = 3.5`` above / ``5.0`` below its centre;
+   * *same depth*: ``palm_face_ratio_min (0.25) <= p / f <= palm_face_ratio_max (1.2)``;
+   * *side*: a hand labelled 'Right' (MediaPipe, un-mirrored image: it appears on the image
+     right of its face) has ``dx >= -cross_body_max_fw`` (1.0), a 'Left' one
+     ``dx <= +cross_body_max_fw``; applied only when the handedness score >= 0.8.
+
+   The geometric score is ``1 - r`` (1 at the envelope centre, 0 at its edge).
+2. **Temporal.**  A hand track bound on an earlier frame keeps its binding while both
+   tracks live and the face is still a candidate (evidence ``temporal``).  Tracks end on
+   gaps and jumps (:mod:`igate.perception.tracks`), so a binding never survives a
+   tracker's hand-over to a new id.
+3. **Body evidence decides a new binding.**  Geometry alone never binds: with two
+   candidates it is ambiguous by rule, and with one the hand may belong to a person whose
+   face was not detected (a cap, a profile, an occluded face): on real composites every
+   wrong geometric binding was such a bystander (``igate eval binding``).  MediaPipe Pose
+   on a region around each candidate face (:mod:`igate.perception.pose`) gives that
+   person's wrists.  A pose counts for a face only if its nose lies within
+   ``pose_nose_match_fw`` (0.3) of the face centre.  The hand is bound to the candidate
+   whose pose wrist (visibility >= 0.5) lies within ``pose_wrist_match_fw`` (0.6) of the
+   hand's wrist, when every other candidate's pose wrists are all at least
+   ``pose_wrist_reject_fw`` (1.5) away (a candidate without a pose counts as 0 fw away:
+   unknown is not evidence against it).  Score ``1 - d / match``, margin = (next
+   distance, or the reject radius when alone) - d, in fw.  Without pose evidence:
+   ``hand_not_bound`` (``ambiguous_geometry`` / ``needs_body_evidence``);
+   :attr:`BindResult.pose_needed` names the faces to run Pose on, so Pose runs only for
+   hands not yet bound (once per hand track while the binding holds, rule 2).
+4. ``require_body_evidence = false`` (not the default) restores geometry-only binding for
+   a single candidate (margin = its score, at least ``min_margin``): cheaper, and unsafe
+   next to people the face detector misses.
+5. **At most two hands per person**: three or more hands bound to one face unbind all
+   of them (``too_many_hands``).
+
+:func:`admit` is the gesture condition: the hand is bound, to the operator's track.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+__all__ = [
+    "R_BOUND",
+    "R_NOT_BOUND",
+    "R_NOT_OPERATOR",
+    "Binding",
+    "BindResult",
+    "FaceRef",
+    "HandRef",
+    "PoseEvidence",
+    "admit",
+    "bind_hands",
+    "geometry_score",
+]
+
+R_BOUND = "bound"
+R_NOT_BOUND = "hand_not_bound"  # no binding or an ambiguous one: no command
+R_NOT_OPERATOR = "hand_not_operator"  # bound, but to someone else (or nobody is the operator)
+
+# details of a binding (why it is, or is not)
+D_NO_FACE = "no_face_in_reach"
+D_LOW_MARGIN = "low_margin"
+D_AMBIGUOUS = "ambiguous_geometry"  # two or more envelopes hold the wrist, no body evidence yet
+D_NEEDS_BODY = "needs_body_evidence"  # one envelope holds it, no body evidence yet
+D_POSE_NO_MATCH = "pose_no_match"
+D_POSE_AMBIGUOUS = "pose_ambiguous"
+D_TOO_MANY = "too_many_hands"
+E_GEOMETRY, E_POSE, E_TEMPORAL, E_NONE = "geometry", "pose", "temporal", "none"
+
+
+@dataclass(frozen=True, slots=True)
+class FaceRef:
+    """A face track as binding sees it: pixels of the frame."""
+
+    track_id: int
+    centre_px: tuple[float, float]
+    width_px: float
+
+    @classmethod
+    def from_track(cls, track: Any) -> "FaceRef":
+        """From an :class:`igate.perception.tracks.Track` of faces (its latest detection's geometry)."""
+        g = track.geometry
+        return cls(track_id=int(track.id), centre_px=g.centre_px, width_px=float(g.size_px))
+
+
+@dataclass(frozen=True, slots=True)
+class HandRef:
+    """A hand track as binding sees it: wrist and palm length in pixels, MediaPipe's handedness."""
+
+    track_id: int
+    wrist_px: tuple[float, float]
+    palm_px: float
+    handedness: str
+    handedness_score: float
+    direction: tuple[float, float] | None = None  # unit vector wrist -> middle MCP (pixels); None: unknown
+
+    @classmethod
+    def from_reading(cls, track_id: int, hand: Any, image_wh_px: tuple[int, int]) -> "HandRef":
+        """From a :class:`igate.perception.types.HandReading` on an image of ``image_wh_px``."""
+        w, h = image_wh_px
+        lm = hand.landmarks_norm
+        wrist = (float(lm[0, 0] * w), float(lm[0, 1] * h))
+        vx, vy = float((lm[9, 0] - lm[0, 0]) * w), float((lm[9, 1] - lm[0, 1]) * h)
+        n = math.hypot(vx, vy)
+        return cls(track_id=int(track_id), wrist_px=wrist, palm_px=max(n, 1e-6), handedness=str(hand.handedness),
+                   handedness_score=float(hand.score), direction=(vx / n, vy / n) if n > 0 else None)
+
+    @classmethod
+    def from_track(cls, track: Any, image_wh_px: tuple[int, int]) -> "HandRef":
+        """From an :class:`igate.perception.tracks.Track` of hands (its latest reading)."""
+        return cls.from_reading(track.id, track.last, image_wh_px)
+
+
+@dataclass(frozen=True, slots=True)
+class PoseEvidence:
+    """One MediaPipe Pose result on the region around face track ``face_track_id`` (frame pixels).
+
+    ``wrists`` are (x, y, visibility) of the pose's wrists (landmarks 15, 16); ``nose_px`` is
+    landmark 0.  ``nose_px is None`` means Pose found nobody there.
+    """
+
+    face_track_id: int
+    nose_px: tuple[float, float] | None
+    wrists: tuple[tuple[float, float, float], ...] = ()
+    elbows: tuple[tuple[float, float], ...] = ()  # same order as wrists (13, 14); empty: unknown
+
+
+@dataclass(frozen=True, slots=True)
+class Binding:
+    hand_track_id: int
+    face_track_id: int | None  # None: not bound
+    score: float  # evidence strength in [0, 1] of the chosen face (0 when unbound)
+    margin: float  # over the next face: score difference (geometry) or distance gap in fw (pose)
+    reason: str  # R_BOUND | R_NOT_BOUND
+    detail: str  # which rule decided: an evidence kind when bound, a D_* when not
+    candidates: tuple[int, ...] = ()  # face tracks whose envelope holds the wrist
+
+    @property
+    def bound(self) -> bool:
+        return self.face_track_id is not None
+
+    def to_record(self) -> dict[str, Any]:
+        return {"track": self.hand_track_id, "face_track": self.face_track_id, "score": round(self.score, 4),
+                "margin": round(self.margin, 4), "reason": self.reason, "detail": self.detail}
+
+
+@dataclass(frozen=True, slots=True)
+class BindResult:
+    bindings: tuple[Binding, ...]
+    pose_needed: tuple[int, ...] = field(default=())  # face tracks to run Pose on (geometry was ambiguous)
+
+    def of(self, hand_track_id: int) -> Binding | None:
+        for b in self.bindings:
+            if b.hand_track_id == hand_track_id:
+                return b
+        return None
+
+    def as_previous(self) -> dict[int, int]:
+        """hand track -> face track of the bound hands (the next frame's ``previous``)."""
+        return {b.hand_track_id: b.face_track_id for b in self.bindings if b.face_track_id is not None}
+
+
+def geometry_score(hand: HandRef, face: FaceRef, cfg: Any) -> float | None:
+    """The geometric score of ``face`` for ``hand`` (rule 1), or None when it is no candidate."""
+    f = face.width_px
+    if not f > 0:
+        return None
+    dx = (hand.wrist_px[0] - face.centre_px[0]) / f
+    dy = (hand.wrist_px[1] - face.centre_px[1]) / f
+    ry = cfg.reach_up_fw if dy < cfg.envelope_centre_dy_fw else cfg.reach_down_fw
+    r = math.hypot(dx / cfg.reach_x_fw, (dy - cfg.envelope_centre_dy_fw) / ry)
+    if not r <= 1.0:
+        return None
+    ratio = hand.palm_px / f
+    if not cfg.palm_face_ratio_min <= ratio <= cfg.palm_face_ratio_max:
+        return None
+    if hand.handedness_score >= cfg.min_handedness_score:
+        if hand.handedness == "Right" and dx < -cfg.cross_body_max_fw:
+            return None
+        if hand.handedness == "Left" and dx > cfg.cross_body_max_fw:
+            return None
+    return 1.0 - r
+
+
+def _pose_distance_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg: Any) -> float:
+    """Nearest visible pose wrist of ``face``'s person to the hand's wrist, in fw (inf: none)."""
+    if ev is None or ev.nose_px is None:
+        return math.inf
+    f = face.width_px
+    if math.hypot(ev.nose_px[0] - face.centre_px[0], ev.nose_px[1] - face.centre_px[1]) > cfg.pose_nose_match_fw * f:
+        return math.inf  # the pose found someone else in that region
+    best = math.inf
+    for k, (x, y, vis) in enumerate(ev.wrists):
+        if vis < cfg.pose_min_visibility:
+            continue
+        if hand.direction is not None and k < len(ev.elbows):
+            # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
+            # way within a wrist's bend: a wrist that meets the hand but points elsewhere is
+            # another arm that happens to end there.
+            fx, fy = x - ev.elbows[k][0], y - ev.elbows[k][1]
+            n = math.hypot(fx, fy)
+            if n > 0 and (fx * hand.direction[0] + fy * hand.direction[1]) / n < math.cos(
+                    math.radians(cfg.pose_max_forearm_angle_deg)):
+                continue
+        best = min(best, math.hypot(x - hand.wrist_px[0], y - hand.wrist_px[1]) / f)
+    return best
+
+
+def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
+              pose: Mapping[int, PoseEvidence] | None, need: set[int]) -> Binding:
+    scored = [(fc, geometry_score(hand, fc, cfg)) for fc in faces]
+    cands = sorted(((fc, s) for fc, s in scored if s is not None), key=lambda t: -t[1])
+    cand_ids = tuple(fc.track_id for fc, _ in cands)
+
+    def unbound(detail: str) -> Binding:
+        return Binding(hand.track_id, None, 0.0, 0.0, R_NOT_BOUND, detail, cand_ids)
+
+    prev = previous.get(hand.track_id)
+    if prev is not None:
+        for i, (fc, s) in enumerate(cands):
+            if fc.track_id == prev:
+                nxt = max((s2 for j, (_, s2) in enumerate(cands) if j != i), default=0.0)
+                return Binding(hand.track_id, prev, s, s - nxt, R_BOUND, E_TEMPORAL, cand_ids)
+    if not cands:
+        return unbound(D_NO_FACE)
+    if len(cands) == 1 and not cfg.require_body_evidence:
+        fc, s = cands[0]
+        if s < cfg.min_margin:
+            return unbound(D_LOW_MARGIN)
+        return Binding(hand.track_id, fc.track_id, s, s, R_BOUND, E_GEOMETRY, cand_ids)
+    # Geometry alone never decides: with two envelopes it is ambiguous, and with one the hand
+    # may be the arm of a person whose face was not detected (measured: 8 of 225 hands of
+    # real composites bound to the wrong person by geometry alone, every one of them a
+    # bystander whose face the detector missed next to the operator).
+    if pose is None or not all(fc.track_id in pose for fc, _ in cands):
+        need.update(fc.track_id for fc, _ in cands)
+        return unbound(D_AMBIGUOUS if len(cands) > 1 else D_NEEDS_BODY)
+    dists = sorted(((_pose_distance_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
+                   key=lambda t: t[0])
+    # A candidate whose pose is missing or belongs to someone else is unknown, not absent:
+    # it counts as 0 fw away from the hand (it could be hers), so it blocks the binding.
+    others = [0.0 if math.isinf(d) else d for d, _ in dists[1:]]
+    d0, best = dists[0]
+    if not d0 <= cfg.pose_wrist_match_fw:
+        return unbound(D_POSE_NO_MATCH)
+    if others and min(others) < cfg.pose_wrist_reject_fw:
+        return unbound(D_POSE_AMBIGUOUS)
+    nxt = min(others) if others else cfg.pose_wrist_reject_fw
+    return Binding(hand.track_id, best.track_id, 1.0 - d0 / cfg.pose_wrist_match_fw, nxt - d0, R_BOUND, E_POSE,
+                   cand_ids)
+
+
+def bind_hands(
+    hands: Iterable[HandRef],
+    faces: Iterable[FaceRef],
+    *,
+    cfg: Any,
+    previous: Mapping[int, int] | None = None,
+    pose: Mapping[int, PoseEvidence] | None = None,
+) -> BindResult:
+    """Bind every hand track to at most one face track (the module's rule).
+
+    ``cfg`` is a :class:`igate.config.BindingConfig` (or a Config with ``.binding``);
+    ``previous`` the last frame's :meth:`BindResult.as_previous`; ``pose`` the body evidence
+    per face track, when it was run (call again with it for the faces in ``pose_needed``).
+    """
+    bc = getattr(cfg, "binding", cfg)
+    faces = list(faces)
+    prev = previous or {}
+    need: set[int] = set()
+    out = [_bind_one(h, faces, bc, prev, pose, need) for h in hands]
+    per_face: dict[int, int] = {}
+    for b in out:
+        if b.face_track_id is not None:
+            per_face[b.face_track_id] = per_face.get(b.face_track_id, 0) + 1
+    out = [
+        Binding(b.hand_track_id, None, 0.0, 0.0, R_NOT_BOUND, D_TOO_MANY, b.candidates)
+        if b.face_track_id is not None and per_face[b.face_track_id] > 2 else b
+        for b in out
+    ]
+    return BindResult(bindings=tuple(out), pose_needed=tuple(sorted(need)))
+
+
+def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:
+    """The gesture's provenance test: None = admitted, else the reason it is no command."""
+    if binding is None or not binding.bound:
+        return R_NOT_BOUND
+    if operator_track_id is None or binding.face_track_id != operator_track_id:
+        return R_NOT_OPERATOR
+    return None

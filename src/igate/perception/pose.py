@@ -1,0 +1,104 @@
+"""MediaPipe Pose (legacy ``mp.solutions.pose``) on the region around one face: body evidence for binding.
+
+Only ``model_complexity=1`` exists offline: MediaPipe 0.10.14's wheel ships
+``pose_landmark_full.tflite`` alone (lite and heavy are downloaded on first use, which
+IGate never does), so other complexities are refused.  ``static_image_mode=True``: each
+call is an unrelated region (another face track, another frame), so no ROI is carried
+between calls; it costs pose detection + landmarks per call (~35-80 ms per region on
+the 2-core Xeon, bench/binding.py), which is why :mod:`igate.binding` asks for it only
+where geometry is ambiguous.
+
+The region is the face's reach envelope (config.binding) plus a margin, clipped to the
+frame; results come back in frame pixels as :class:`igate.binding.PoseEvidence`.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Any, Iterable
+
+import numpy as np
+
+from igate.binding import FaceRef, PoseEvidence
+from igate.perception._mp import PerceptionError, image_rgb, solutions
+
+__all__ = ["PoseProbe", "pose_region_px"]
+
+# MediaPipe Pose landmark indices
+NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
+
+
+def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: Any) -> tuple[int, int, int, int]:
+    """(x0, y0, x1, y1) pixels: the face's reach envelope plus ``pose_region_margin_fw``, clipped."""
+    bc = getattr(cfg, "binding", cfg)
+    f, (cx, cy) = face.width_px, face.centre_px
+    m = bc.pose_region_margin_fw
+    ecy = cy + bc.envelope_centre_dy_fw * f
+    x0, x1 = cx - (bc.reach_x_fw + m) * f, cx + (bc.reach_x_fw + m) * f
+    y0, y1 = ecy - (bc.reach_up_fw + m) * f, ecy + (bc.reach_down_fw + m) * f
+    w, h = image_wh_px
+    return (max(0, int(x0)), max(0, int(y0)), min(w, int(np.ceil(x1))), min(h, int(np.ceil(y1))))
+
+
+class PoseProbe:
+    """One MediaPipe Pose graph (full model).  ``probe(image_bgr, face, cfg)`` → PoseEvidence."""
+
+    def __init__(self, *, model_complexity: int = 1, min_detection_confidence: float = 0.5) -> None:
+        if model_complexity != 1:
+            raise PerceptionError(
+                f"pose model_complexity: expected 1 (the only pose model inside mediapipe 0.10.14), got {model_complexity!r}"
+            )
+        self._pose: Any = solutions().pose.Pose(static_image_mode=True, model_complexity=1,
+                                                min_detection_confidence=float(min_detection_confidence))
+        self._lock = threading.Lock()
+        self.calls = 0
+
+    def probe(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = ()) -> PoseEvidence:
+        """Pose of the person whose face is ``face``; ``other_faces`` are blanked in the region first.
+
+        BlazePose's detector keys on the head, so with the other faces greyed out it finds the
+        person of ``face`` rather than a neighbour (measured on real composites: without it the
+        pose of the region around one face was the neighbour's in about a third of close pairs).
+        """
+        img = np.asarray(image_bgr)
+        h, w = img.shape[:2]
+        x0, y0, x1, y1 = pose_region_px(face, (w, h), cfg)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return PoseEvidence(face_track_id=face.track_id, nose_px=None)
+        region = np.array(img[y0:y1, x0:x1])
+        for o in other_faces:
+            if o.track_id == face.track_id:
+                continue
+            r = 0.7 * o.width_px  # the face box plus ~20% on each side
+            ox0, oy0 = int(o.centre_px[0] - r) - x0, int(o.centre_px[1] - 1.2 * r) - y0
+            ox1, oy1 = int(o.centre_px[0] + r) - x0, int(o.centre_px[1] + r) - y0
+            region[max(0, oy0):max(0, oy1), max(0, ox0):max(0, ox1)] = 128
+        crop = image_rgb(np.ascontiguousarray(region), name=f"pose region of face track {face.track_id}")
+        with self._lock:
+            if self._pose is None:
+                raise PerceptionError("PoseProbe is closed")
+            res = self._pose.process(crop)
+            self.calls += 1
+        if not res.pose_landmarks:
+            return PoseEvidence(face_track_id=face.track_id, nose_px=None)
+        lm = res.pose_landmarks.landmark
+        cw, ch = x1 - x0, y1 - y0
+
+        def px(i: int) -> tuple[float, float]:
+            return (x0 + lm[i].x * cw, y0 + lm[i].y * ch)
+
+        wrists = tuple((*px(i), float(lm[i].visibility)) for i in (LEFT_WRIST, RIGHT_WRIST))
+        elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
+        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows)
+
+    def close(self) -> None:
+        with self._lock:
+            if self._pose is not None:
+                self._pose.close()
+                self._pose = None
+
+    def __enter__(self) -> "PoseProbe":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

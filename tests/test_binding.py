@@ -1,0 +1,225 @@
+"""Hand → person binding: the rule on constructed cases, and known answers on real photos.
+
+Real part: MediaPipe face detection, Hands and Pose on real photos (one person each, so the
+hand's owner is known) and on composites of them side by side.  MediaPipe outputs are cached
+in module fixtures.  Cost: ~15 s (segmentation + detection of 4 photos, 3 composites, ~8 Pose calls).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import pytest
+
+from igate.binding import (
+    R_BOUND,
+    R_NOT_BOUND,
+    R_NOT_OPERATOR,
+    FaceRef,
+    HandRef,
+    PoseEvidence,
+    admit,
+    bind_hands,
+    geometry_score,
+)
+from igate.config import BindingConfig, Config
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path, load_bgr
+
+pytestmark = MEDIAPIPE_WARNINGS
+CFG = Config()
+BC = CFG.binding
+
+
+def hand(tid, x, y, *, palm=40.0, label="Right", score=0.99, direction=(0.0, -1.0)):
+    return HandRef(track_id=tid, wrist_px=(x, y), palm_px=palm, handedness=label, handedness_score=score,
+                   direction=direction)
+
+
+def face(tid, x, y, w=80.0):
+    return FaceRef(track_id=tid, centre_px=(x, y), width_px=w)
+
+
+def pose_at(fc, wrist, *, elbow_dy=60.0, vis=0.99):
+    return PoseEvidence(face_track_id=fc.track_id, nose_px=fc.centre_px,
+                        wrists=((wrist[0], wrist[1], vis), (-1e4, -1e4, vis)),
+                        elbows=((wrist[0], wrist[1] + elbow_dy), (-1e4, -1e4 + 60)))
+
+
+# --------------------------------------------------------------------------- the rule
+
+
+def test_envelope_size_and_side() -> None:
+    f = face(1, 500, 200)
+    assert geometry_score(hand(1, 600, 220), f, BC) > 0.5  # 1.25 fw to the side, at shoulder height
+    assert geometry_score(hand(1, 500 + 4.6 * 80, 280), f, BC) is None  # beyond the reach
+    assert geometry_score(hand(1, 600, 220, palm=10.0), f, BC) is None  # far smaller: a farther person's
+    assert geometry_score(hand(1, 600, 220, palm=120.0), f, BC) is None  # far larger: a nearer person's
+    assert geometry_score(hand(1, 500 - 1.5 * 80, 220, label="Right"), f, BC) is None  # crosses the body
+    assert geometry_score(hand(1, 500 - 1.5 * 80, 220, label="Right", score=0.6), f, BC) is not None  # unsure label
+
+
+def test_one_face_in_reach_needs_body_evidence_by_default() -> None:
+    f, h = face(1, 500, 200), hand(7, 600, 220)
+    r = bind_hands([h], [f], cfg=CFG)
+    assert r.of(7).reason == R_NOT_BOUND and r.of(7).detail == "needs_body_evidence" and r.pose_needed == (1,)
+    r2 = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))})
+    b = r2.of(7)
+    assert b.reason == R_BOUND and b.face_track_id == 1 and b.detail == "pose" and b.margin > 0
+    geo = replace(BC, require_body_evidence=False)
+    assert bind_hands([h], [f], cfg=geo).of(7).detail == "geometry"
+
+
+def test_two_envelopes_are_never_decided_by_geometry() -> None:
+    a, b = face(1, 400, 200), face(2, 600, 200)
+    h = hand(5, 520, 260)  # between them, a little closer to b: still both envelopes
+    for cfg in (CFG, replace(BC, require_body_evidence=False)):
+        r = bind_hands([h], [a, b], cfg=cfg)
+        assert r.of(5).detail == "ambiguous_geometry" and set(r.pose_needed) == {1, 2}
+    # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b
+    pose = {1: pose_at(a, (300, 400)), 2: pose_at(b, (522, 262))}
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose).of(5).face_track_id == 2
+    # both wrists near the hand: ambiguous, no command
+    pose2 = {1: pose_at(a, (530, 270)), 2: pose_at(b, (522, 262))}
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose2).of(5).detail == "pose_ambiguous"
+    # a's pose is someone else's (its nose is not at a's face): unknown, so it blocks
+    pose3 = {1: PoseEvidence(1, nose_px=(600, 200), wrists=((522, 262, 1.0),)), 2: pose_at(b, (522, 262))}
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose3).of(5).reason == R_NOT_BOUND
+
+
+def test_a_forearm_pointing_elsewhere_is_another_arm() -> None:
+    f, h = face(1, 500, 200), hand(7, 600, 220, direction=(0.0, -1.0))  # hand points up
+    sideways = PoseEvidence(1, nose_px=f.centre_px, wrists=((600, 220, 1.0),), elbows=((600, 160),))  # forearm points down
+    assert bind_hands([h], [f], cfg=CFG, pose={1: sideways}).of(7).detail == "pose_no_match"
+
+
+def test_temporal_binding_holds_while_tracked_and_in_reach() -> None:
+    a, b = face(1, 400, 200), face(2, 600, 200)
+    h = hand(5, 520, 260)
+    r = bind_hands([h], [a, b], cfg=CFG, previous={5: 2})
+    assert r.of(5).face_track_id == 2 and r.of(5).detail == "temporal" and r.pose_needed == ()
+    # the face track it was bound to ended: no carry-over to the other face
+    r2 = bind_hands([h], [a], cfg=CFG, previous={5: 2})
+    assert r2.of(5).reason == R_NOT_BOUND
+
+
+def test_three_hands_on_one_person_unbind_them_all() -> None:
+    f = face(1, 500, 200)
+    hs = [hand(i, 560 + 10 * i, 240) for i in range(3)]
+    pose = {1: PoseEvidence(1, nose_px=f.centre_px, wrists=tuple((560 + 10 * i, 240, 1.0) for i in range(3)),
+                            elbows=tuple((560 + 10 * i, 300) for i in range(3)))}
+    r = bind_hands(hs, [f], cfg=CFG, pose=pose)
+    assert all(b.detail == "too_many_hands" for b in r.bindings)
+
+
+def test_admit_only_the_operators_bound_hand() -> None:
+    f, h = face(1, 500, 200), hand(7, 600, 220)
+    b = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (600, 220))}).of(7)
+    assert admit(b, 1) is None
+    assert admit(b, 2) == R_NOT_OPERATOR and admit(b, None) == R_NOT_OPERATOR
+    assert admit(bind_hands([h], [f], cfg=CFG).of(7), 1) == R_NOT_BOUND and admit(None, 1) == R_NOT_BOUND
+
+
+def test_config_refuses_inverted_ranges() -> None:
+    from igate.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="palm_face_ratio_min"):
+        load_config(overrides=["binding.palm_face_ratio_min=2.0"])
+    with pytest.raises(ConfigError, match="pose_wrist_match_fw"):
+        load_config(overrides=["binding.pose_wrist_match_fw=3.0"])
+    assert isinstance(CFG.binding, BindingConfig)
+
+
+# --------------------------------------------------------------------------- real photos
+
+HAGRID = ["call/0413d5c5-f5ba-476f-a921-ea5e967692a9.jpg", "call/044768ad-1709-44ba-b041-c2f8cbe4c166.jpg",
+          "four/07fdea90-1102-4419-a3af-b394cb29531b.jpg", "four/15a73593-b13e-4a1b-99bb-51775cfdfc42.jpg"]
+
+
+@pytest.fixture(scope="module")
+def detectors():
+    from igate.perception.faces import FaceDetector
+    from igate.perception.hands import HandDetector
+    from igate.perception.pose import PoseProbe
+
+    with FaceDetector() as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, PoseProbe() as pp:
+        yield fd, hd, pp
+
+
+@pytest.fixture(scope="module")
+def people(detectors):
+    from igate.analysis.people_composites import load_people
+    from igate.perception._mp import solutions
+
+    fd, _, _ = detectors
+    from igate.perception.hands import HandDetector
+
+    seg = solutions().selfie_segmentation.SelfieSegmentation(model_selection=0)
+    with HandDetector(static_image_mode=True, max_num_hands=2) as hd2:
+        ppl = load_people([data_path("images", "hagrid_sample", *p.split("/")) for p in HAGRID],
+                          face_detector=fd, hand_detector=hd2, segmenter=seg)
+    seg.close()
+    assert len(ppl) == 4  # each: one face, its hand found on its own cut-out
+    return ppl
+
+
+def _refs(image, detectors):
+    from igate.perception.tracks import face_geometry
+    from igate.perception.types import Frame
+
+    fd, hd, _ = detectors
+    fr = Frame(seq=0, image_bgr=image, t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
+    faces = [FaceRef(i + 1, g.centre_px, g.size_px) for i, g in enumerate(face_geometry(f) for f in fd.detect(fr))]
+    hands = [HandRef.from_reading(i + 1, h, (fr.width_px, fr.height_px)) for i, h in enumerate(hd.detect(fr))]
+    return faces, hands
+
+
+def _bind_with_pose(image, faces, hands, detectors):
+    _, _, pp = detectors
+    r = bind_hands(hands, faces, cfg=CFG)
+    if r.pose_needed:
+        ev = {f.track_id: pp.probe(image, f, CFG, other_faces=faces) for f in faces if f.track_id in r.pose_needed}
+        r = bind_hands(hands, faces, cfg=CFG, pose=ev)
+    return r
+
+
+def test_a_single_persons_hand_is_bound_to_her_face(detectors) -> None:
+    img = load_bgr("images", "google_samples", "pointing_up.jpg")
+    faces, hands = _refs(img, detectors)
+    assert len(faces) == 1 and len(hands) == 1
+    r = _bind_with_pose(img, faces, hands, detectors)
+    b = r.bindings[0]
+    assert b.reason == R_BOUND and b.face_track_id == faces[0].track_id and b.detail == "pose"
+
+
+def test_people_far_apart_each_hand_to_its_owner(detectors, people) -> None:
+    from igate.analysis.people_composites import place_side_by_side
+    from igate.analysis.binding_eval import _match
+
+    comp = place_side_by_side([people[0], people[2]], distance_fw=6.0)
+    faces, hands = _refs(comp.image_bgr, detectors)
+    assert len(faces) == 2 and hands  # MediaPipe may miss a hand at 80 px faces; those found are judged
+    r = _bind_with_pose(comp.image_bgr, faces, hands, detectors)
+    face_owner = {f.track_id: comp.face_truth()[i][0] for f, i in
+                  zip(faces, _match([f.centre_px for f in faces], comp.face_truth(), radius_units=0.5))}
+    hand_owner = [comp.hand_truth()[i][0] if i is not None else None
+                  for i in _match([h.wrist_px for h in hands], comp.hand_truth(), radius_units=1.0)]
+    bound = [(hand_owner[k], face_owner[b.face_track_id]) for k, b in enumerate(r.bindings) if b.bound]
+    assert len(bound) >= 1 and all(o == f for o, f in bound)  # each bound hand is its owner's
+
+
+@pytest.mark.parametrize("d_fw", [1.5, 2.5])
+def test_close_people_never_bind_a_hand_to_the_wrong_person(detectors, people, d_fw) -> None:
+    from igate.analysis.people_composites import place_side_by_side
+    from igate.analysis.binding_eval import _match
+
+    comp = place_side_by_side([people[1], people[3]], distance_fw=d_fw)
+    faces, hands = _refs(comp.image_bgr, detectors)
+    r = _bind_with_pose(comp.image_bgr, faces, hands, detectors)
+    fidx = _match([f.centre_px for f in faces], comp.face_truth(), radius_units=0.5)
+    face_owner = {f.track_id: (comp.face_truth()[i][0] if i is not None else None) for f, i in zip(faces, fidx)}
+    hidx = _match([h.wrist_px for h in hands], comp.hand_truth(), radius_units=1.0)
+    for b, i in zip(r.bindings, hidx):
+        if b.bound and i is not None:
+            assert face_owner[b.face_track_id] == comp.hand_truth()[i][0]
+    assert math.isfinite(sum(b.score for b in r.bindings))
