@@ -38,6 +38,7 @@ BENCHES: dict[str, tuple[float, float]] = {
     "peer": (400.0, 120.0),
     "e2e": (300.0, 120.0),
     "scaling": (300.0, 150.0),
+    "binding": (600.0, 200.0),
 }
 
 

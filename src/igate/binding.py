@@ -30,8 +30,10 @@ track (centre c, width f):
    face was not detected (a cap, a profile, an occluded face): on real composites every
    wrong geometric binding was such a bystander (``igate eval binding``).  MediaPipe Pose
    on a region around each candidate face (:mod:`igate.perception.pose`) gives that
-   person's wrists.  A pose counts for a face only if its nose lies within
-   ``pose_nose_match_fw`` (0.3) of the face centre.  The hand is bound to the candidate
+   person's wrists.  A pose counts for a face only if its head is that face: its nose and
+   the mean of nose, eyes and mouth corners within ``pose_nose_match_fw`` (0.3) of the face
+   centre and each of them within twice that (a pose blended across two people's heads
+   fails this).  The hand is bound to the candidate
    whose pose wrist (visibility >= 0.5) lies within ``pose_wrist_match_fw`` (0.6) of the
    hand's wrist, when every other candidate's pose wrists are all at least
    ``pose_wrist_reject_fw`` (1.5) away (a candidate without a pose counts as 0 fw away:
@@ -139,6 +141,7 @@ class PoseEvidence:
     nose_px: tuple[float, float] | None
     wrists: tuple[tuple[float, float, float], ...] = ()
     elbows: tuple[tuple[float, float], ...] = ()  # same order as wrists (13, 14); empty: unknown
+    head_px: tuple[tuple[float, float], ...] = ()  # nose, eyes, mouth corners (0, 2, 5, 9, 10); empty: nose only
 
 
 @dataclass(frozen=True, slots=True)
@@ -203,12 +206,23 @@ def _pose_distance_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
     if ev is None or ev.nose_px is None:
         return math.inf
     f = face.width_px
-    if math.hypot(ev.nose_px[0] - face.centre_px[0], ev.nose_px[1] - face.centre_px[1]) > cfg.pose_nose_match_fw * f:
-        return math.inf  # the pose found someone else in that region
+    cx, cy = face.centre_px
+    pts = ev.head_px or (ev.nose_px,)
+    mx, my = sum(p[0] for p in pts) / len(pts), sum(p[1] for p in pts) / len(pts)
+    if (math.hypot(ev.nose_px[0] - cx, ev.nose_px[1] - cy) > cfg.pose_nose_match_fw * f
+            or math.hypot(mx - cx, my - cy) > cfg.pose_nose_match_fw * f
+            or any(math.hypot(p[0] - cx, p[1] - cy) > 2.0 * cfg.pose_nose_match_fw * f for p in pts)):
+        # the pose's head is not this face: it found someone else, or a blend of two people
+        return math.inf
     best = math.inf
     for k, (x, y, vis) in enumerate(ev.wrists):
         if vis < cfg.pose_min_visibility:
             continue
+        if len(ev.wrists) == 2 and hand.handedness_score >= cfg.min_handedness_score:
+            # Pose labels are anatomical (15 = left wrist); MediaPipe Hands' label on the
+            # un-mirrored image is the anatomical opposite ('Right' = her left hand).
+            if k != (0 if hand.handedness == "Right" else 1):
+                continue
         if hand.direction is not None and k < len(ev.elbows):
             # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
             # way within a wrist's bend: a wrist that meets the hand but points elsewhere is

@@ -154,7 +154,7 @@ def _composites(people: list[Person], *, max_pairs: int, triples: int, seed: int
     idx = list(range(len(people)))
     for _ in range(triples):
         sel = rng.choice(idx, size=3, replace=False)
-        d = float(rng.choice(DISTANCES_FW[2:]))
+        d = float(rng.choice([x for x in DISTANCES_FW if 1.5 <= x <= 4.5]))  # three people fit the canvas
         out.append(place_side_by_side([people[i] for i in sel], distance_fw=d, front=int(rng.integers(0, 3))))
     return out
 

@@ -27,6 +27,9 @@ __all__ = ["Composite", "Person", "Placement", "compose", "load_people", "place_
 
 CANVAS_WH = (1280, 720)
 BACKGROUND = 128  # grey: no texture for a detector to find
+# 100 px faces: hands (palm ~0.5 face width) stay large enough for MediaPipe Hands, and two
+# people 8 face widths apart still fit the 1280 px canvas.
+FACE_WIDTH_PX = 100.0
 
 
 @dataclass(frozen=True)
@@ -141,7 +144,7 @@ def _placement_for(person: Person, idx: int, *, face_width_px: float, face_centr
                                                      face_centre_px[1] - person.face_centre_px[1] * s))
 
 
-def place_side_by_side(people: Sequence[Person], *, distance_fw: float, face_width_px: float = 80.0,
+def place_side_by_side(people: Sequence[Person], *, distance_fw: float, face_width_px: float = FACE_WIDTH_PX,
                        canvas_wh: tuple[int, int] = CANVAS_WH, front: int = 1) -> Composite:
     """Two or three people, faces on one line ``distance_fw`` face widths apart, same face width.
 
@@ -158,7 +161,7 @@ def place_side_by_side(people: Sequence[Person], *, distance_fw: float, face_wid
     return compose(people, order, scenario="side_by_side", distance_fw=distance_fw, canvas_wh=canvas_wh)
 
 
-def place_hand_on_face(people: Sequence[Person], *, face_width_px: float = 80.0, hand: int = 0,
+def place_hand_on_face(people: Sequence[Person], *, face_width_px: float = FACE_WIDTH_PX, hand: int = 0,
                        canvas_wh: tuple[int, int] = CANVAS_WH) -> Composite:
     """Person 1 holds her hand ``hand`` in front of person 0's face (person 1 in front).
 

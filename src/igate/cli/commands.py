@@ -80,7 +80,7 @@ def replay(
     typer.echo(str(res.path))
 
 
-eval_app = typer.Typer(help="Offline evaluations: the gesture classifier and the face gate.", no_args_is_help=True)
+eval_app = typer.Typer(help="Offline evaluations: the gesture classifier, the face gate and hand binding.", no_args_is_help=True)
 app.add_typer(eval_app, name="eval")
 
 
@@ -373,3 +373,27 @@ def emulator(ctx: typer.Context) -> None:
     from igate.emulator.__main__ import main as emu_main
 
     raise typer.Exit(emu_main(list(ctx.args)))
+
+
+@eval_app.command("binding")
+def eval_binding(
+    photos: Annotated[list[str], typer.Argument(help="directories of real photos, each of one person with a face and a hand")],
+    out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, PNG)")] = "eval-binding",
+    pairs: Annotated[int, typer.Option(help="ordered pairs of people composited (each at 10 distances + hand on face)", min=1)] = 40,
+    triples: Annotated[int, typer.Option(help="three-person composites", min=0)] = 20,
+    min_count: Annotated[int, typer.Option(help="minimum hands per bin (bystander and operator) for a bin to count", min=1)] = 20,
+    no_pose: Annotated[bool, typer.Option("--no-pose", help="geometry only (no MediaPipe Pose): the ablation")] = False,
+    seed: Annotated[int, typer.Option(help="composite sampling seed")] = 0,
+    config: ConfigOpt = None,
+    set_: SetOpt = None,
+) -> None:
+    """Hand -> person binding on composites of real people side by side: bystander hands bound to
+    the operator and the operator's own hands bound, per distance bin (table + plot)."""
+    from pathlib import Path
+
+    from igate.analysis.binding_eval import run_binding_eval
+
+    cfg = resolve(config, set_)
+    run_binding_eval([Path(p) for p in photos], out_dir=Path(out), cfg=cfg, max_pairs=pairs, triples=triples,
+                     min_count=min_count, seed=seed, use_pose=not no_pose)
+    typer.echo(f"{out}/binding_eval.md")

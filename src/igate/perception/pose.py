@@ -26,6 +26,7 @@ __all__ = ["PoseProbe", "pose_region_px"]
 
 # MediaPipe Pose landmark indices
 NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
+HEAD = (0, 2, 5, 9, 10)  # nose, eyes, mouth corners
 
 
 def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: Any) -> tuple[int, int, int, int]:
@@ -89,7 +90,8 @@ class PoseProbe:
 
         wrists = tuple((*px(i), float(lm[i].visibility)) for i in (LEFT_WRIST, RIGHT_WRIST))
         elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
-        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows)
+        head = tuple(px(i) for i in HEAD)
+        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head)
 
     def close(self) -> None:
         with self._lock:
