@@ -22,6 +22,15 @@ a long gap, when the hand may have moved out of it.  Policy:
 ``tests/perception/test_hands.py`` feeds a real video with randomly dropped frames and
 checks hands are still found.
 
+Several hands
+-------------
+``max_num_hands`` (1..4, ``perception.max_num_hands``) bounds the readings per frame;
+each is a typed :class:`HandReading`, tied to nobody: hand tracks
+(:mod:`igate.perception.tracks`) and binding (:mod:`igate.binding`) decide whose it is.
+Cost: the graph re-runs palm detection on every call while it tracks fewer hands than
+``max_num_hands``, so with one hand in view 2 costs about twice 1; ``python -m
+bench.binding`` measures 1, 2 and 4 interleaved on real frames with one and two hands in view.
+
 Handedness is MediaPipe's label on the un-mirrored camera image (MediaPipe assumes a
 mirrored selfie view, so the label is the anatomical opposite; it is used only as a
 consistent tag, e.g. for ``mirror_left``).
