@@ -224,6 +224,10 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                                                 operator_face_found=op in r["faces_found"], bound_to=h["bound_to"],
                                                 detail=h["detail"], unambiguous=h["unambiguous"]))
     rows = summarize(outcomes, min_count=min_count)
+    # Every bystander hand bound to an operator, named, so a failure can be looked at.
+    leaks = [{"composite": o.composite, "bin": o.bin, "operator": comps[o.composite].people[o.operator].name,
+              "owner": comps[o.composite].people[o.owner].name, "detail": o.detail,
+              "distance_fw": round(comps[o.composite].distance_fw, 2)} for o in outcomes if o.bystander_to_operator]
     def med(v: list[float]) -> float | None:
         return float(np.median(v)) if v else None
 
@@ -240,6 +244,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                                                        or r["operator_unambiguous_bound_rate"] >= 0.95 for r in rows),
         },
         "bins": rows,
+        "bystander_leaks": leaks,
         "config_binding": asdict(cfg.binding),
     }
     (out_dir / "binding_eval.json").write_text(json.dumps(summary, indent=2))
