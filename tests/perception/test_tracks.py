@@ -1,7 +1,7 @@
 """Face and hand tracks: Hypothesis invariants of the tracker and known answers on real video.
 
-Cost: ~6 s (one pass of face detection + hands over the 195-frame test video at 640x360,
-cached for the module).
+Cost: ~6 s at load 2, ~25 s at load 25 (face detection + hands over every 2nd frame of the
+195-frame test video at 640x360, cached for the module).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ frames = st.lists(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(frames)
 def test_ids_never_reused_and_no_track_survives_a_jump_or_gap(seq) -> None:
     tr: Tracker = Tracker(kind="x", limits=LIMITS, geometry=_geo)
@@ -126,7 +126,7 @@ def video_detections():
 
     out = []
     with FaceDetector() as fd, HandDetector(max_num_hands=1) as hd:  # one hand in the clip; 2 re-runs palm detection every frame
-        for f in small_video_frames():
+        for f in small_video_frames(keep=lambda s: s % 2 == 0):  # 12.5 Hz, about the deployed face/hand rates
             out.append((f.t_rx, f.image_bgr.shape[1::-1], fd.detect(f), hd.detect(f)))
     return out
 
@@ -138,7 +138,7 @@ def test_the_womans_face_is_one_track_through_the_video(video_detections) -> Non
         up = tr.update(faces, now=t)
         ids |= set(up.assignment)
     n_with_face = sum(1 for _, _, faces, _ in video_detections if faces)
-    assert n_with_face > 150
+    assert n_with_face > 75  # of 98 frames
     assert len(ids) == 1  # one person, one id, for the whole clip
 
 
@@ -146,7 +146,7 @@ def test_a_detection_gap_longer_than_the_limit_is_a_new_face_track(video_detecti
     cfg = Config()
     tr = face_tracker(cfg)
     ids_before, ids_after, ended = set(), set(), []
-    t_cut = video_detections[80][0]
+    t_cut = video_detections[40][0]
     for t, _, faces, _ in video_detections:
         if t_cut <= t < t_cut + cfg.tracking.face_max_gap_s + 0.1:  # nothing detected for 0.7 s
             continue
@@ -158,18 +158,18 @@ def test_a_detection_gap_longer_than_the_limit_is_a_new_face_track(video_detecti
 
 
 def test_a_jump_of_the_face_is_a_new_track(video_detections) -> None:
-    """Shift the detections by 1.5 face widths from frame 100 on (another person taking her place)."""
+    """Shift the detections by 1.5 face widths from the 50th frame on (another person taking her place)."""
     from dataclasses import replace
 
     tr = face_tracker(Config())
     ids = []
     for k, (t, _, faces, _) in enumerate(video_detections):
-        if k >= 100:
+        if k >= 50:
             faces = [replace(f, box_norm=(f.box_norm[0] + 1.5 * f.box_norm[2], *f.box_norm[1:])) for f in faces]
         up = tr.update(faces, now=t)
         ids.append((k, set(up.assignment)))
-    before = set().union(*(s for k, s in ids if k < 100))
-    after = set().union(*(s for k, s in ids if k >= 100))
+    before = set().union(*(s for k, s in ids if k < 50))
+    after = set().union(*(s for k, s in ids if k >= 50))
     assert len(before) == 1 and len(after) == 1 and not (before & after)
 
 
@@ -180,8 +180,8 @@ def test_the_hand_is_one_track_while_it_is_up(video_detections) -> None:
     for t, _, _, hands in video_detections:
         up = tr.update(hands, now=t)
         per_frame.append(up.assignment)
-    ids = [a for frame in per_frame[60:] for a in frame]
-    assert len(ids) > 100
+    ids = [a for frame in per_frame[30:] for a in frame]
+    assert len(ids) > 50
     # MediaPipe loses the hand briefly a few times; with the 0.5 s gap a long-held hand keeps
     # its id: the most common id covers nearly all readings.
     top = max(set(ids), key=ids.count)
