@@ -22,6 +22,7 @@ from igate.binding import (
     admit,
     bind_hands,
     geometry_score,
+    pose_due,
 )
 from igate.config import BindingConfig, Config
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path, load_bgr
@@ -118,6 +119,14 @@ def test_admit_only_the_operators_bound_hand() -> None:
     assert admit(b, 1) is None
     assert admit(b, 2) == R_NOT_OPERATOR and admit(b, None) == R_NOT_OPERATOR
     assert admit(bind_hands([h], [f], cfg=CFG).of(7), 1) == R_NOT_BOUND and admit(None, 1) == R_NOT_BOUND
+
+
+def test_pose_is_retried_at_most_every_retry_interval() -> None:
+    assert pose_due(None, now=3.0, cfg=CFG)
+    assert not pose_due(3.0, now=3.0 + BC.pose_retry_s - 0.01, cfg=CFG)
+    assert pose_due(3.0, now=3.0 + BC.pose_retry_s, cfg=CFG)
+    assert pose_due(3.0, now=1.0, cfg=CFG)  # time went backwards: a new stream
+    assert not pose_due(None, now=3.0, cfg=replace(BC, pose_enabled=False))
 
 
 def test_config_refuses_inverted_ranges() -> None:

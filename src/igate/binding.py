@@ -68,6 +68,7 @@ __all__ = [
     "PoseEvidence",
     "admit",
     "bind_hands",
+    "pose_due",
     "geometry_score",
 ]
 
@@ -318,3 +319,16 @@ def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:
     if operator_track_id is None or binding.face_track_id != operator_track_id:
         return R_NOT_OPERATOR
     return None
+
+
+def pose_due(last_try_t: float | None, *, now: float, cfg: Any) -> bool:
+    """Run Pose for an unbound hand track now?  At most once per ``binding.pose_retry_s`` (0.5 s).
+
+    Pose costs 35-400 ms per region on the 2-core Xeon (bench/binding.py), more than a frame:
+    a hand track that Pose could not bind is asked again only after the retry interval.
+    Keep ``last_try_t`` on the hand track (``Track.state``); a new track starts at None.
+    """
+    bc = getattr(cfg, "binding", cfg)
+    if not bc.pose_enabled:
+        return False
+    return last_try_t is None or now - last_try_t >= bc.pose_retry_s or now < last_try_t
