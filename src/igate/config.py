@@ -315,7 +315,7 @@ class BindingConfig:
     # Body evidence (MediaPipe Pose, full model, on a region around each candidate face).
     # Nose to face centre was <= 0.32 fw for 19 of 21 right poses on real composites; the
     # poses that latched onto a neighbour's body had their nose 0.35-0.48 fw away.
-    pose_enabled: bool = _f(True, bool, "run MediaPipe Pose where geometry is ambiguous (else: no command there)")
+    pose_enabled: bool = _f(True, bool, "run MediaPipe Pose for hand tracks not yet bound (off: no body evidence, so no new binding unless require_body_evidence is false)")
     pose_nose_match_fw: float = _f(0.3, float, "a pose belongs to a face when its nose is within this of the face centre, face widths", lo=0.0, lo_open=True)
     pose_wrist_match_fw: float = _f(0.6, float, "a pose wrist meets the hand's wrist within this, face widths", lo=0.0, lo_open=True)
     pose_wrist_reject_fw: float = _f(1.5, float, "every other candidate's pose wrist must be at least this far, face widths", lo=0.0, lo_open=True)
