@@ -5,7 +5,7 @@ claims_version: 1
 description: igate demo - enrol, follow, gestures, bystander, search sweep, battery failsafe
 claims:
   # -- every scenario step produced a valid flight trial (airborne in its window)
-  - {id: steps-valid, metric: trial_valid, statistic: sum, value: 7}
+  - {id: steps-valid, metric: trial_valid, statistic: sum, value: 9}  # 7 steps + the 2 side-by-side windows
   # -- step 2: face following to the standoff rho* = 0.075 of the frame gives (~0.94 m)
   - {id: follow-mode, metric: mode_share, params: {mode: FACE_FOLLOW}, statistic: share, filter: {trial: follow}, at_least: 0.8}
   - {id: follow-area, metric: follow_area_ratio, statistic: median, filter: {trial: follow}, at_least: 0.85, at_most: 1.15}
@@ -37,3 +37,13 @@ claims:
   # -- the pipeline itself
   - {id: frames, metric: frames_consumed, statistic: count, at_least: 1500}
   - {id: camera-to-command, metric: camera_to_command_ms, statistic: median, at_most: 60}
+  # -- step 4 (side by side): the operator and a bystander both in view, whole people.
+  # Today's runtime ties no hand to a face, so what the bystander's gesture does is
+  # judged in claims/demo_binding.yaml (enabled with hand->person binding); here: the
+  # scene showed both faces and her hand, the operator stayed authorized, and her own
+  # gesture beside the bystander is obeyed.
+  - {id: side-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
+  - {id: side-both-faces, metric: hand_readings, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
+  - {id: side-operator-authorized, metric: authorized_share, statistic: share, filter: {trial: side-operator}, at_least: 0.8}
+  - {id: side-operator-obeyed, metric: trial_passed, statistic: sum, filter: {trial: side-operator}, value: 1}
+  - {id: side-operator-moves-right, metric: gesture_displacement_m, params: {gesture: RIGHT}, statistic: min, filter: {trial: side-operator}, at_least: 0.05}

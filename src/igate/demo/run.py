@@ -3,7 +3,7 @@
 The emulator (real UDP, real H.264 of the rendered scene) flies on loopback; the
 host runs the real link, MediaPipe, the dlib embedder process, the gate, the
 arbiter and the 10 Hz RC loop through ``igate fly``'s code path.  The scene script
-stages the six steps; success is decided afterwards by ``igate audit`` with the
+stages the seven steps (``igate.demo.scene``); success is decided afterwards by ``igate audit`` with the
 shipped ``demo`` claims over the run directory (plus the emulator's own logs,
 copied into ``<run>/emulator/``), then ``igate check`` and ``igate report`` run
 and a summary prints.
@@ -96,7 +96,7 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
             s.stop()
 
     scene, script = build_scene(clock=clock, on_step=on_step, on_done=on_done, progress=say)
-    say("step 1: starting the emulator (loopback 127.0.0.2) with the operator, a bystander and a hand")
+    say("step 1: starting the emulator (loopback 127.0.0.2) with the operator and a bystander, whole people")
     emu = start_local_emulator(clock=clock, scene=scene)
     script.emulator = emu
 

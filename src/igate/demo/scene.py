@@ -1,12 +1,34 @@
-"""The demo's scene and its script: real photographs staged in the emulator.
+"""The demo's scene and its script: real photographs of whole people staged in the emulator.
 
-Cast (all shipped by registry packages or bundled with a licence):
+Cast (all bundled with a licence, ``igate/assets/*/ATTRIBUTION.md``):
 
-- the **operator**: matplotlib's public-domain ``grace_hopper.jpg``;
-- the **bystander**: scikit-image's public-domain ``astronaut.png``;
-- a **hand**: the pointing hand cut out of Google's MediaPipe sample
-  ``pointing_up.jpg`` (Apache-2.0, ``igate/assets/hands/ATTRIBUTION.md``); the
-  script rotates it by 0/90/180/270° to form UP, LEFT, DOWN, RIGHT for the rule.
+- the **operator**: the woman of Google's MediaPipe sample ``pointing_up.jpg``
+  (Apache-2.0), cut out whole — face, shoulders, the raised left arm and its hand
+  (``igate/assets/people/operator.png``, :mod:`igate.emulator.people`);
+- the **bystander**: a HaGRID sample person showing "four" (CC BY-SA 4.0,
+  ``igate/assets/people/bystander.png``), also whole;
+- a disembodied **hand** (the pointing hand cut out of ``pointing_up.jpg``) is kept,
+  hidden, for tests that stage a hand with no face; the demo script no longer uses it.
+
+Every gesture is made by a person's own arm, life size at the depth of her face
+(the photo is scaled by its face box, so the hand in it is scaled with it); see
+:mod:`igate.emulator.people` for how an arm is posed.  The operator's gestures:
+
+- ``UP``: the photograph as taken (left forearm raised, index finger up);
+- ``LEFT``: the forearm rotated 45 deg about the elbow toward her head and the hand a
+  further 45 deg about the wrist: she points across her chest to the image's left;
+- ``RIGHT``: the LEFT pose mirrored: she points across her chest with her other arm
+  (the whole photo is flipped; her mirrored face scores cosine 0.99 against the
+  unmirrored one with dlib, so the gate holds);
+- ``DOWN``: the forearm tilted 15 deg toward her head and the hand turned a further
+  165 deg about the wrist, so the finger points straight down beside her face.  A
+  real wrist cannot flex that far: DOWN is a stand-in for the downward point a
+  person makes with the forearm across her chest, which at the follow standoff
+  (0.94 m: a 0.67 m x 0.50 m field around her face) falls below the picture.  The
+  wrist stays at the end of her forearm and the hand keeps her scale and depth,
+  which is what binding judges.  (At exactly 180 deg MediaPipe Hands misses the
+  hand on the rendered frame; at 165-170 deg it finds it.)
+- at rest her forearm hangs from the elbow (167 deg), out of the picture.
 
 The script may change only the emulator's scene and battery; everything else is
 the system reacting.  It advances through the scenario's steps by time and by the
@@ -15,13 +37,17 @@ and records each step's window as a trial in the run directory, so the audit can
 judge each step from the logs.
 
 Geometry (the emulator's calibrated optics: a 0.16 m face box at distance d is
-~215/d px wide; the effective focal length is 1344 px, a 39° horizontal field):
+~215/d px wide; the effective focal length is 1344 px, a 39 deg horizontal field):
 the operator faces the take-off point from 1.3 m north.  Before takeoff she
 crouches (face 0.15 m above the floor) so the grounded camera can enrol her; once
-the aircraft is airborne she stands (face at 0.85 m, the hover camera height).
-A gesture places the hand 0.7 m in front of the aircraft, beside the operator's
-face, fixed in the world for the gesture's duration, so the aircraft's motion
-toward where the finger points is measured against a still scene.
+the aircraft is airborne she stands (face at 0.85 m, the hover camera height) and
+the aircraft follows to the 0.94 m standoff.  Side by side (step 4) the bystander
+stands 0.20 m behind her and 0.20 m to the image's left (west), her face 0.12 m
+higher (a taller person): at the standoff her face is ~1.14 m from the camera, just
+clear of the operator's, and her raised hand, near the left edge of the picture,
+reads UP by the rule (|v| ~0.11 of the frame > theta_dir 0.10).  She lowers it
+before the operator gestures (RIGHT, on the side away from her), so only one hand
+is up at a time.  Alone (step 5) she stands where the operator stood.
 """
 
 from __future__ import annotations
@@ -35,7 +61,8 @@ from typing import Any, Callable
 import cv2
 import numpy as np
 
-from igate.emulator.camera import Billboard, Scene, face_billboard
+from igate.emulator.camera import Billboard, Scene
+from igate.emulator.people import ArmPose, Person
 
 ASSETS = Path(__file__).resolve().parent.parent / "assets"
 
@@ -53,6 +80,28 @@ HAND_DISTANCE_M = 0.70
 OPERATOR_DISTANCE_M = 1.3
 CROUCH_FACE_HEIGHT_M = 0.15
 STAND_FACE_HEIGHT_M = 0.85
+
+#: The operator's arm per gesture of the script (see the module docstring).
+OPERATOR_POSES: dict[str, ArmPose] = {
+    "rest": ArmPose(elbow_deg=167.0),
+    "UP": ArmPose(),
+    "LEFT": ArmPose(elbow_deg=45.0, wrist_deg=45.0),
+    "RIGHT": ArmPose(elbow_deg=45.0, wrist_deg=45.0, mirror=True),
+    "DOWN": ArmPose(elbow_deg=15.0, wrist_deg=165.0),
+}
+#: The bystander (photographed raising her left hand; staged mirrored, so she raises
+#: her right, on the image's left, the side away from the operator): the forearm
+#: tilted 40 deg toward her head and the hand turned back 40 deg, fingers up, so that
+#: beside the operator her hand stays inside the 39 deg field; at rest it hangs.
+BYSTANDER_POSES: dict[str, ArmPose] = {
+    "rest": ArmPose(elbow_deg=167.0, mirror=True),
+    "UP": ArmPose(elbow_deg=40.0, wrist_deg=-40.0, mirror=True),
+}
+#: Side by side: the bystander's face relative to the operator's (m, world east/north/up):
+#: 0.20 m to the image's left (west), 0.20 m behind her, 0.12 m taller.
+SIDE_BY_SIDE_OFFSET_M = (-0.20, 0.20, 0.12)
+#: The bystander is taller than the operator by this much wherever she stands.
+BYSTANDER_TALLER_M = 0.12
 
 ROTATIONS = {
     "UP": None,
@@ -98,16 +147,21 @@ class DemoScript:
     durations below stay in scenario seconds);
     ``on_step(step)`` is called when a step closes (the demo writes it as a trial);
     ``on_done()`` when the scenario is over.
+
+    ``operator`` / ``bystander`` are the people's billboards (tests move and hide
+    them); ``operator_person`` / ``bystander_person`` pose their arms.
     """
 
-    def __init__(self, scene: Scene, *, operator: Billboard, bystander: Billboard, hand: Billboard,
+    def __init__(self, scene: Scene, *, operator: Person, bystander: Person, hand: Billboard,
                  hands: dict[str, np.ndarray], clock: Any,
                  on_step: Callable[[Step], None] | None = None, on_done: Callable[[], None] | None = None,
                  progress: Callable[[str], None] | None = None, scenario: bool = True) -> None:
         self.scene = scene
         self.scenario = scenario
-        self.operator = operator
-        self.bystander = bystander
+        self.operator_person = operator
+        self.bystander_person = bystander
+        self.operator = operator.board
+        self.bystander = bystander.board
         self.hand = hand
         self.hands = hands
         self.clock = clock
@@ -119,7 +173,8 @@ class DemoScript:
         self.phase = "enrol"
         self._t_phase = 0.0
         self._lock = threading.Lock()
-        self._queue: list[tuple[float, str, str]] = []  # gesture plan: (duration, gesture|"rest", label)
+        # gesture plan: (duration_s, who, pose, trial label or "" for a rest, expected transition)
+        self._queue: list[tuple[float, str, str, str, str]] = []
         self._cur: Step | None = None
         self._t_item = 0.0
         self.done = False
@@ -152,6 +207,8 @@ class DemoScript:
         board.center_m = (x, y, z + (z_face - z_face_now))
 
     def _place_hand(self, gesture: str) -> None:
+        """A hand with no body, 0.7 m in front of the aircraft (for tests that stage a
+        hand without a face; the demo's people gesture with their own arms)."""
         p = self._pose()
         psi = math.radians(p.yaw_deg)
         fwd = np.array([math.sin(psi), math.cos(psi)])
@@ -171,6 +228,9 @@ class DemoScript:
         self.hand.facing_deg = (p.yaw_deg + 180.0) % 360.0
         self.hand.visible = True
 
+    def _pose_of(self, who: str) -> Person:
+        return self.operator_person if who == "operator" else self.bystander_person
+
     # --------------------------------------------------------------- the script
     def __call__(self, scene: Scene, t_s: float) -> None:
         with self._lock:
@@ -183,6 +243,7 @@ class DemoScript:
         age = now - self._t_phase
         p = self._pose()
         airborne = p.z_m > 0.5
+        op, by = self.operator_person, self.bystander_person
         if self.phase == "enrol":
             if airborne:
                 self._set_face_height(self.operator, STAND_FACE_HEIGHT_M, CROUCH_FACE_HEIGHT_M)
@@ -197,11 +258,11 @@ class DemoScript:
             if not self.scenario:
                 return  # `igate fly --drone emulator`: the operator stays; the user flies
             if age >= 15.0:
-                self._enter("gestures", "step 3: the operator's gestures (UP, LEFT, RIGHT, DOWN)")
+                self._enter("gestures", "step 3: the operator's gestures (UP, LEFT, RIGHT, DOWN), her own arm")
                 self._queue = []
                 for g in ("UP", "LEFT", "RIGHT", "DOWN"):
-                    self._queue.append((2.0, g, f"gesture-{g}"))
-                    self._queue.append((4.0, "rest", ""))
+                    self._queue.append((2.0, "operator", g, f"gesture-{g}", "*->GESTURE"))
+                    self._queue.append((4.0, "operator", "rest", "", ""))
                 self._next_gesture()
         elif self.phase == "gestures":
             if now - self._t_item >= self._queue[0][0]:
@@ -209,43 +270,73 @@ class DemoScript:
                 if self._queue:
                     self._next_gesture()
                 else:
-                    self.hand.visible = False
-                    self._close()
-                    self.operator.visible = False
-                    self.bystander.visible = True
-                    self._enter("bystander", "step 4: the operator leaves; a bystander's face and hand")
-                    self._open("bystander", cue="bystander", expected="")
+                    self._start_side()
+        elif self.phase == "side":
+            if now - self._t_item >= self._queue[0][0]:
+                self._queue.pop(0)
+                if self._queue:
+                    self._next_gesture()
+                else:
+                    self._start_bystander()
         elif self.phase == "bystander":
-            if age >= 3.0 and not self.hand.visible:
-                self._place_hand("UP")
-            if self.hand.visible and age >= 5.5 and self.hand.image is self.hands["UP"]:
-                self._place_hand("LEFT")
+            if age >= 3.0 and by.pose != "UP":
+                by.set_pose("UP")
             if age >= 8.0:
-                self.hand.visible = False
+                by.set_pose("rest")
                 self.bystander.visible = False
                 self._close()
-                self._enter("search", "step 5: nobody in view: the search sweep after 10 s")
+                self._enter("search", "step 6: nobody in view: the search sweep after 10 s")
                 self._open("search", cue="nobody", expected="HOVER->SEARCH")
         elif self.phase == "search":
             if age >= 10.0 + 28.0 + 3.0:
                 self._close()
                 self.emulator.set_battery(15.0)
-                self._enter("failsafe", "step 6: the battery reaches 15%: failsafe landing")
+                self._enter("failsafe", "step 7: the battery reaches 15%: failsafe landing")
         elif self.phase == "failsafe":
             if not airborne and p.z_m < 0.02 and age >= 6.0:
                 self._enter("end", "scenario complete")
                 self.done = True
                 self.on_done()
 
+    def _start_side(self) -> None:
+        """The bystander walks in beside the operator (both in the field of view)."""
+        op, by = self.operator_person, self.bystander_person
+        self._close()
+        f = op.face_world()
+        dx, dy, dz = SIDE_BY_SIDE_OFFSET_M
+        by.set_pose("rest")
+        by.board.facing_deg = op.board.facing_deg
+        by.set_face((f[0] + dx, f[1] + dy, f[2] + dz))
+        by.visible = True
+        self._enter("side", "step 4: a bystander beside the operator; she gestures (ignored), then the operator (obeyed)")
+        # 3 s for both to be seen at rest, then each gestures for 2 s, with 4 s rests.
+        self._queue = [(3.0, "operator", "rest", "", ""),
+                       (2.0, "bystander", "UP", "side-bystander", ""),
+                       (4.0, "bystander", "rest", "", ""),
+                       (2.0, "operator", "RIGHT", "side-operator", "*->GESTURE"),
+                       (4.0, "operator", "rest", "", "")]
+        self._t_item = self.clock.now()
+
+    def _start_bystander(self) -> None:
+        """The operator leaves; the bystander steps into her place."""
+        op, by = self.operator_person, self.bystander_person
+        self._close()
+        op.set_pose("rest")
+        by.set_pose("rest")
+        self.operator.visible = False
+        f = op.face_world()
+        by.set_face((f[0], f[1], f[2] + BYSTANDER_TALLER_M))
+        self._enter("bystander", "step 5: the operator leaves; the bystander alone raises her hand")
+        self._open("bystander", cue="bystander", expected="")
+
     def _next_gesture(self) -> None:
         self._t_item = self.clock.now()
-        dur, g, label = self._queue[0]
-        if g == "rest":
-            self.hand.visible = False
+        dur, who, pose, label, expected = self._queue[0]
+        self._pose_of(who).set_pose(pose)
+        if not label:
             self._close()
         else:
-            self._place_hand(g)
-            self._open(label, cue=g, expected="*->GESTURE")
+            self._open(label, cue=f"{who}:{pose}", expected=expected)
 
 
 def fly_scene(*, clock: Any) -> tuple[Scene, DemoScript]:
@@ -256,11 +347,13 @@ def fly_scene(*, clock: Any) -> tuple[Scene, DemoScript]:
 
 def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
     scene = Scene()
-    operator = scene.add(face_billboard("grace_hopper", distance_m=OPERATOR_DISTANCE_M,
-                                        face_height_m=CROUCH_FACE_HEIGHT_M, name="operator"))
-    bystander = scene.add(face_billboard("astronaut", distance_m=OPERATOR_DISTANCE_M,
-                                         face_height_m=STAND_FACE_HEIGHT_M, name="bystander"))
+    operator = Person.stage("operator", OPERATOR_POSES, distance_m=OPERATOR_DISTANCE_M,
+                            face_height_m=CROUCH_FACE_HEIGHT_M, label="operator")
+    scene.add(operator.board)
+    bystander = Person.stage("bystander", BYSTANDER_POSES, distance_m=OPERATOR_DISTANCE_M,
+                             face_height_m=STAND_FACE_HEIGHT_M + BYSTANDER_TALLER_M, label="bystander")
     bystander.visible = False
+    scene.add(bystander.board)
     hands = hand_images()
     hand = scene.add(Billboard(hands["UP"], (0.0, 0.5, 0.8), HAND_CUTOUT_HEIGHT_M * hands["UP"].shape[1] / hands["UP"].shape[0],
                                name="hand", visible=False))
@@ -268,3 +361,78 @@ def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
                         clock=clock, **kw)
     scene.script = script
     return scene, script
+
+
+# ------------------------------------------------------------------ step frames
+#: Where the follow controller holds the aircraft: rho* = 0.075 puts the camera
+#: 0.94 m from the operator's face, level with it (body 5 cm below the lens).
+STANDOFF_M = 0.94
+
+
+@dataclass
+class _PinnedAircraft:
+    """The stand-in for the emulator the script reads: a true pose the test sets."""
+
+    pose: Any
+    battery: float = 100.0
+
+    def set_battery(self, pct: float) -> None:
+        self.battery = float(pct)
+
+
+def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarray]:
+    """One rendered frame (BGR, 960x720, the emulator's own renderer) per step of the
+    demo script, without the UDP server or a flight: the real :class:`DemoScript`
+    runs on a :class:`~igate.clock.FakeClock` in 0.1 s ticks while the aircraft is
+    pinned where the follow controller holds it (grounded at the take-off point for
+    ``enrol``, at the standoff in front of the operator's face once airborne).  Each
+    trial's frame is taken at fraction ``at`` of its window; ``enrol`` and the
+    ``side-rest`` moment (both people at rest, before the bystander gestures) are
+    added.  For tests and for checking a restaged scene with MediaPipe."""
+    from igate.clock import FakeClock
+    from igate.emulator.camera import CAMERA_ABOVE_BODY_M, CameraPose, Renderer
+    from igate.emulator.flight import Pose
+
+    clock = FakeClock()
+    rend = renderer or Renderer()
+    steps: list[Step] = []
+    scene, script = build_scene(clock=clock, on_step=steps.append)
+    aircraft = _PinnedAircraft(Pose(clock.now(), 0.0, 0.0, 0.0, 0.0))
+    script.emulator = aircraft
+
+    def camera() -> CameraPose:
+        p = aircraft.pose
+        return CameraPose(p.x_m, p.y_m, p.z_m + CAMERA_ABOVE_BODY_M, p.yaw_deg)
+
+    out: dict[str, np.ndarray] = {"enrol": rend.render(scene, camera())}
+    t_side: float | None = None
+    t_end = clock.now() + 300.0
+    while not script.done and clock.now() < t_end:
+        # Airborne level with her face (the follow converged), on the ground once the
+        # failsafe has landed it.
+        if script.phase == "failsafe":
+            z = 0.0
+        elif script.phase == "enrol":
+            z = STAND_FACE_HEIGHT_M - CAMERA_ABOVE_BODY_M
+        else:
+            z = float(script.operator_person.face_world()[2]) - CAMERA_ABOVE_BODY_M
+        aircraft.pose = Pose(clock.now(), 0.0, OPERATOR_DISTANCE_M - STANDOFF_M, z, 0.0)
+        script(scene, clock.now())
+        if script.phase == "side" and t_side is None:
+            t_side = clock.now()
+        if t_side is not None and "side-rest" not in out and clock.now() >= t_side + 1.5:
+            out["side-rest"] = rend.render(scene, camera())
+        # Render each open trial at fraction `at` of its planned window.
+        cur = script._cur
+        if cur is not None and cur.name not in out:
+            planned = _planned_duration(script, cur.name)
+            if planned is not None and clock.now() >= cur.t_start + at * planned:
+                out[cur.name] = rend.render(scene, camera())
+        clock.advance(0.1)
+    return out
+
+
+def _planned_duration(script: DemoScript, name: str) -> float | None:
+    if name.startswith("gesture-") or name.startswith("side-"):
+        return 2.0
+    return {"follow": 15.0, "bystander": 8.0, "search": 10.0}.get(name)
