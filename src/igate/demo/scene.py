@@ -20,14 +20,17 @@ Every gesture is made by a person's own arm, life size at the depth of her face
 - ``RIGHT``: the LEFT pose mirrored: she points across her chest with her other arm
   (the whole photo is flipped; her mirrored face scores cosine 0.99 against the
   unmirrored one with dlib, so the gate holds);
-- ``DOWN``: the forearm tilted 15 deg toward her head and the hand turned a further
-  165 deg about the wrist, so the finger points straight down beside her face.  A
-  real wrist cannot flex that far: DOWN is a stand-in for the downward point a
-  person makes with the forearm across her chest, which at the follow standoff
-  (0.94 m: a 0.67 m x 0.50 m field around her face) falls below the picture.  The
-  wrist stays at the end of her forearm and the hand keeps her scale and depth,
-  which is what binding judges.  (At exactly 180 deg MediaPipe Hands misses the
-  hand on the rendered frame; at 165-170 deg it finds it.)
+- ``DOWN``: the forearm tilted 30 deg about the elbow toward her head and the hand
+  turned a further 150 deg about the wrist, so the finger points straight down
+  beside her face.  A real wrist cannot flex that far: DOWN is a stand-in for the
+  downward point a person makes with the forearm across her chest, which at the
+  follow standoff (0.94 m: a 0.67 m x 0.50 m field around her face) falls below the
+  picture.  The wrist stays at the end of her forearm and the hand keeps her scale
+  and depth, which is what binding judges; MediaPipe Pose (on a region around her
+  face) puts her wrist 0.53 face widths from the hand's wrist (UP 0.36, LEFT 0.30,
+  RIGHT 0.29).  (With the forearm untilted and the hand at 180 deg MediaPipe Hands
+  misses the hand on the rendered frame; at 15/165 deg Pose puts the wrist 1.1 face
+  widths away.)
 - at rest her forearm hangs from the elbow (167 deg), out of the picture.
 
 The script may change only the emulator's scene and battery; everything else is
@@ -87,7 +90,7 @@ OPERATOR_POSES: dict[str, ArmPose] = {
     "UP": ArmPose(),
     "LEFT": ArmPose(elbow_deg=45.0, wrist_deg=45.0),
     "RIGHT": ArmPose(elbow_deg=45.0, wrist_deg=45.0, mirror=True),
-    "DOWN": ArmPose(elbow_deg=15.0, wrist_deg=165.0),
+    "DOWN": ArmPose(elbow_deg=30.0, wrist_deg=150.0),
 }
 #: The bystander (photographed raising her left hand; staged mirrored, so she raises
 #: her right, on the image's left, the side away from the operator): the forearm

@@ -148,7 +148,11 @@ def _masks(p: PersonPhoto) -> tuple[np.ndarray, np.ndarray]:
 @functools.lru_cache(maxsize=32)
 def pose_image(name: str, arm: ArmPose) -> np.ndarray:
     """The person ``name`` with her arm held as ``arm``: a BGRA image the size of the photo."""
-    p = load_person(name)
+    return posed(load_person(name), arm)
+
+
+def posed(p: PersonPhoto, arm: ArmPose) -> np.ndarray:
+    """:func:`pose_image` for any :class:`PersonPhoto` (uncached)."""
     src = p.image
     forearm, hand = _masks(p)
     alpha = src[:, :, 3]
@@ -191,7 +195,11 @@ def _over(top: np.ndarray, bottom: np.ndarray) -> np.ndarray:
     ab = bottom[:, :, 3:4].astype(np.float32) / 255.0
     a = at + ab * (1.0 - at)
     rgb = (top[:, :, :3] * at + bottom[:, :, :3] * ab * (1.0 - at)) / np.maximum(a, 1e-6)
-    return np.dstack([np.clip(rgb, 0, 255), np.clip(a * 255.0, 0, 255)]).astype(np.uint8)
+    out = np.dstack([np.clip(np.rint(rgb), 0, 255), np.clip(np.rint(a * 255.0), 0, 255)]).astype(np.uint8)
+    # Where nothing is on top the bottom shows through unchanged (no float round trip).
+    clear = top[:, :, 3] == 0
+    out[clear] = bottom[clear]
+    return out
 
 
 def _face_center_frac(p: PersonPhoto, mirror: bool) -> tuple[float, float]:

@@ -1,0 +1,218 @@
+"""The restaged demo scene, frame by frame, judged by the real detectors.
+
+``igate.demo.scene.step_frames`` runs the real demo script on a fake clock with the
+aircraft pinned where the follow controller holds it and renders one frame per step
+with the emulator's own renderer (no UDP server, no H.264: ~2.5 s).  On those frames:
+
+- MediaPipe face detection and Hands (the project's detectors) find the people and
+  hands each step stages, and the geometric rule reads the gesture each step intends;
+- MediaPipe Pose, run on a region around each detected face (the legacy Pose model
+  sees one person per image), puts that person's wrist on the hand's wrist: the hand
+  belongs to the body it is drawn on;
+- dlib (the gate's embedder) scores the operator's face in every step against a
+  template enrolled from her enrolment frame at least tau_on, and the bystander's
+  below tau_off.
+
+Cost (2-core Xeon at load average 14, 8 helpers running): 71 s in all; the face/hand
+checks (render + face detection + Hands, ~25 s there) run in the quick suite, the Pose
+and dlib checks are marked slow.  Module-scoped fixtures share the work.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from igate.config import load_config
+from igate.demo.scene import step_frames
+from igate.perception.faces import FaceDetector
+from igate.perception.hands import HandDetector
+from igate.perception.types import Frame
+
+#: What each step stages: (faces, hands, the rule's reading of the hand or None).
+EXPECTED = {
+    "enrol": (1, 0, None),
+    "follow": (1, 0, None),
+    "gesture-UP": (1, 1, "UP"),
+    "gesture-LEFT": (1, 1, "LEFT"),
+    "gesture-RIGHT": (1, 1, "RIGHT"),
+    "gesture-DOWN": (1, 1, "DOWN"),
+    "side-rest": (2, 0, None),
+    "side-bystander": (2, 1, "UP"),
+    "side-operator": (2, 1, "RIGHT"),
+    "bystander": (1, 1, "UP"),
+    "search": (0, 0, None),
+}
+#: Pose wrist to hand wrist (Hands landmark 0), in widths of the owner's face box:
+#: measured 0.07-0.53 on these frames (Pose puts the wrist a few cm up the forearm
+#: from the palm's base; DOWN, the anatomical stand-in, is the 0.53).
+WRIST_MATCH_FACE_WIDTHS = 0.6
+
+
+def _frame(img: np.ndarray, seq: int = 0) -> Frame:
+    return Frame(seq=seq, image_bgr=img, t_rx=float(seq), t_decoded=float(seq), decode_ms=0.0)
+
+
+@pytest.fixture(scope="module")
+def frames() -> dict[str, np.ndarray]:
+    return step_frames()
+
+
+@pytest.fixture(scope="module")
+def detections(frames):
+    cfg = load_config()
+    from igate.gesture.rule import RuleClassifier
+
+    out = {}
+    with FaceDetector.from_config(cfg.perception) as fd:
+        hd = HandDetector(max_num_hands=4, static_image_mode=True)
+        try:
+            for i, (name, img) in enumerate(frames.items()):
+                faces = fd.detect(_frame(img, i))
+                hands = hd.detect(_frame(img, i))
+                labels = [RuleClassifier.from_config(cfg.gesture).update(h, t_s=0.0).label for h in hands]
+                out[name] = (faces, hands, labels)
+        finally:
+            hd.close()
+    return out
+
+
+def test_every_step_is_rendered(frames) -> None:
+    assert set(frames) == set(EXPECTED)
+    for img in frames.values():
+        assert img.shape == (720, 960, 3) and img.dtype == np.uint8
+
+
+@pytest.mark.parametrize("step", sorted(EXPECTED))
+def test_faces_hands_and_the_rules_reading_per_step(detections, step) -> None:
+    n_faces, n_hands, label = EXPECTED[step]
+    faces, hands, labels = detections[step]
+    assert len(faces) == n_faces, [f.box_norm for f in faces]
+    assert len(hands) == n_hands, [h.box_norm for h in hands]
+    if label is not None:
+        assert labels == [label]
+
+
+def test_people_are_life_size_at_their_depth(detections) -> None:
+    """The calibrated optics: a face box is ~214.5 px*m / d wide.  The operator's face is
+    0.94 m from the camera at the standoff (228 px) and 1.3 m at enrolment (165 px); the
+    bystander beside her stands 0.20 m further back (1.14 m: 188 px)."""
+    def width_px(f):
+        return f.box_norm[2] * 960
+
+    (enrol,) = detections["enrol"][0]
+    assert width_px(enrol) == pytest.approx(214.5 / 1.3, rel=0.1)
+    (op,) = detections["gesture-UP"][0]
+    assert width_px(op) == pytest.approx(214.5 / 0.94, rel=0.1)
+    by, op2 = sorted(detections["side-rest"][0], key=lambda f: f.box_norm[0])
+    assert width_px(op2) == pytest.approx(214.5 / 0.94, rel=0.1)
+    assert width_px(by) == pytest.approx(214.5 / 1.14, rel=0.1)
+    # The hand is hers at her depth: on a real adult hand the wrist to the tip of the
+    # extended index finger is ~0.17 m (palm ~0.10 m + index ~0.08 m; landmarks, not skin).
+    (hand,) = detections["gesture-UP"][1]
+    lm = hand.landmarks_norm[:, :2] * np.array([960, 720])
+    length_m = float(np.hypot(*(lm[8] - lm[0]))) * 0.94 / 1344.0
+    assert 0.12 <= length_m <= 0.21, length_m
+
+
+def _pose_wrists(pose, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:
+    """MediaPipe Pose on a region around face ``i`` of ``faces`` (sorted left to right):
+    2.5 face widths either side but never past the midpoint to a neighbour's face, 1
+    above, 5 below (shoulders to waist).  The legacy Pose model sees one person per
+    image, so with people this close (faces ~0.1 face widths apart in the image) a
+    wider region makes it blend the two.  A result counts as hers only if its nose
+    lies on her face box; landmarks it extrapolates outside the region, or with
+    visibility < 0.5, are ignored.  Returns her visible wrists (px, full frame)."""
+    h, w = img.shape[:2]
+    cxs = [(f.box_norm[0] + f.box_norm[2] / 2) * w for f in faces]
+    f = faces[i]
+    fw, fh, y = f.box_norm[2] * w, f.box_norm[3] * h, f.box_norm[1] * h
+    lo = 0.0 if i == 0 else (cxs[i - 1] + cxs[i]) / 2
+    hi = float(w) if i == len(faces) - 1 else (cxs[i + 1] + cxs[i]) / 2
+    x0, x1 = int(max(lo, cxs[i] - 2.5 * fw)), int(min(hi, cxs[i] + 2.5 * fw))
+    y0, y1 = int(max(0, y - fh)), int(min(h, y + 5 * fh))
+    res = pose.process(cv2.cvtColor(np.ascontiguousarray(img[y0:y1, x0:x1]), cv2.COLOR_BGR2RGB))
+    if res.pose_landmarks is None:
+        return []
+    lm = res.pose_landmarks.landmark
+    nose = (x0 + lm[0].x * (x1 - x0), y0 + lm[0].y * (y1 - y0))
+    bx, by = f.box_norm[0] * w, f.box_norm[1] * h
+    if not (bx <= nose[0] <= bx + fw and by <= nose[1] <= by + fh):
+        return []
+    return [(x0 + lm[j].x * (x1 - x0), y0 + lm[j].y * (y1 - y0)) for j in (15, 16)
+            if lm[j].visibility >= 0.5 and 0.0 <= lm[j].x <= 1.0 and 0.0 <= lm[j].y <= 1.0]
+
+
+@pytest.fixture(scope="module")
+def pose_model():
+    from igate.perception._mp import solutions
+
+    with solutions().pose.Pose(static_image_mode=True, model_complexity=1) as pose:
+        yield pose
+
+
+@pytest.mark.slow  # Pose on 7 frames and their regions: ~10 s idle, ~30 s at load 14
+@pytest.mark.parametrize("step,owner", [
+    ("gesture-UP", "operator"), ("gesture-LEFT", "operator"), ("gesture-RIGHT", "operator"),
+    ("gesture-DOWN", "operator"), ("side-bystander", "bystander"), ("side-operator", "operator"),
+    ("bystander", "bystander"),
+])
+def test_the_pose_wrist_of_the_hands_owner_meets_the_hand(frames, detections, pose_model, step, owner) -> None:
+    img = frames[step]
+    faces, (hand,), _ = detections[step]
+    faces = sorted(faces, key=lambda f: f.box_norm[0])  # left to right
+    # The operator is the nearer, larger face; alone, the one face is the owner.
+    largest = max(range(len(faces)), key=lambda k: faces[k].box_norm[2])
+    mine = largest if owner == "operator" or len(faces) == 1 else 1 - largest
+    wrist = hand.landmarks_norm[0, :2] * np.array([960, 720])
+
+    def distance(k: int) -> float:
+        ws = _pose_wrists(pose_model, img, faces, k)
+        fw = faces[k].box_norm[2] * 960
+        return min((math.hypot(wx - wrist[0], wy - wrist[1]) / fw for wx, wy in ws), default=math.inf)
+
+    d = distance(mine)
+    assert d <= WRIST_MATCH_FACE_WIDTHS, f"{step}: the {owner}'s pose wrist is {d:.2f} face widths from the hand's wrist"
+    for k in range(len(faces)):  # and the other person's body does not claim it
+        if k != mine:
+            assert distance(k) > WRIST_MATCH_FACE_WIDTHS, f"{step}: the other person's pose wrist is on the hand"
+
+
+@pytest.fixture(scope="module")
+def cosines(frames, detections):
+    """dlib cosine of each step's faces to a template enrolled from the enrolment frame."""
+    from igate.identity.embedder import EmbedderSpec
+
+    emb = EmbedderSpec().build()
+
+    def embed(name, face):
+        return emb.embed(cv2.cvtColor(frames[name], cv2.COLOR_BGR2RGB), face)
+
+    (enrol_face,) = detections["enrol"][0]
+    template = embed("enrol", enrol_face)
+    template = template / np.linalg.norm(template)
+    out = {}
+    for name, (faces, _, _) in detections.items():
+        out[name] = sorted((float(embed(name, f) @ template), f.box_norm[2]) for f in faces)
+    return out
+
+
+@pytest.mark.slow  # the dlib model load and ~13 embeddings: ~8 s idle, ~24 s at load 14
+def test_the_operator_scores_above_tau_on_in_every_step_and_the_bystander_below_tau_off(cosines) -> None:
+    ident = load_config().identity
+    tau_on, tau_off = ident.dlib.tau_on, ident.dlib.tau_off
+    for step, (n_faces, _, _) in EXPECTED.items():
+        scores = cosines[step]
+        assert len(scores) == n_faces
+        if step == "search":
+            continue
+        by_size = sorted(scores, key=lambda s: -s[1])
+        if step == "bystander":
+            assert by_size[0][0] < tau_off, (step, scores)
+            continue
+        assert by_size[0][0] >= tau_on, (step, scores)  # the operator: the nearest face
+        if n_faces == 2:
+            assert by_size[1][0] < tau_off, (step, scores)
