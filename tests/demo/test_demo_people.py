@@ -99,7 +99,7 @@ def test_faces_hands_and_the_rules_reading_per_step(detections, step) -> None:
 def test_people_are_life_size_at_their_depth(detections) -> None:
     """The calibrated optics: a face box is ~214.5 px*m / d wide.  The operator's face is
     0.94 m from the camera at the standoff (228 px) and 1.3 m at enrolment (165 px); the
-    bystander beside her stands 0.20 m further back (1.14 m: 188 px)."""
+    bystander beside her stands 0.15 m further back (1.09 m: 197 px)."""
     def width_px(f):
         return f.box_norm[2] * 960
 
@@ -109,7 +109,7 @@ def test_people_are_life_size_at_their_depth(detections) -> None:
     assert width_px(op) == pytest.approx(214.5 / 0.94, rel=0.1)
     by, op2 = sorted(detections["side-rest"][0], key=lambda f: f.box_norm[0])
     assert width_px(op2) == pytest.approx(214.5 / 0.94, rel=0.1)
-    assert width_px(by) == pytest.approx(214.5 / 1.14, rel=0.1)
+    assert width_px(by) == pytest.approx(214.5 / 1.09, rel=0.1)
     # The hand is hers at her depth: on a real adult hand the wrist to the tip of the
     # extended index finger is ~0.17 m (palm ~0.10 m + index ~0.08 m; landmarks, not skin).
     (hand,) = detections["gesture-UP"][1]

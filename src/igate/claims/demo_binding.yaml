@@ -8,6 +8,8 @@ description: igate demo - side by side, the bystander's gesture is not obeyed (h
 claims:
   # her hand was really there and read (so the claims below cannot pass vacuously)
   - {id: binding-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
+  # ... as a vocabulary gesture (UP): without binding it would be obeyed
+  - {id: binding-bystander-reads-up, metric: hand_readings, statistic: count, filter: {trial: side-bystander, gesture: UP}, at_least: 3}
   - {id: binding-operator-authorized, metric: authorized_share, statistic: share, filter: {trial: side-bystander}, at_least: 0.8}
   # no GESTURE decision entered in her window ...
   - {id: binding-bystander-no-gesture-entered, metric: mode_entered, statistic: count, filter: {trial: side-bystander, mode: GESTURE}, value: 0}

@@ -45,12 +45,14 @@ the operator faces the take-off point from 1.3 m north.  Before takeoff she
 crouches (face 0.15 m above the floor) so the grounded camera can enrol her; once
 the aircraft is airborne she stands (face at 0.85 m, the hover camera height) and
 the aircraft follows to the 0.94 m standoff.  Side by side (step 4) the bystander
-stands 0.20 m behind her and 0.20 m to the image's left (west), her face 0.12 m
-higher (a taller person): at the standoff her face is ~1.14 m from the camera, just
-clear of the operator's, and her raised hand, near the left edge of the picture,
-reads UP by the rule (|v| ~0.11 of the frame > theta_dir 0.10).  She lowers it
-before the operator gestures (RIGHT, on the side away from her), so only one hand
-is up at a time.  Alone (step 5) she stands where the operator stood.
+stands 0.15 m behind her and 0.19 m to the image's left (west), her face 0.12 m
+higher (a taller person): at the standoff her face is ~1.09 m from the camera, ~16 px
+clear of the operator's in the image, and her raised hand, at the left edge of the
+picture (partly outside it: in a 0.67 m field two people and a raised hand do not
+fit otherwise), reads UP by the rule (|v| 0.118 of the frame > theta_dir 0.10; from
+1.3 m, before the follow has closed in, it reads CENTER).  She lowers it before the
+operator gestures (RIGHT, on the side away from her), so only one hand is up at a
+time.  Alone (step 5) she stands where the operator stood.
 """
 
 from __future__ import annotations
@@ -101,8 +103,8 @@ BYSTANDER_POSES: dict[str, ArmPose] = {
     "UP": ArmPose(elbow_deg=40.0, wrist_deg=-40.0, mirror=True),
 }
 #: Side by side: the bystander's face relative to the operator's (m, world east/north/up):
-#: 0.20 m to the image's left (west), 0.20 m behind her, 0.12 m taller.
-SIDE_BY_SIDE_OFFSET_M = (-0.20, 0.20, 0.12)
+#: 0.19 m to the image's left (west), 0.15 m behind her, 0.12 m taller.
+SIDE_BY_SIDE_OFFSET_M = (-0.19, 0.15, 0.12)
 #: The bystander is taller than the operator by this much wherever she stands.
 BYSTANDER_TALLER_M = 0.12
 
