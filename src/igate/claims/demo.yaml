@@ -5,7 +5,7 @@ claims_version: 1
 description: igate demo - enrol, follow, gestures, bystander, search sweep, battery failsafe
 claims:
   # -- every scenario step produced a valid flight trial (airborne in its window)
-  - {id: steps-valid, metric: trial_valid, statistic: sum, value: 9}  # 7 steps + the 2 side-by-side windows
+  - {id: steps-valid, metric: trial_valid, statistic: sum, value: 9}  # follow, 4 gestures, 2 side-by-side windows, bystander, search
   # -- step 2: face following to the standoff rho* = 0.075 of the frame gives (~0.94 m)
   - {id: follow-mode, metric: mode_share, params: {mode: FACE_FOLLOW}, statistic: share, filter: {trial: follow}, at_least: 0.8}
   - {id: follow-area, metric: follow_area_ratio, statistic: median, filter: {trial: follow}, at_least: 0.85, at_most: 1.15}

@@ -44,7 +44,11 @@ Geometry (the emulator's calibrated optics: a 0.16 m face box at distance d is
 the operator faces the take-off point from 1.3 m north.  Before takeoff she
 crouches (face 0.15 m above the floor) so the grounded camera can enrol her; once
 the aircraft is airborne she stands (face at 0.85 m, the hover camera height) and
-the aircraft follows to the 0.94 m standoff.  Side by side (step 4) the bystander
+the aircraft follows to the 0.94 m standoff.  After the gestures she steps back 1 m: DOWN leaves the aircraft ~0.4 m below her
+face, outside the 15 deg half vertical field at the standoff, so the gate closes on
+her absence; from 1.94 m it sees her again, the gate reopens and the follow closes
+in; the next step starts once the aircraft holds the standoff (true pose).
+Side by side (step 4) the bystander
 stands 0.15 m behind her and 0.19 m to the image's left (west), her face 0.12 m
 higher (a taller person): at the standoff her face is ~1.09 m from the camera, ~16 px
 clear of the operator's in the image, and her raised hand, at the left edge of the
@@ -105,6 +109,16 @@ BYSTANDER_POSES: dict[str, ArmPose] = {
 #: Side by side: the bystander's face relative to the operator's (m, world east/north/up):
 #: 0.19 m to the image's left (west), 0.15 m behind her, 0.12 m taller.
 SIDE_BY_SIDE_OFFSET_M = (-0.19, 0.15, 0.12)
+#: After the gestures the operator steps back this far so the aircraft (low after
+#: DOWN) sees her again; the side-by-side step starts once it holds the standoff within
+#: these tolerances for 1 s (true pose), or after REGAIN_MAX_S.
+STEP_BACK_M = 1.0
+REGAIN_DISTANCE_TOL_M = 0.12
+REGAIN_HEIGHT_TOL_M = 0.10
+REGAIN_MAX_S = 30.0
+#: Where the follow controller holds the aircraft: rho* = 0.075 puts the camera
+#: 0.94 m from the operator's face, level with it (body 5 cm below the lens).
+STANDOFF_M = 0.94
 #: The bystander is taller than the operator by this much wherever she stands.
 BYSTANDER_TALLER_M = 0.12
 
@@ -275,7 +289,22 @@ class DemoScript:
                 if self._queue:
                     self._next_gesture()
                 else:
+                    self._step_back()
+        elif self.phase == "regain":
+            # Advance once the aircraft holds the standoff again, level with her face
+            # (true pose), or after REGAIN_MAX_S whatever happened.
+            f = op.face_world()
+            dist = math.hypot(f[0] - p.x_m, f[1] - p.y_m)
+            dz = abs(f[2] - (p.z_m + 0.05))
+            if abs(dist - STANDOFF_M) <= REGAIN_DISTANCE_TOL_M and dz <= REGAIN_HEIGHT_TOL_M:
+                if self._t_item <= 0.0:
+                    self._t_item = now
+                elif now - self._t_item >= 1.0:
                     self._start_side()
+            else:
+                self._t_item = 0.0
+            if self.phase == "regain" and age >= REGAIN_MAX_S:
+                self._start_side()
         elif self.phase == "side":
             if now - self._t_item >= self._queue[0][0]:
                 self._queue.pop(0)
@@ -302,6 +331,21 @@ class DemoScript:
                 self._enter("end", "scenario complete")
                 self.done = True
                 self.on_done()
+
+    def _step_back(self) -> None:
+        """After DOWN the aircraft is ~0.4 m below her face, outside the 15 deg half
+        vertical field at 0.94 m, and the gate closes on her absence: she steps back
+        1 m (away from the aircraft) so that it sees her again (10 deg up from there);
+        the gate reopens on her face and the follow brings it back to the standoff."""
+        op = self.operator_person
+        self._close()
+        p = self._pose()
+        f = op.face_world()
+        away = np.array([f[0] - p.x_m, f[1] - p.y_m])
+        away = away / max(float(np.hypot(*away)), 1e-6)
+        op.set_face((f[0] + away[0] * STEP_BACK_M, f[1] + away[1] * STEP_BACK_M, f[2]))
+        self._t_item = 0.0
+        self._enter("regain", "  she steps back until the aircraft sees her again and holds the standoff")
 
     def _start_side(self) -> None:
         """The bystander walks in beside the operator (both in the field of view)."""
@@ -369,11 +413,6 @@ def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
 
 
 # ------------------------------------------------------------------ step frames
-#: Where the follow controller holds the aircraft: rho* = 0.075 puts the camera
-#: 0.94 m from the operator's face, level with it (body 5 cm below the lens).
-STANDOFF_M = 0.94
-
-
 @dataclass
 class _PinnedAircraft:
     """The stand-in for the emulator the script reads: a true pose the test sets."""
@@ -421,7 +460,8 @@ def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarra
             z = STAND_FACE_HEIGHT_M - CAMERA_ABOVE_BODY_M
         else:
             z = float(script.operator_person.face_world()[2]) - CAMERA_ABOVE_BODY_M
-        aircraft.pose = Pose(clock.now(), 0.0, OPERATOR_DISTANCE_M - STANDOFF_M, z, 0.0)
+        f = script.operator_person.face_world()
+        aircraft.pose = Pose(clock.now(), float(f[0]), float(f[1]) - STANDOFF_M, z, 0.0)
         script(scene, clock.now())
         if script.phase == "side" and t_side is None:
             t_side = clock.now()
