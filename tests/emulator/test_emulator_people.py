@@ -11,8 +11,22 @@ import cv2
 import numpy as np
 import pytest
 
-from igate.emulator.camera import PAPER_FACE_BOX_PX_M, CameraPose, PinholeCamera, Renderer, Scene
-from igate.emulator.people import ArmPose, Person, PersonPhoto, load_person, person_names, pose_image, posed
+from igate.emulator.camera import (
+    PAPER_FACE_BOX_PX_M,
+    CameraPose,
+    PinholeCamera,
+    Renderer,
+    Scene,
+)
+from igate.emulator.people import (
+    ArmPose,
+    Person,
+    PersonPhoto,
+    load_person,
+    person_names,
+    pose_image,
+    posed,
+)
 
 
 def test_the_bundled_people_load_with_alpha_and_landmarks() -> None:
@@ -42,7 +56,7 @@ def test_the_hand_in_the_photo_is_life_size() -> None:
     for name, lo, hi in (("operator", 0.13, 0.21), ("bystander", 0.13, 0.22)):
         p = load_person(name)
         px_per_m = p.width_px / p.width_m
-        x0, y0, x1, y1 = p.hand_box_px
+        x0, y0, x1, _ = p.hand_box_px
         length_m = math.hypot(p.wrist_px[0] - (x0 + x1) / 2, p.wrist_px[1] - y0) / px_per_m
         assert lo <= length_m <= hi, (name, length_m)
 
@@ -54,7 +68,7 @@ def test_the_identity_pose_is_the_photograph() -> None:
 
 def test_posing_keeps_the_face_and_mirroring_is_a_flip() -> None:
     p = load_person("operator")
-    x, y, w, h = (int(round(v)) for v in p.face_box_px)
+    x, y, w, h = (round(v) for v in p.face_box_px)
     bent = pose_image("operator", ArmPose(elbow_deg=45.0, wrist_deg=45.0))
     assert np.array_equal(bent[y:y + h, x:x + w], p.image[y:y + h, x:x + w])
     mirrored = pose_image("operator", ArmPose(elbow_deg=45.0, wrist_deg=45.0, mirror=True))
@@ -92,7 +106,7 @@ def test_the_hand_moves_rigidly_with_the_forearm_about_the_elbow_then_the_wrist(
     5 px: the hand may cover its end); the body does not move; mirroring is a flip."""
     p = _synthetic_person()
     hx, hy, hn = _centroid(p.image, (0, 0, 255))
-    fx, fy, fn = _centroid(p.image, (255, 0, 0))
+    fx, fy, _ = _centroid(p.image, (255, 0, 0))
     out = posed(p, ArmPose(elbow_deg=elbow_deg, wrist_deg=wrist_deg))
     want_h = _rotate(_rotate((hx, hy), p.wrist_px, wrist_deg), p.elbow_px, elbow_deg)
     want_f = _rotate((fx, fy), p.elbow_px, elbow_deg)

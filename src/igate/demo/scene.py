@@ -63,7 +63,7 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
@@ -380,7 +380,7 @@ class DemoScript:
 
     def _next_gesture(self) -> None:
         self._t_item = self.clock.now()
-        dur, who, pose, label, expected = self._queue[0]
+        _dur, who, pose, label, expected = self._queue[0]
         self._pose_of(who).set_pose(pose)
         if not label:
             self._close()
@@ -478,6 +478,6 @@ def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarra
 
 
 def _planned_duration(script: DemoScript, name: str) -> float | None:
-    if name.startswith("gesture-") or name.startswith("side-"):
+    if name.startswith(("gesture-", "side-")):
         return 2.0
     return {"follow": 15.0, "bystander": 8.0, "search": 10.0}.get(name)

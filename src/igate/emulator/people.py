@@ -38,7 +38,7 @@ import numpy as np
 
 from igate.emulator.camera import Billboard, face_billboard, life_size_width_m
 
-__all__ = ["PEOPLE_DIR", "PersonPhoto", "ArmPose", "Person", "load_person", "pose_image", "person_names"]
+__all__ = ["PEOPLE_DIR", "ArmPose", "Person", "PersonPhoto", "load_person", "person_names", "pose_image"]
 
 PEOPLE_DIR = Path(__file__).resolve().parent.parent / "assets" / "people"
 
@@ -229,7 +229,7 @@ class Person:
     @classmethod
     def stage(cls, name: str, poses: dict[str, ArmPose], *, pose: str = "rest", distance_m: float,
               face_height_m: float, bearing_deg: float = 0.0, origin: tuple[float, float] = (0.0, 0.0),
-              label: str = "") -> "Person":
+              label: str = "") -> Person:
         """Her face ``distance_m`` from ``origin`` at compass ``bearing_deg``, at ``face_height_m``, facing the origin."""
         p = load_person(name)
         arm = poses[pose]
@@ -285,7 +285,7 @@ def build_person_asset(photo_path: str | Path, *, name: str, source: str, out_di
     the product only reads the result).  ``arm``: MediaPipe Pose side of the
     gesturing arm (``'left'`` = the person's left, on the image's right).
     Writes ``<out_dir>/<name>.png`` and returns the catalogue entry."""
-    import mediapipe as mp  # noqa: PLC0415
+    import mediapipe as mp
 
     img = cv2.imread(str(photo_path), cv2.IMREAD_COLOR)
     if img is None:
@@ -327,7 +327,7 @@ def build_person_asset(photo_path: str | Path, *, name: str, source: str, out_di
     skin = np.zeros((h, w), np.uint8)
     ipts = np.round(pts).astype(np.int32)
     cv2.fillPoly(skin, [ipts[[0, 1, 5, 9, 13, 17]]], 255)
-    thick = max(2, int(round(0.09 * (hand_box[3] - hand_box[1]))))
+    thick = max(2, round(0.09 * (hand_box[3] - hand_box[1])))
     for a, b in mp.solutions.hands.HAND_CONNECTIONS:
         cv2.line(skin, tuple(map(int, ipts[a])), tuple(map(int, ipts[b])), 255, thick)
     alpha = np.maximum(alpha, skin)
@@ -336,7 +336,7 @@ def build_person_asset(photo_path: str | Path, *, name: str, source: str, out_di
     img[alpha == 0] = 0  # no hidden background pixels: smaller file, nothing to leak through
     out_dir.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(out_dir / f"{name}.png"), np.dstack([img, alpha]), [cv2.IMWRITE_PNG_COMPRESSION, 9])
-    r = lambda v: [round(float(x), 1) for x in v]  # noqa: E731
+    r = lambda v: [round(float(x), 1) for x in v]
     return {"file": f"{name}.png", "source": source, "face_box_px": r(face), "elbow_px": r(elbow),
             "wrist_px": r(wrist), "hand_box_px": r(hand_box),
             "measured_with": f"mediapipe {mp.__version__} legacy solutions (face model 1, Pose 1, Hands static)"}
