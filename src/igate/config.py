@@ -77,7 +77,8 @@ class PerceptionConfig:
     # with the hands frames (even indexes), so no frame pays for both detectors (~15 + ~6 ms).
     faces_phase: int = _f(1, int, "face detection runs on consumed frames with index % faces_every_n == faces_phase", lo=0, hi=99)
     # The paper's single-hand path: the perception returns one hand, never bound to a face.
-    max_num_hands: int = _f(1, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
+    # Issue 16: 2 by default (the operator and one more hand in view); each hand is tracked and bound.
+    max_num_hands: int = _f(2, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
     hand_model_complexity: int = _f(1, int, "MediaPipe Hands model_complexity", choices=(0, 1))
     min_hand_detection_confidence: float = _f(0.5, float, "MediaPipe Hands min_detection_confidence", lo=0.0, hi=1.0)
     min_hand_tracking_confidence: float = _f(0.5, float, "MediaPipe Hands min_tracking_confidence", lo=0.0, hi=1.0)

@@ -17,14 +17,16 @@ from igate.runlog import RunWriter, load_run
 from igate.runlog.manifest import build_manifest
 
 
-def _dec(t, mode, auth, gesture="none", lr=0, fb=0, ud=0, yaw=0, battery=80.0):
+def _dec(t, mode, auth, gesture="none", lr=0, fb=0, ud=0, yaw=0, battery=80.0, hand_bound=True):
     return {"t": t, "source": "frame", "mode": mode, "prev_mode": mode, "candidate_mode": mode,
             "reason": "x", "cmd_lr": lr, "cmd_fb": fb, "cmd_ud": ud, "cmd_yaw": yaw,
-            "authorized": auth, "gesture": gesture, "battery_pct": battery, "failsafe_threshold_pct": 15.0}
+            "authorized": auth, "gesture": gesture, "battery_pct": battery, "failsafe_threshold_pct": 15.0,
+            "hand_bound": hand_bound if gesture != "none" else None}
 
 
 def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = None,
-             unauth_at: float | None = None, area_scale: float = 1.0, fly_up_after_failsafe: bool = False) -> Path:
+             unauth_at: float | None = None, area_scale: float = 1.0, fly_up_after_failsafe: bool = False,
+             unbound_at: float | None = None, bystander_extra: bool = False) -> Path:
     w = RunWriter.create(tmp / "runs", name="demo-mini")
     w.write_manifest(build_manifest(config={"control": {"follow_target_area_frac": 0.075}}))
     # Decisions: 1.0-1.2 s GESTURE LEFT authorized (roll -65), 1.3 s GESTURE LEFT with a_t
@@ -37,6 +39,8 @@ def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = 
     decs += [_dec(2.5, "HOVER", True), _dec(3.0, "BATTERY_FAILSAFE", False, battery=15.0)]
     if unauth_at is not None:  # a GESTURE decision with a non-zero command while a_t is false
         decs.append(_dec(unauth_at, "GESTURE", False, "LEFT", lr=-65))
+    if unbound_at is not None:  # a moving GESTURE from a hand not bound to the operator (issue 16)
+        decs.append(_dec(unbound_at, "GESTURE", True, "LEFT", lr=-65, hand_bound=False))
     decs.sort(key=lambda d: d["t"])
     for d in decs:
         w.write("decisions", d)
@@ -51,6 +55,15 @@ def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = 
     for k, a in enumerate((0.0675, 0.075, 0.0825)):
         w.write("frames", {"seq": k, "consumed_index": k, "t_rx": 0.4 + 0.01 * k, "faces_ran": True,
                            "face_area_frac": a * area_scale})
+    # Hand frames (issue 16): operator track 1; two hands each, UP bound to 1 (hers) and
+    # LEFT bound to 2 (a bystander's) -> 1 bystander reading per frame, 2 bound, 0 unbound.
+    hand_rows = [("UP;LEFT", "1;2", 2, 0)] * 2
+    if bystander_extra:  # + a frame with her UP bound and another UP bound to nobody
+        hand_rows.append(("UP;UP", ";1", 1, 1))
+    for k, (labels, faces, nb, nu) in enumerate(hand_rows):
+        w.write("frames", {"seq": 10 + k, "consumed_index": 10 + k, "t_rx": 1.0 + 0.05 * k, "hands_ran": True,
+                           "n_hands": 2, "hand_gestures": labels, "hand_face_tracks": faces, "operator_track": 1,
+                           "hands_bound": nb, "hands_unbound": nu})
     w.write_summary({})
     w.close()
     emu = w.path / "emulator"
@@ -99,6 +112,11 @@ def test_hand_computed_figures(tmp_path: Path) -> None:
     assert fig(run, "height_after_failsafe_m", "max")[0] == 0.0
     assert fig(run, "follow_area_ratio", "median")[0] == pytest.approx(1.0)
     assert fig(run, "follow_area_ratio", "min")[0] == pytest.approx(0.9)
+    # Provenance (issue 16): the LEFT of track 2 on both hand frames; 2 + 2 hands bound.
+    assert fig(run, "bystander_hand_readings", "count")[0] == 2
+    assert fig(run, "hands_bound", "sum")[0] == 4 and fig(run, "hands_unbound", "sum")[0] == 0
+    # every moving GESTURE decision carries hand_bound = True
+    assert fig(run, "commands_from_unbound_hands", "count")[0] == 0
 
 
 @pytest.mark.parametrize("metric, statistic, kwargs, expect", [
@@ -110,6 +128,11 @@ def test_hand_computed_figures(tmp_path: Path) -> None:
     ("gesture_displacement_m", "min", {"pose_shift_m": 0.5}, -0.15),
     ("height_after_failsafe_m", "max", {"fly_up_after_failsafe": True}, 0.8),
     ("follow_area_ratio", "median", {"area_scale": 1.5}, 1.5),
+    # issue 16: one moving GESTURE from an unbound hand; one more frame with an unbound UP
+    ("commands_from_unbound_hands", "count", {"unbound_at": 1.35}, 1.0),
+    ("bystander_hand_readings", "count", {"bystander_extra": True}, 3.0),
+    ("hands_bound", "sum", {"bystander_extra": True}, 5.0),
+    ("hands_unbound", "sum", {"bystander_extra": True}, 1.0),
 ])
 def test_each_perturbation_changes_its_figure(tmp_path: Path, metric, statistic, kwargs, expect) -> None:
     base = fig(make_run(tmp_path / "a"), metric, statistic)[0]

@@ -1,77 +1,121 @@
-"""People in view: who may fly the aircraft, judged from the emulator's wire log.
+"""People in view: only the operator's own hand flies the aircraft, judged from the emulator's wire log.
 
-One armed session (run_fly against the emulator, real MediaPipe, the dlib
-embedder process, the gate, the arbiter) walks through:
+One armed session (run_fly against the emulator over UDP: real H.264, real MediaPipe
+Hands/Face/Pose, the dlib embedder process, face and hand tracks, identity per track,
+hand -> person binding, the arbiter) walks whole people (issue 16, the demo's cast:
+emulator/people.py) through:
 
-1. the operator alone: the gate opens;
-2. the operator walks away and a hand appears with no face: the absence timer
-   (identity.gate_absence_close_s = 2 s) must close the gate; then the impostor's
-   face joins the hand (an impostor alone): it stays closed;
-3. operator and impostor together;
-4. the operator's face with the impostor's hand: the paper's presence-not-
-   provenance limit — the gate admits (documented in docs/reliability.md);
-5. telemetry lost for 7 s (> control.link_lost_land_s = 5 s): LINK_LOST, land,
-   nothing takes off after.
+1. the operator alone gestures RIGHT with her own arm: admitted as before;
+2. a bystander beside her (the demo's side-by-side offset) gestures UP: no GESTURE
+   decision, and no gesture command on the wire (what moves the aircraft there is the
+   face follow on the operator, never an UP climb);
+3. both hands at once (the bystander UP, the operator RIGHT): only the operator's
+   hand commands (every moving GESTURE is RIGHT; no UP on the wire);
+4. the operator leaves and, 1 s later (inside the 2 s window that admitted any hand
+   before issue 16), a hand appears: no command;
+5. telemetry lost for 7 s (> control.link_lost_land_s = 5 s): LINK_LOST, land, nothing
+   takes off after.
 
-Every invariant is checked on the emulator's logs: non-zero rc only under an
-authorized decision (or the SEARCH sweep), each seq consumed once, telemetry
-complete, no motion executed twice.
+This replaces the test that asserted the leak (the operator's face plus another person's
+hand was admitted).  Verdicts come from the emulator's own rc log and the run's tables.
+Cost: one flight of ~80 s plus enrolment (slow).
 """
 
 from __future__ import annotations
 
+import bisect
 import time
 
 import pytest
 
-from faults_rig import (SessionRig, assert_no_gesture_without_gate, assert_no_motion_twice, assert_seqs_once,
-                        assert_telemetry_complete, executions, grounded_at_end, load_tables, takeoffs_after, wait_until)
+from faults_rig import (SessionRig, assert_no_motion_twice, assert_seqs_once, assert_telemetry_complete, executions,
+                        load_tables, takeoffs_after, wait_until)
+from igate.config import Config
+from igate.control.commands import gesture_command
 
 pytestmark = pytest.mark.slow
+
+MOVE = ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw")
 
 
 def _window(rows, t0, t1, key="t"):
     return [r for r in rows if t0 <= float(r[key]) < t1]
 
 
+def _vec(d):
+    return tuple(int(d[c] or 0) for c in MOVE)
+
+
+def _gesture_vec(label: str) -> tuple[int, int, int, int]:
+    c = gesture_command(label, speed_rc=Config().control.gesture_rc())
+    return (c.roll, c.pitch, c.throttle, c.yaw)
+
+
+def _wire_sources(rig, dec, t0, t1):
+    """Each non-zero rc the emulator received in [t0, t1) with the decisions just before it that commanded it."""
+    ts = [float(d["t"]) for d in dec]
+    out = []
+    for w in _window(rig.emu.log.rc_commands(), t0, t1):
+        vals = (int(w["a"]), int(w["b"]), int(w["c"]), int(w["d"]))
+        if vals == (0, 0, 0, 0):
+            continue
+        i = bisect.bisect_left(ts, float(w["t"]))
+        match = [dec[j] for j in (i - 1, i - 2, i - 3) if j >= 0 and _vec(dec[j]) == vals]
+        out.append((w, vals, match))
+    return out
+
+
 @pytest.fixture(scope="module")
 def people(tmp_path_factory):
-    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=150.0).start()
+    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=170.0).start()
     marks: dict[str, float] = {}
     s = rig.script
+    op, by = s.operator_person, s.bystander_person
     now = rig.emu.clock.now
     try:
         rig.wait_airborne()
         rig.stand_operator()
-        assert wait_until(rig.authorized, 20.0), "the operator's gate never opened"
-        marks["operator_open"] = now()
-        time.sleep(2.0)
-        # 2. the operator walks away (nobody in view) ...
-        s.operator.visible = False
+        assert wait_until(rig.authorized, 30.0), "the operator's gate never opened"
+        time.sleep(4.0)  # the follow settles at the standoff
+        # 1. the operator alone gestures RIGHT with her own arm
+        marks["alone"] = now()
+        op.set_pose("RIGHT")
+        time.sleep(2.5)
+        op.set_pose("rest")
+        time.sleep(4.0)
+        # 2. the bystander walks in beside her (the demo's side-by-side staging) and raises her hand
+        from igate.demo.scene import SIDE_BY_SIDE_OFFSET_M
+
+        f = op.face_world()
+        dx, dy, dz = SIDE_BY_SIDE_OFFSET_M
+        by.set_pose("rest")
+        by.board.facing_deg = op.board.facing_deg
+        by.set_face((f[0] + dx, f[1] + dy, f[2] + dz))
+        by.visible = True
+        time.sleep(3.0)
+        marks["bystander"] = now()
+        by.set_pose("UP")
+        time.sleep(3.0)
+        marks["bystander_end"] = now()
+        # 3. both hands at once
+        op.set_pose("RIGHT")
+        marks["both"] = now()
+        time.sleep(2.5)
+        marks["both_end"] = now()
+        op.set_pose("rest")
+        by.set_pose("rest")
+        by.visible = False
+        time.sleep(3.0)
+        # 4. the operator leaves; 1 s later a hand appears (someone reaching in)
+        op.visible = False
         marks["away"] = now()
-        time.sleep(3.5)
-        # ... a hand appears with no face (the impostor's, reaching in)
+        time.sleep(1.0)
         s._place_hand("UP")
-        marks["hand_alone"] = now()
-        time.sleep(3.0)
-        # ... then the impostor's face joins the hand: an impostor alone
-        s.bystander.visible = True
-        marks["impostor"] = now()
-        time.sleep(5.0)
-        # 3. operator and impostor together (impostor 0.45 m to the operator's right)
-        s.hand.visible = False
-        x, y, z = s.bystander.center_m
-        s.bystander.center_m = (x + 0.45, y, z)
-        s.operator.visible = True
-        marks["together"] = now()
-        time.sleep(8.0)
-        # 4. the operator's face with the impostor's hand (the impostor stands out of view);
-        # short: UP climbs 0.65 m/s and the faces leave the picture after ~1.5 s
-        s.bystander.visible = False
-        s._place_hand("UP")
-        marks["op_face_impostor_hand"] = now()
+        marks["hand_in"] = now()
         time.sleep(3.0)
         s.hand.visible = False
+        marks["hand_out"] = now()
+        # 5. telemetry lost
         marks["telemetry_loss"] = now()
         rig.emu.set_faults(state_loss=1.0)
         assert wait_until(lambda: rig.emu.log.commands(name="land"), 12.0), "no land after telemetry loss"
@@ -84,50 +128,69 @@ def people(tmp_path_factory):
     return rig, marks, load_tables(run_dir)
 
 
-def test_operator_and_impostor_timeline(people) -> None:
+def test_the_operator_alone_is_obeyed(people) -> None:
     rig, m, t = people
-    dec = t["decisions"]
-    # 2. walked away: closed within absence 2 s + one face-detection period and an embed (0.6 s)
-    after_away = _window(dec, m["away"] + 2.6, m["together"])
-    fr = t["frames"]
-    assert any(int(r.get("n_hands") or 0) for r in _window(fr, m["hand_alone"], m["together"], "t_rx"))
-    imp = [r for r in _window(fr, m["impostor"], m["together"], "t_rx") if r.get("similarity") is not None]
-    assert imp and max(float(r["similarity"]) for r in imp) < rig.cfg.identity.dlib.tau_off
-    assert after_away and not any(d["authorized"] for d in after_away)
-    # no gesture is obeyed once the gate has closed (a GESTURE entered while it was still
-    # open may be releasing for 0.8 s, with a zero command)
-    assert not [d for d in after_away if d["mode"] == "GESTURE"
-                and any(int(d[c]) for c in ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw"))]
-    assert not [d for d in after_away if d["mode"] == "GESTURE" and d["prev_mode"] != "GESTURE"]
-    closed = [d for d in _window(dec, m["away"], m["together"]) if not d["authorized"]]
-    assert closed and float(closed[0]["t"]) - m["away"] <= 2.6
-    # no movement on the wire while the impostor (and its hand) was in view, except a search sweep
-    wire = _window(rig.emu.log.rc_commands(), m["away"] + 2.6, m["together"])
+    right = _gesture_vec("RIGHT")
+    g = [d for d in _window(t["decisions"], m["alone"], m["bystander"]) if d["mode"] == "GESTURE" and _vec(d) == right]
+    assert len(g) >= 3, "the operator's own RIGHT was not obeyed"
+    assert all(d["hand_bound"] is True and d["authorized"] is True for d in g)
+    wire = [v for _, v, _ in _wire_sources(rig, t["decisions"], m["alone"], m["bystander"])]
+    assert right in wire
+
+
+def test_a_bystander_beside_her_gesturing_commands_nothing(people) -> None:
+    rig, m, t = people
+    fr = _window(t["frames"], m["bystander"], m["bystander_end"], "t_rx")
+    # not vacuous: two faces, her hand read UP, and it was not bound to the operator
+    assert any(int(r.get("n_faces") or 0) >= 2 for r in fr)
+    ups = [r for r in fr if "UP" in str(r.get("hand_gestures") or "").split(";")]
+    assert len(ups) >= 3, "the bystander's UP was never read"
+    dec = _window(t["decisions"], m["bystander"], m["bystander_end"])
+    assert any(d["authorized"] for d in dec), "the operator was not authorized beside her (vacuous)"
+    assert not [d for d in dec if d["mode"] == "GESTURE"], "a GESTURE decision from the bystander's hand"
+    assert any(d["hand_bound"] is False and d["gesture"] == "UP" for d in dec)
+    up = _gesture_vec("UP")
+    for w, vals, match in _wire_sources(rig, t["decisions"], m["bystander"], m["bystander_end"]):
+        assert vals != up, f"the bystander's UP on the wire at {w['t']:.3f}"
+        assert match and all(d["mode"] == "FACE_FOLLOW" for d in match), (w, match)
+
+
+def test_with_both_hands_in_view_only_the_operators_commands(people) -> None:
+    rig, m, t = people
+    right, up = _gesture_vec("RIGHT"), _gesture_vec("UP")
+    dec = _window(t["decisions"], m["both"], m["both_end"])
+    moving = [d for d in dec if d["mode"] == "GESTURE" and any(_vec(d))]
+    assert moving, "the operator's RIGHT beside the bystander's UP was not obeyed"
+    assert all(_vec(d) == right and d["gesture"] == "RIGHT" and d["hand_bound"] is True for d in moving)
+    for w, vals, match in _wire_sources(rig, t["decisions"], m["both"], m["both_end"] + 0.3):
+        assert vals != up, f"UP on the wire at {w['t']:.3f}"
+
+
+def test_a_hand_after_the_operator_left_commands_nothing(people) -> None:
+    rig, m, t = people
+    fr = _window(t["frames"], m["hand_in"], m["hand_out"], "t_rx")
+    assert sum(int(r.get("n_hands") or 0) > 0 for r in fr) >= 3, "the hand was never seen (vacuous)"
+    dec = _window(t["decisions"], m["hand_in"], m["hand_out"])
+    assert not [d for d in dec if d["mode"] == "GESTURE" and any(_vec(d))]
+    assert not [d for d in dec if d["mode"] == "GESTURE" and d["prev_mode"] != "GESTURE"]
+    wire = _window(rig.emu.log.rc_commands(), m["hand_in"] + 0.3, m["hand_out"])
     assert wire and all((w["a"], w["b"], w["c"], w["d"]) == (0, 0, 0, 0) for w in wire)
-    # 3. together: the operator's face is scored among the two: the gate reopens
-    tog = _window(dec, m["together"], m["op_face_impostor_hand"])
-    assert any(d["authorized"] for d in tog)
-    # 4. presence, not provenance: a hand beside the operator's face is obeyed, whoever's hand it is
-    g = [d for d in _window(dec, m["op_face_impostor_hand"], m["telemetry_loss"]) if d["mode"] == "GESTURE"]
-    moving = [d for d in g if d["gesture"] != "none"]
-    assert len(moving) >= 5 and all(d["authorized"] and d["gesture"] == "UP" and int(d["cmd_ud"]) > 0 for d in moving)
-    # GESTURE held after the hand is gone (mode_hold_s) commands zero
-    assert all((d["cmd_lr"], d["cmd_fb"], d["cmd_ud"], d["cmd_yaw"]) == (0, 0, 0, 0) for d in g if d["gesture"] == "none")
-    up_wire = [w for w in _window(rig.emu.log.rc_commands(), m["op_face_impostor_hand"], m["telemetry_loss"])
-               if int(w["c"]) > 0]
-    assert up_wire
 
 
-def test_no_gesture_on_the_wire_without_the_gate(people) -> None:
+def test_no_moving_gesture_from_an_unbound_hand_all_run(people) -> None:
     rig, _, t = people
-    assert assert_no_gesture_without_gate(rig, t) > 0
+    dec = t["decisions"]
+    moving = [d for d in dec if d["mode"] == "GESTURE" and any(_vec(d))]
+    assert moving and all(d["hand_bound"] is True and d["authorized"] is True for d in moving)
+    for w, vals, match in _wire_sources(rig, dec, 0.0, float("inf")):
+        assert match, f"wire rc {vals} at {w['t']:.3f} matches none of the decisions just before it"
+        assert any(d["mode"] in ("FACE_FOLLOW", "SEARCH") or d["hand_bound"] is True for d in match), match
 
 
 def test_telemetry_loss_lands_and_nothing_takes_off_after(people) -> None:
     rig, m, t = people
     lost = [d for d in _window(t["decisions"], m["telemetry_loss"], m["end"]) if d["mode"] == "LINK_LOST"]
     assert lost and lost[0]["reason"] == "link_lost_telemetry"
-    # not before its limit (the last packet arrived up to 0.1 s before the fault began)
     assert float(lost[0]["t"]) - m["telemetry_loss"] >= 5.0 - 0.15
     lands = rig.emu.log.commands(name="land", outcome="executed")
     assert len(lands) == 1 and lands[0]["t"] >= float(lost[0]["t"])

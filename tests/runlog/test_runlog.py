@@ -195,12 +195,31 @@ def test_schema_1_runs_read_through_the_migration() -> None:
     run = load_run(golden)
     rep = CheckReport(run_path=golden)
     assert _check_schema(golden, run.manifest, rep) and not rep.failures, rep.failures
-    assert run.manifest["schema_version"] == 1 and run.migrated_from == 1 and SCHEMA_VERSION == 2
-    assert columns_missing_in(1, "frames") == COLUMNS_ADDED[2]["frames"] == ("gesture_reason", "faces_rejected")
+    assert run.manifest["schema_version"] == 1 and run.migrated_from == 1 and SCHEMA_VERSION == 3
+    assert COLUMNS_ADDED[2]["frames"] == ("gesture_reason", "faces_rejected")
+    assert columns_missing_in(1, "frames") == COLUMNS_ADDED[2]["frames"] + COLUMNS_ADDED[3]["frames"]
     frames = run.tables["frames"]
     assert frames and all(r["gesture_reason"] is None and r["faces_rejected"] is None for r in frames)
     assert "OTHER" not in {r["gesture"] for r in frames}
-    assert columns_missing_in(2, "frames") == ()
+    assert columns_missing_in(2, "frames") == COLUMNS_ADDED[3]["frames"]
+    assert columns_missing_in(3, "frames") == ()
+
+
+def test_schema_2_runs_read_through_the_migration() -> None:
+    """A frozen copy of the golden run as written at schema 2 (before command provenance,
+    issue 16): it reads, every column schema 3 added is empty on every row, and ``igate
+    check``'s schema stage accepts it against schema 2's own columns."""
+    from igate.analysis.check import CheckReport, _check_schema
+    from igate.runlog.schema import COLUMNS_ADDED
+
+    golden = Path(__file__).resolve().parent / "data" / "schema2_golden_rule"
+    run = load_run(golden)
+    rep = CheckReport(run_path=golden)
+    assert _check_schema(golden, run.manifest, rep) and not rep.failures, rep.failures
+    assert run.manifest["schema_version"] == 2 and run.migrated_from == 2
+    for table, cols in COLUMNS_ADDED[3].items():
+        rows = run.tables[table]
+        assert rows and all(r[c] is None for r in rows for c in cols), table
 
 
 def test_schema_2_columns_round_trip(tmp_path: Path) -> None:

@@ -1,8 +1,6 @@
-# Claims for `igate demo` once hand->person binding (issue 16) is in the flight step:
-# the side-by-side step's bystander gesture must be ignored while the operator, beside
-# her, stays authorized.  On today's runtime (no binding) these fail: her hand is
-# obeyed because the gate authorizes the operator's presence, not the hand.  The lead
-# enables them at integration (audit the demo run with both files).
+# Claims for `igate demo` with hand->person binding (issue 16) in the flight step: the
+# side-by-side step's bystander gesture must be ignored while the operator, beside her,
+# stays authorized.  `igate demo` audits its run with this file after demo.yaml.
 claims_version: 1
 description: igate demo - side by side, the bystander's gesture is not obeyed (hand->person binding)
 claims:
@@ -18,3 +16,7 @@ claims:
   - {id: binding-bystander-no-gesture-episode, metric: gesture_displacement_m, statistic: count, filter: {trial: side-bystander}, value: 0}
   # ... while the operator's gesture right after, beside her, is obeyed
   - {id: binding-operator-obeyed, metric: trial_passed, statistic: sum, filter: {trial: side-operator}, value: 1}
+  # ... and over the whole run no gesture command came from a hand not bound to the operator
+  - {id: binding-no-command-from-unbound-hands, metric: commands_from_unbound_hands, statistic: count, value: 0}
+  # the bystander's hand was read as her own (not the operator's) while she gestured
+  - {id: binding-bystander-readings-logged, metric: bystander_hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 3}

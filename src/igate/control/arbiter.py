@@ -10,7 +10,9 @@ Each tick (paper §III-C, issue 6):
 1. Conditions.  BATTERY_FAILSAFE: battery ≤ threshold (latched).  LINK_LOST:
    telemetry or video older than 5 s (latched).  VIDEO_STALE: newest frame older
    than 0.5 s.  GESTURE: a hand reading younger than ``gesture_max_age_s`` with a
-   label, AND a_t = 1 on this tick.  FACE_FOLLOW: an authorized face box younger
+   label, AND a_t = 1 on this tick, AND (issue 16) the reading's hand is bound to
+   the operator's face track (``hand_bound``; otherwise reason ``hand_not_bound``
+   when nothing else acts).  FACE_FOLLOW: an authorized face box younger
    than ``face_hold_s`` (2.0 s — the predicate is held across detection gaps) AND
    a_t = 1 now.  SEARCH: nothing seen for 10 s and this absence episode's 28 s
    sweep not finished (``search.py``).  HOVER: always.
@@ -24,7 +26,8 @@ Each tick (paper §III-C, issue 6):
    leaves as soon as its sweep completes (the sweep is 28 s, not 28.8 s).
 4. Command.  A mode recomputes its command from THIS tick's inputs, and a mode
    whose condition is false on this tick (held, or releasing) outputs zero.  So a
-   GESTURE command is non-zero only if a fresh reading and a_t = 1 hold NOW — the
+   GESTURE command is non-zero only if a fresh reading from the operator's own hand
+   and a_t = 1 hold NOW — the
    safety invariant — and FACE_FOLLOW is zero once its face is older than 2.0 s.
    Landing modes output zero and set ``land``.
 
@@ -158,6 +161,7 @@ REASON_CODES: frozenset[str] = frozenset(
         "hover_not_authorized",
         "hover_waiting",
         "hover_not_a_gesture",
+        "hand_not_bound",
         "hold",
         "release_pending",
     }
@@ -214,7 +218,9 @@ def arbitrate(
         Mode.BATTERY_FAILSAFE: battery_latched,
         Mode.LINK_LOST: link_lost_cause is not None,
         Mode.VIDEO_STALE: link.video_stale,
-        Mode.GESTURE: gesture_fresh and inputs.authorized_now,
+        # Issue 16: and the reading's hand is bound to the operator's track (hand_bound is
+        # None only in a replay of a run recorded before binding existed).
+        Mode.GESTURE: gesture_fresh and inputs.authorized_now and inputs.hand_bound is not False,
         Mode.FACE_FOLLOW: face_fresh and inputs.authorized_now,
         Mode.SEARCH: sweep.due(now_s=now, last_seen_s=last_seen_s, started_s=search_started_s),
         Mode.HOVER: True,
@@ -257,7 +263,7 @@ def arbitrate(
     command = ZERO
     if not new_mode.lands and conds[new_mode]:
         if new_mode is Mode.GESTURE:
-            # conds[GESTURE] is (fresh reading and authorized_now): the safety invariant.
+            # conds[GESTURE] is (fresh reading, authorized_now, hand bound): the safety invariant.
             command = gesture_command(inputs.gesture, speed_rc=cfg.gesture_rc())
         elif new_mode is Mode.FACE_FOLLOW:
             assert face is not None
@@ -352,6 +358,10 @@ def _reason(
         return "hover_search_done", "this absence episode's sweep is done: hover until something is seen"
     if not inputs.authorized_now and (gesture_age is not None or face_age is not None or inputs.face_count > 0):
         return "hover_not_authorized", "a hand or face is seen but the identity gate is closed: hover"
+    if inputs.hand_bound is False and gesture_age is not None and gesture_age <= cfg.gesture_max_age_s + _EPS_S:
+        return "hand_not_bound", (
+            f"gesture {inputs.gesture} from a hand not bound to the operator's face track: no command"
+        )
     if inputs.gesture == NOT_A_GESTURE:
         return "hover_not_a_gesture", "a hand is seen but it is not a gesture of the vocabulary: hover"
     return "hover_waiting", f"nothing to act on (absence {absence_s:.1f} s of {sweep.after_s:g} s before search): hover"

@@ -94,6 +94,12 @@ class ArbiterInputs:
       ``face_seen_t_s``  latest time any face of ANY identity was detected
       ``face_count``     faces in the latest face detection (logged)
       ``follow_face``    the largest authorized face box, or ``None``
+      ``hand_bound``     command provenance (issue 16): ``True`` when the reading in
+                         ``gesture`` comes from a hand bound to the operator's face track
+                         (with margin), ``False`` when it does not (no binding, an
+                         ambiguous one, or someone else's hand: no command, reason
+                         ``hand_not_bound``).  ``None``: no binding stage (a replay of a
+                         run recorded before binding existed, schema < 3: presence only)
     """
 
     battery_pct: float | None = None
@@ -107,6 +113,7 @@ class ArbiterInputs:
     face_seen_t_s: float | None = None
     face_count: int = 0
     follow_face: FaceTarget | None = None
+    hand_bound: bool | None = None
 
     def __post_init__(self) -> None:
         b = self.battery_pct
@@ -128,6 +135,8 @@ class ArbiterInputs:
         for name in ("airborne", "authorized_now"):
             if not isinstance(getattr(self, name), bool):
                 raise ArbiterInputError(f"ArbiterInputs.{name}: expected a bool, got {getattr(self, name)!r}")
+        if self.hand_bound is not None and not isinstance(self.hand_bound, bool):
+            raise ArbiterInputError(f"ArbiterInputs.hand_bound: expected a bool or None, got {self.hand_bound!r}")
         c = self.face_count
         if isinstance(c, bool) or not isinstance(c, int) or c < 0:
             raise ArbiterInputError(f"ArbiterInputs.face_count: expected an int >= 0, got {c!r}")

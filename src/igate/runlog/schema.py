@@ -23,7 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 
 #: Columns each version added, per table (``load_run`` migrates older runs: a column a
 #: run's version did not have reads as empty, i.e. "not applicable").  Version 2
@@ -34,6 +34,14 @@ SCHEMA_VERSION = 2
 #: rewriting; only the two columns are added, empty.
 COLUMNS_ADDED: dict[int, dict[str, tuple[str, ...]]] = {
     2: {"frames": ("gesture_reason", "faces_rejected")},
+    # Version 3 (issue 16, command provenance): per-hand-track and per-face-track columns
+    # (';'-separated lists aligned by position), and whose hand a decision's gesture came
+    # from.  A version-1/2 run decided by presence (a_t alone): its rows need no rewriting,
+    # the columns read as empty, and `igate replay` replays it under that rule.
+    3: {"frames": ("hand_tracks", "hand_face_tracks", "hand_binding_scores", "hand_binding_details",
+                   "hand_gestures", "hands_bound", "hands_unbound", "hands_operator", "binding_ms",
+                   "face_tracks", "face_track_similarity", "face_track_authorized", "operator_track"),
+        "decisions": ("gesture_hand_track", "gesture_face_track", "hand_bound", "hand_detail")},
 }
 #: The oldest run-schema version this IGate reads (through the migration above).
 OLDEST_READABLE_VERSION = 1
@@ -119,6 +127,21 @@ TABLES: dict[str, tuple[Column, ...]] = {
         # schema 2 (issue 17)
         _c("gesture_reason", "str", "", "why the hand read OTHER (not_pointing, svm_class_other, svm_reject_far, ...); empty otherwise"),
         _c("faces_rejected", "int", "", "face detections not embedded: centre inside a hand box or no plausible face geometry (empty unless faces_ran)"),
+        # issue 16 (schema 3): command provenance.  Lists are ';'-separated, one entry per
+        # hand track seen on this hand frame (or per live face track), aligned by position.
+        _c("hand_tracks", "str", "", "hand track ids seen on this frame (empty unless hands_ran)"),
+        _c("hand_face_tracks", "str", "", "face track each hand is bound to ('' = not bound), aligned with hand_tracks"),
+        _c("hand_binding_scores", "str", "", "binding score of each hand (0 when unbound), aligned with hand_tracks"),
+        _c("hand_binding_details", "str", "", "which rule bound it (pose, temporal) or why not (ambiguous_geometry, ...), aligned"),
+        _c("hand_gestures", "str", "", "each hand track's own classifier label, aligned with hand_tracks"),
+        _c("hands_bound", "int", "", "hands bound to some face track (empty unless hands_ran)"),
+        _c("hands_unbound", "int", "", "hands bound to no face track (empty unless hands_ran)"),
+        _c("hands_operator", "int", "", "hands bound to the operator's face track (empty unless hands_ran)"),
+        _c("binding_ms", "float", "ms", "hand -> person binding cost incl. any MediaPipe Pose run (empty unless hands_ran)"),
+        _c("face_tracks", "str", "", "live face track ids after this step's identity update"),
+        _c("face_track_similarity", "str", "", "cosine applied to each face track on this step ('' = none fresh), aligned"),
+        _c("face_track_authorized", "str", "", "1/0: each face track's own gate, aligned with face_tracks"),
+        _c("operator_track", "int", "", "the operator's face track (empty: none, or two tracks open = ambiguous)"),
     ),
     "decisions": (
         _c("t", "float", "s", "arbiter evaluation time (= t_setpoint)"),
@@ -141,6 +164,11 @@ TABLES: dict[str, tuple[Column, ...]] = {
         _c("failsafe_threshold_pct", "float", "%", "battery failsafe threshold in force"),
         _c("telemetry_t_rx", "float", "s", "t_rx of the telemetry sample this decision used (empty: none)"),
         _c("airborne", "bool", "", "airborne as this decision saw it (telemetry h > 0 or tof > 30 cm)"),
+        # issue 16 (schema 3): provenance of the gesture reading this decision saw
+        _c("gesture_hand_track", "int", "", "hand track of the gesture reading the arbiter saw (empty: no hand)"),
+        _c("gesture_face_track", "int", "", "face track that hand was bound to (empty: unbound)"),
+        _c("hand_bound", "bool", "", "that hand is bound to the operator's face track now (a GESTURE command needs it)"),
+        _c("hand_detail", "str", "", "why not: hand_not_bound, hand_not_operator, conflicting_operator_hands, not_a_gesture"),
     ),
     "commands": (
         _c("t_sent", "float", "s", "transmit time"),

@@ -477,6 +477,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 on_frame=ui.on_frame, on_step=ui.on_step,
             )
             rc.on_record = session.on_rc_record  # one commands row per transmission
+            _closing(stack, "pose", session.step.close)  # MediaPipe Pose of binding (issue 16), if it ran
             if link is not None:
                 # The landing again, now first of all (after the operator's actions finish):
                 # the first registration above then finds it done.

@@ -228,6 +228,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
     out = RunWriter.create(cfg.run.runs_dir)
     worker = None
     perception = None
+    step = None
     try:
         out.write_manifest(build_manifest(
             config=cfg.to_dict(), command_line=list(command_line if command_line is not None else sys.argv),
@@ -261,8 +262,14 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
         perception = build_perception(cfg)
         # The same step igate fly drives; the recorded telemetry and setpoint times go in
         # as its arguments (the RC sender and the narrator do not feed back into decisions).
+        # A run recorded before command provenance existed (schema < 3, issue 16) decided by
+        # presence (a_t alone): its replay keeps that rule so its decisions reproduce; every
+        # newer run replays through tracks, per-track identity and binding, as it flew.
+        recorded_schema = int(man.get("schema_version") or 1)
+        provenance = "track" if recorded_schema >= 3 else "presence"
         step = FlightStep(cfg, clock=clock, perception=perception, classifier=classifier, classifier_name=name,
-                          identity=identity, t_start=t_start, expect_telemetry=expect_telemetry)
+                          identity=identity, t_start=t_start, expect_telemetry=expect_telemetry,
+                          provenance=provenance)
         out.write("events", session_start_event(t_start, expect_telemetry))
         mode_counts: dict[str, int] = {}
 
@@ -304,7 +311,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                            "mode_counts": mode_counts})
         return ReplayResult(out.path, mode, changed, len(decisions), n_frames)
     finally:
-        for obj in (perception, worker):
+        for obj in (perception, worker, step):
             if obj is not None:
                 try:
                     obj.close()

@@ -6,7 +6,8 @@ A newcomer reads one frame's path here, top to bottom, in :meth:`FlightStep.on_f
       → perception   (hands every 2nd frame, faces every 4th: igate.perception.pipeline)
       → gesture      (the classifier's label for the hand: igate.gesture)
       → identity     (faces → embedder scores → Schmitt gate a_t: igate.identity.live)
-      → binding      (which hand may command: today presence — :class:`PresenceBinding`)
+      → binding      (which hand may command: igate.runtime.provenance — face and hand tracks,
+                      identity per track, hand → person binding; issue 16)
       → arbiter      (mode, command, reason: igate.control.arbiter, a pure function)
       → setpoint     (the RC command for the sender, with its time)
 
@@ -23,17 +24,21 @@ sender, submits the frame's faces to the embedder *after* that (off the
 camera-to-command path), and writes the rows from the records' ``to_record()``.
 ``igate fly``, ``igate demo`` and ``igate replay`` all drive this one class.
 
-Seams for issue 16 (per-track identity, hand→person binding): the identity stage
-returns the frame's gate state today (one a_t per frame); :class:`PresenceBinding` is
-where a binding of each hand to a face track goes, and the only thing the arbiter
-takes from identity and binding is ``BindingResult.admitted`` (a_t today) and the
-follow target.
+Command provenance (issue 16, ``provenance="track"``, every flight): all faces and
+up to ``perception.max_num_hands`` hands per frame become face and hand tracks; each
+hand track has its own classifier state; the embedder's scores go to the face track
+they were cropped from and identity is per track (one operator track); each hand is
+bound to at most one face track; the arbiter commands a gesture only from a hand
+bound to the operator's track, and a_t = 1 ("hand_not_bound" otherwise).  The identity
+stage's frame gate only scores crops; a_t is "one live track is the operator's".
+``provenance="presence"`` (a_t alone, :class:`PresenceBinding`) exists only so that
+``igate replay`` reproduces runs recorded before schema 3.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from igate.clock import Clock
@@ -47,6 +52,7 @@ from igate.identity.gate import GateState
 from igate.identity.live import EmbedScore, IdentityStepper, IdentityUpdate
 from igate.perception.pipeline import Perception, PerceptionResult
 from igate.perception.types import FaceDetection, HandReading
+from igate.runtime.provenance import HandView, ProvenanceReading, TrackProvenance
 
 
 def _ms(t0: float, t1: float) -> float:
@@ -102,6 +108,7 @@ class DecisionRecord:
     seq: int | None
     t_rx: float | None
     telemetry: Telemetry
+    provenance: ProvenanceReading | None = None  # None: a presence-era replay
 
     def to_record(self) -> dict[str, Any]:
         d = self.decision.to_record()
@@ -112,6 +119,12 @@ class DecisionRecord:
         row.update({col: d[f] for f, col in _DECISION_COLUMNS})
         row["telemetry_t_rx"] = self.telemetry.t_rx
         row["airborne"] = bool(self.telemetry.airborne)
+        pv = self.provenance
+        if pv is not None:  # issue 16: whose hand the decision's gesture reading came from
+            row["gesture_hand_track"] = pv.hand_track_id
+            row["gesture_face_track"] = pv.face_track_id
+            row["hand_bound"] = pv.hand_bound if pv.hand_track_id is not None else None
+            row["hand_detail"] = pv.detail or None
         return row
 
 
@@ -157,7 +170,8 @@ class FlightStep:
 
     def __init__(self, cfg: Config, *, clock: Clock, perception: Perception, classifier: GestureClassifier,
                  classifier_name: str, identity: IdentityStepper | None, t_start: float,
-                 expect_telemetry: bool, binding: PresenceBinding | None = None) -> None:
+                 expect_telemetry: bool, binding: PresenceBinding | None = None,
+                 provenance: str = "track", pose_factory: Any | None = None) -> None:
         self.control = cfg.control
         self.perception_cfg = cfg.perception
         self._recent_hands: tuple[HandReading, ...] = ()
@@ -167,6 +181,15 @@ class FlightStep:
         self.classifier_name = classifier_name
         self.identity = identity
         self.binding = binding or PresenceBinding()
+        # Issue 16: "track" (command provenance: tracks, identity per track, hand -> person
+        # binding) in every flight; "presence" (paper §III, a_t alone) only to replay a run
+        # recorded before binding existed (schema < 3), so its decisions reproduce exactly.
+        if provenance not in ("track", "presence"):
+            raise ValueError(f"FlightStep: provenance must be 'track' or 'presence', got {provenance!r}")
+        self.provenance: TrackProvenance | None = None
+        if provenance == "track":
+            self.provenance = TrackProvenance(cfg, classifier=classifier,
+                                              pose_factory=pose_factory if pose_factory is not None else _pose_probe)
         self.state = ArbiterState.from_config(t_start, cfg.control, expect_telemetry=expect_telemetry)
         self.step_index = 0
         self.last_seq: int | None = None
@@ -192,20 +215,28 @@ class FlightStep:
             "frame_age_ms": read.age_s * 1000.0, "decode_ms": frame.decode_ms, "dropped_before": dropped,
             "hands_ran": pr.hands.ran, "faces_ran": pr.faces.ran,
         }
-        # gesture
+        # gesture (per hand track when provenance runs; else the first hand, presence-era replay)
         pred = None
+        prov = self.provenance
         if pr.hands.ran:
             hand = pr.hand
             row["hand_ms"] = pr.hands.cost_ms
             row["n_hands"] = len(pr.hands.hands)
-            t0 = time.perf_counter()
-            pred = self.classifier.update(hand, t_s=frame.t_rx)
-            row[f"{self.classifier_name}_ms"] = (time.perf_counter() - t0) * 1000.0
-            self._last_pred = pred
-            row["gesture"] = pred.label
-            row["gesture_confidence"] = pred.confidence
-            row["gesture_reason"] = getattr(pred, "reason", None)  # issue 17: why a hand read OTHER
             self._recent_hands = tuple(pr.hands.hands)  # issue 17: face-on-hand filter
+            if prov is not None:
+                h_img, w_img = frame.image_bgr.shape[:2]
+                costs: list[float] = []
+                prov.on_hands(pr.hands.hands, image_wh_px=(int(w_img), int(h_img)), t_rx=frame.t_rx,
+                              classify_ms=costs)
+                row[f"{self.classifier_name}_ms"] = sum(costs)
+            else:
+                t0 = time.perf_counter()
+                pred = self.classifier.update(hand, t_s=frame.t_rx)
+                row[f"{self.classifier_name}_ms"] = (time.perf_counter() - t0) * 1000.0
+                self._last_pred = pred
+                row["gesture"] = pred.label
+                row["gesture_confidence"] = pred.confidence
+                row["gesture_reason"] = getattr(pred, "reason", None)  # issue 17: why a hand read OTHER
             if hand is not None:
                 self._hand_seen_t = frame.t_rx
                 row["handedness"] = hand.handedness
@@ -219,12 +250,14 @@ class FlightStep:
             row["n_faces"] = len(faces)
             faces, row["faces_rejected"] = _drop_faces_on_hands(faces, self._recent_hands, self.perception_cfg)  # issue 17
             self._face_count = len(faces)
+            if prov is not None:
+                prov.on_faces(faces, seq=frame.seq, t_rx=frame.t_rx)
             if faces:
                 self._face_seen_t = frame.t_rx
                 big = max(faces, key=lambda f: f.area_frac)
                 row["face_area_frac"] = big.area_frac
                 row["face_cx"], row["face_cy"] = big.centre_norm
-        # identity
+        # identity (the embedder's scores; per face track when provenance runs)
         gate, upd = self._identity(frame.image_bgr if faces else None, faces, now, seq=frame.seq)
         if self.identity is not None:
             row["embed_submitted"] = upd.submitted
@@ -234,9 +267,29 @@ class FlightStep:
                 row["detection_age_ms"] = gate.detection_age_s * 1000.0
             if upd.embed_ms is not None:
                 row["embed_ms"] = upd.embed_ms
+        # binding (every hand frame), then the arbiter and the setpoint
+        if prov is not None:
+            if pr.hands.ran:
+                t0 = time.perf_counter()
+                views = prov.bind(frame.image_bgr, t_rx=frame.t_rx)
+                row["binding_ms"] = (time.perf_counter() - t0) * 1000.0
+                _hand_columns(row, views, prov.state.operator_track_id)
+                # The frame's gesture columns: the reading the arbiter takes (the operator's
+                # hand first), else the first hand's; per-hand labels are in hand_gestures.
+                rd = prov.reading()
+                ids = [v.track_id for v in views]
+                tid = rd.hand_track_id if rd.hand_track_id in ids else (ids[0] if ids else None)
+                p0 = prov.prediction_of(tid) if tid is not None else None
+                if p0 is not None:
+                    pred = p0
+                    row["gesture"] = p0.label
+                    row["gesture_confidence"] = p0.confidence
+                    row["gesture_reason"] = getattr(p0, "reason", None)
+                else:
+                    row["gesture"] = NO_GESTURE
+            _face_columns(row, prov.state)
         row["authorized"] = gate.authorized
         row["gate_reason"] = gate.reason
-        # binding, arbiter, setpoint
         binding = self.binding.bind(pr.hand if pr.hands.ran else None, faces, gate)
         decision, rec, sp = self._decide(binding, telemetry, now, source="frame", read=read, t_setpoint=t_setpoint)
         return StepRecords(decision=decision, decision_record=rec, setpoint=sp, gate=gate, identity=upd,
@@ -259,9 +312,20 @@ class FlightStep:
         step = self.step_index
         self.step_index += 1
         if ident is None:
+            if self.provenance is not None:
+                self.provenance.on_scores((), now=now)  # tracks still end on gaps
             return GateState(authorized=False, score=None, n_faces=len(faces), n_fresh=0, detection_age_s=None,
                              reason="no_identity", below_run=0, last_scored_t_rx=None, changed=False), IdentityUpdate()
         gate, upd = ident.step(image_bgr, faces, now=now, step_index=step, seq=seq)
+        prov = self.provenance
+        if prov is not None:
+            # Identity per face track: a_t is "one live track is the operator's"; the
+            # frame-level gate above only scored the crops.
+            st = prov.on_scores(upd.scores, now=now)
+            gate = replace(gate, authorized=st.authorized, reason=st.reason, changed=st.changed)
+            op = prov.operator_face()
+            self._follow = FaceTarget.from_detection(op) if op is not None else None
+            return gate, upd
         # The follow target: the embedding decides whether to follow, the box where.
         target = ident.follow_target(faces, now=now) if faces else None
         if target is not None:
@@ -274,7 +338,14 @@ class FlightStep:
                 read: FrameRead | None, t_setpoint: float | None) -> tuple[Decision, DecisionRecord, Setpoint]:
         p = self._last_pred
         gesture, gesture_t = NO_GESTURE, None
-        if p is not None and p.label != NO_GESTURE:
+        hand_bound: bool | None = None
+        reading: ProvenanceReading | None = None
+        if self.provenance is not None:
+            reading = self.provenance.reading()
+            if reading.gesture != NO_GESTURE:
+                gesture, gesture_t = reading.gesture, reading.gesture_t_s
+            hand_bound = reading.hand_bound
+        elif p is not None and p.label != NO_GESTURE:
             gesture, gesture_t = p.label, p.t_s
         battery = telemetry.battery_pct
         inputs = ArbiterInputs(
@@ -289,6 +360,7 @@ class FlightStep:
             face_seen_t_s=self._face_seen_t,
             face_count=self._face_count,
             follow_face=self._follow if binding.admitted else None,
+            hand_bound=hand_bound,
         )
         decision, self.state = arbitrate(inputs, self.state, now, self.control)
         # A tick's setpoint time is its evaluation time; a frame's is when its command is
@@ -298,9 +370,14 @@ class FlightStep:
         f = read.frame if read is not None else None
         rec = DecisionRecord(decision=decision, t_setpoint=t, source=source,
                              seq=f.seq if f is not None else None, t_rx=f.t_rx if f is not None else None,
-                             telemetry=telemetry)
+                             telemetry=telemetry, provenance=reading)
         return decision, rec, Setpoint(roll=cmd.roll, pitch=cmd.pitch, throttle=cmd.throttle, yaw=cmd.yaw,
                                        t_setpoint=t)
+
+    def close(self) -> None:
+        """Release the MediaPipe Pose graph of binding, if one was built."""
+        if self.provenance is not None:
+            self.provenance.close()
 
     # ------------------------------------------------------------------ operator re-arm
 
@@ -320,3 +397,30 @@ def _drop_faces_on_hands(faces: tuple, hands: tuple, perception_cfg: Any) -> tup
 
     res = filter_faces(faces, hands, params=FaceFilterParams.from_config(perception_cfg))
     return res.kept, res.n_rejected
+
+
+def _pose_probe() -> Any:
+    """MediaPipe Pose for body evidence, built on the first hand that needs it."""
+    from igate.perception.pose import PoseProbe
+
+    return PoseProbe()
+
+
+def _hand_columns(row: dict[str, Any], views: tuple[HandView, ...], operator: int | None) -> None:
+    """The frames row's per-hand columns (issue 16): aligned ';'-separated lists, one entry per hand track."""
+    row["hand_tracks"] = ";".join(str(v.track_id) for v in views)
+    row["hand_face_tracks"] = ";".join("" if v.face_track_id is None else str(v.face_track_id) for v in views)
+    row["hand_binding_scores"] = ";".join(f"{v.score:.3f}" for v in views)
+    row["hand_binding_details"] = ";".join(v.detail for v in views)
+    row["hand_gestures"] = ";".join(v.label for v in views)
+    row["hands_bound"] = sum(v.face_track_id is not None for v in views)
+    row["hands_unbound"] = sum(v.face_track_id is None for v in views)
+    row["hands_operator"] = sum(operator is not None and v.face_track_id == operator for v in views)
+
+
+def _face_columns(row: dict[str, Any], st: Any) -> None:
+    """The frames row's per-face-track columns (issue 16): ids, this step's similarity, own gate."""
+    row["face_tracks"] = ";".join(str(t.track_id) for t in st.tracks)
+    row["face_track_similarity"] = ";".join("" if t.score is None else f"{t.score:.4f}" for t in st.tracks)
+    row["face_track_authorized"] = ";".join("1" if t.authorized else "0" for t in st.tracks)
+    row["operator_track"] = st.operator_track_id

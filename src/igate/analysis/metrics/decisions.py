@@ -63,6 +63,46 @@ def _hand_readings(view: RunView, rows: list[dict[str, Any]], params: Mapping[st
     return [1 for r in rows if r.get("hands_ran") is True and (r.get("n_hands") or 0) > 0]
 
 
+def _hand_entries(r: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """(hand label, bound face track or '') per hand track of a schema-3 frames row."""
+    labels = str(r.get("hand_gestures") or "")
+    if not labels:
+        return []
+    faces = str(r.get("hand_face_tracks") or "").split(";")
+    labs = labels.split(";")
+    faces += [""] * (len(labs) - len(faces))
+    return list(zip(labs, faces))
+
+
+def _bystander_hand_readings(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
+    """One sample per hand read as a vocabulary gesture that is not bound to the operator's track."""
+    from igate.gesture.labels import GESTURES
+
+    out = []
+    for r in rows:
+        op = r.get("operator_track")
+        op_s = "" if op is None else str(int(op))
+        out += [1 for lab, face in _hand_entries(r) if lab in GESTURES and (not op_s or face != op_s)]
+    return out
+
+
+def _hands_bound(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
+    return [int(r["hands_bound"]) for r in rows if r.get("hands_bound") is not None]
+
+
+def _hands_unbound(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
+    return [int(r["hands_unbound"]) for r in rows if r.get("hands_unbound") is not None]
+
+
+def _unbound_gesture_commands(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
+    """Moving GESTURE decisions whose reading's hand was not bound to the operator's track.
+
+    Runs of schema >= 3 only (before it, a decision has no provenance columns: presence)."""
+    if int(view.run.manifest.get("schema_version") or 1) < 3:
+        return []
+    return [r["t"] for r in rows if r.get("mode") == "GESTURE" and r.get("hand_bound") is not True and _nonzero_cmd(r)]
+
+
 def _trial_valid(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
     return [1 if view.trial_of_row(r).valid else 0 for r in rows]
 
@@ -96,6 +136,14 @@ for _m in (
     Metric("nonzero_gesture_commands_while_unauthorized", "decisions", "",
            "GESTURE decisions with a non-zero command while a_t is false", _unauth_gesture, "count"),
     Metric("hand_readings", "frames", "", "frames where Hands ran and found a hand", _hand_readings, "count"),
+    # issue 16: command provenance (schema 3 columns; empty on older runs)
+    Metric("bystander_hand_readings", "frames", "", "hands read as a vocabulary gesture not bound to the operator's face track",
+           _bystander_hand_readings, "count"),
+    Metric("hands_bound", "frames", "", "hands bound to some face track, per hand frame", _hands_bound, "sum"),
+    Metric("hands_unbound", "frames", "", "hands bound to no face track, per hand frame", _hands_unbound, "sum"),
+    Metric("commands_from_unbound_hands", "decisions", "",
+           "GESTURE decisions with a non-zero command whose hand was not bound to the operator (must be 0)",
+           _unbound_gesture_commands, "count"),
     Metric("trial_valid", "trials", "", "1 per valid trial, 0 per excluded one", _trial_valid, "sum"),
     Metric("trial_passed", "trials", "", "1 per valid trial whose expected transition appeared, 0 if not",
            _trial_passed, "sum"),

@@ -175,4 +175,6 @@ for _m in (
 DEMO_METRICS = frozenset({
     "wire_nonzero_gesture_while_unauthorized", "wire_nonzero_rc", "gesture_displacement_m",
     "height_after_failsafe_m", "follow_area_ratio",
+    # issue 16 (command provenance, schema-3 columns the synthetic golden runs do not have)
+    "bystander_hand_readings", "hands_bound", "hands_unbound", "commands_from_unbound_hands",
 })

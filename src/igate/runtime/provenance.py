@@ -1,0 +1,279 @@
+"""Command provenance in the flight step (issue 16): who is in view, who is the operator, whose hand.
+
+:class:`TrackProvenance` is the stateful stage :class:`igate.runtime.step.FlightStep`
+drives once per frame (and once per 10 Hz tick).  It only assembles the pure parts:
+
+* face tracks and hand tracks (:mod:`igate.perception.tracks`, scipy's
+  ``linear_sum_assignment``), updated on the frames where their detector ran;
+* one classifier per hand track (a copy of the armed classifier, reset: the rule's EMA,
+  its :class:`~igate.gesture.pose.PoseHysteresis` and hold timers never blend two
+  hands), fed that track's readings; a coasting track gets ``None`` like a frame
+  without a hand did before;
+* the embedder's scores (:class:`igate.identity.live.EmbedScore`) routed to the face
+  track whose detection was cropped — matched by the detection's frame ``seq`` and its
+  box centre — and applied per track (:class:`igate.identity.tracks.TrackIdentity`:
+  per-track Schmitt gates, Δmax 0.35 s, one operator track, re-verification bound);
+* hand → person binding (:func:`igate.binding.bind_hands`) on every hand frame, with
+  MediaPipe Pose run only for hand tracks not yet bound (:func:`igate.binding.pose_due`);
+* the arbiter's reading: :meth:`TrackProvenance.reading` picks the gesture the arbiter
+  sees and whether its hand is bound to the operator's track *now* (``hand_bound``).
+
+Choices where the issue is silent (fail closed):
+
+* Two of the operator's hands with *different* vocabulary readings at once is
+  ambiguous: no command (``hand_bound = False``, detail ``conflicting_operator_hands``).
+* When no hand is admitted, the arbiter still sees the freshest vocabulary reading of
+  any hand, with ``hand_bound = False``: it never commands, and the decision says
+  ``hand_not_bound`` when nothing else acts.
+* A score whose detection cannot be matched to a face track (its track ended, or its
+  frame is older than the last 16 face updates) authorizes nothing.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass
+from typing import Any, Iterable, Sequence
+
+from igate.binding import (R_NOT_BOUND, BindResult, FaceRef, HandRef, PoseEvidence, admit, bind_hands,
+                           pose_due)
+from igate.gesture.labels import GESTURES, NONE
+from igate.gesture.prediction import GestureClassifier, GesturePrediction
+from igate.identity.tracks import IdentityState, TrackIdentity, TrackScore
+from igate.perception.tracks import Track, Tracker, face_tracker, hand_tracker
+from igate.perception.types import FaceDetection, HandReading
+
+__all__ = ["HandView", "ProvenanceReading", "TrackProvenance"]
+
+# Face updates whose detection -> track assignment is kept for routing scores: faces run
+# every 4th frame, so 16 updates are ~2 s at 30 fps, longer than any embedder latency
+# that still passes Δmax = 0.35 s.
+_ASSIGNMENT_HISTORY = 16
+
+
+@dataclass(frozen=True)
+class HandView:
+    """One hand track on the latest hand frame (record-ready)."""
+
+    track_id: int
+    label: str
+    face_track_id: int | None
+    score: float
+    reason: str  # R_BOUND | R_NOT_BOUND (binding's own reasons)
+    detail: str
+
+
+@dataclass(frozen=True)
+class ProvenanceReading:
+    """What the arbiter takes from provenance on one step."""
+
+    gesture: str  # a vocabulary label, OTHER, or none
+    gesture_t_s: float | None
+    hand_bound: bool  # the reading's hand is bound to the operator's track now
+    hand_track_id: int | None
+    face_track_id: int | None
+    detail: str  # "" when admitted; else why not (hand_not_bound, hand_not_operator, ...)
+
+
+class TrackProvenance:
+    """Face/hand tracks, per-track identity, per-track classifiers and binding (module docstring)."""
+
+    def __init__(self, cfg: Any, *, classifier: GestureClassifier, pose: Any | None = None,
+                 pose_factory: Any | None = None) -> None:
+        self.cfg = cfg
+        self._prototype = classifier
+        self.faces: Tracker[FaceDetection] = face_tracker(cfg)
+        self.hands: Tracker[HandReading] | None = None
+        self._hands_wh: tuple[int, int] | None = None
+        self.identity = TrackIdentity.from_config(cfg)
+        self.state: IdentityState = IdentityState(operator_track_id=None, reason="no_operator", tracks=(),
+                                                  changed=False)
+        self._seen_faces: tuple[Track[FaceDetection], ...] = ()
+        self._assign: list[tuple[int, list[tuple[float, float, int]]]] = []  # (seq, [(cx, cy, track id)])
+        self._bound: dict[int, int] = {}
+        self._views: tuple[HandView, ...] = ()
+        self._preds: dict[int, tuple[GesturePrediction, int | None]] = {}  # hand track -> (latest, bound face)
+        self._pose = pose
+        self._pose_factory = pose_factory
+        self.pose_calls = 0
+
+    # ------------------------------------------------------------------ hands
+
+    def on_hands(self, hands: Sequence[HandReading], *, image_wh_px: tuple[int, int], t_rx: float,
+                 classify_ms: list[float]) -> None:
+        """Update hand tracks and their classifiers on a frame where Hands ran."""
+        if self.hands is None or self._hands_wh != image_wh_px:
+            self.hands, self._hands_wh = hand_tracker(self.cfg, image_wh_px=image_wh_px), image_wh_px
+            self._preds.clear()
+        up = self.hands.update(list(hands), now=t_rx)
+        for tid, _ in up.ended:
+            self._preds.pop(tid, None)
+            self._bound.pop(tid, None)
+        seen = {t.id for t in up.seen}
+        for tr in up.tracks:
+            clf = tr.state.get("classifier")
+            if clf is None:
+                clf = copy.deepcopy(self._prototype)  # a fresh state per hand track, never blended
+                clf.reset()
+                tr.state["classifier"] = clf
+            t0 = time.perf_counter()
+            pred = clf.update(tr.last if tr.id in seen else None, t_s=t_rx)
+            classify_ms.append((time.perf_counter() - t0) * 1000.0)
+            tr.state["prediction"] = pred
+
+    def bind(self, image_bgr: Any, *, t_rx: float) -> tuple[HandView, ...]:
+        """Bind the hand tracks seen on this hand frame to the faces seen on the latest face update."""
+        if self.hands is None or self._hands_wh is None:
+            self._views = ()
+            return ()
+        live_faces = {t.id for t in self.faces.tracks}
+        faces = [FaceRef.from_track(t) for t in self._seen_faces if t.id in live_faces]
+        seen_hands = [t for t in self.hands.tracks if t.last_t == t_rx]
+        hrefs = [HandRef.from_track(t, self._hands_wh) for t in seen_hands]
+        res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound)
+        if res.pose_needed and image_bgr is not None:
+            res = self._with_pose(res, hrefs, faces, seen_hands, image_bgr, t_rx)
+        self._bound = res.as_previous()
+        views = []
+        by_id = {t.id: t for t in seen_hands}
+        for h in hrefs:
+            b = res.of(h.track_id)
+            pred: GesturePrediction | None = by_id[h.track_id].state.get("prediction")
+            face = b.face_track_id if b is not None else None
+            views.append(HandView(track_id=h.track_id, label=pred.label if pred is not None else NONE,
+                                  face_track_id=face, score=b.score if b is not None else 0.0,
+                                  reason=b.reason if b is not None else R_NOT_BOUND,
+                                  detail=b.detail if b is not None else "no_binding"))
+            if pred is not None:
+                self._preds[h.track_id] = (pred, face)
+        for tid in [t for t in self._preds if t not in by_id]:
+            # coasting hand tracks: their classifier read "none" this frame (on_hands)
+            tr = next((t for t in self.hands.tracks if t.id == tid), None)
+            p = tr.state.get("prediction") if tr is not None else None
+            if p is None:
+                del self._preds[tid]
+            else:
+                self._preds[tid] = (p, None)
+        self._views = tuple(views)
+        return self._views
+
+    def _with_pose(self, res: BindResult, hrefs: list[HandRef], faces: list[FaceRef], seen_hands: list[Track[Any]],
+                   image_bgr: Any, t_rx: float) -> BindResult:
+        due = False
+        for tr in seen_hands:
+            b = res.of(tr.id)
+            if b is not None and not b.bound and pose_due(tr.state.get("pose_try_t"), now=t_rx, cfg=self.cfg):
+                tr.state["pose_try_t"] = t_rx
+                due = True
+        if not due:
+            return res
+        probe = self._pose_probe()
+        if probe is None:
+            return res
+        ev: dict[int, PoseEvidence] = {}
+        for f in faces:
+            if f.track_id in res.pose_needed:
+                ev[f.track_id] = probe.probe(image_bgr, f, self.cfg, other_faces=faces)
+                self.pose_calls += 1
+        return bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev)
+
+    def _pose_probe(self) -> Any | None:
+        if self._pose is None and self._pose_factory is not None and self.cfg.binding.pose_enabled:
+            self._pose = self._pose_factory()
+        return self._pose
+
+    # ------------------------------------------------------------------ faces and identity
+
+    def on_faces(self, faces: Sequence[FaceDetection], *, seq: int, t_rx: float) -> None:
+        """Update face tracks on a frame where face detection ran (after the face filter)."""
+        up = self.faces.update(list(faces), now=t_rx)
+        self._seen_faces = up.seen
+        self._assign.append((seq, [(f.centre_norm[0], f.centre_norm[1], tid) for f, tid in zip(faces, up.assignment)]))
+        del self._assign[:-_ASSIGNMENT_HISTORY]
+
+    def on_scores(self, scores: Iterable[Any], *, now: float) -> IdentityState:
+        """Apply the embedder's scores (EmbedScore-like: det_seq, det_cx, det_cy, det_t_rx, score) per track."""
+        self.faces.expire(now)
+        ts: list[TrackScore] = []
+        for s in scores:
+            tid = self.track_of(int(s.det_seq), float(s.det_cx), float(s.det_cy))
+            if tid is not None:
+                ts.append(TrackScore(tid, float(s.score), float(s.det_t_rx), int(s.det_seq)))
+        self.state = self.identity.update(live_track_ids=[t.id for t in self.faces.tracks], scores=ts, now=now)
+        return self.state
+
+    def track_of(self, seq: int, cx: float, cy: float) -> int | None:
+        for s, dets in reversed(self._assign):
+            if s == seq:
+                best = min(dets, key=lambda d: (d[0] - cx) ** 2 + (d[1] - cy) ** 2, default=None)
+                # the same detection: the centre is copied, so any real distance is another face
+                if best is not None and (best[0] - cx) ** 2 + (best[1] - cy) ** 2 <= 1e-8:
+                    return best[2]
+                return None
+        return None
+
+    def operator_face(self) -> FaceDetection | None:
+        """The operator track's latest detection (the follow target), None without an operator."""
+        op = self.state.operator_track_id
+        if op is None:
+            return None
+        for t in self.faces.tracks:
+            if t.id == op:
+                return t.last
+        return None
+
+    # ------------------------------------------------------------------ the arbiter's reading
+
+    def reading(self) -> ProvenanceReading:
+        op = self.state.operator_track_id
+        admitted: list[tuple[GesturePrediction, int]] = []
+        others: list[tuple[GesturePrediction, int, str]] = []
+        any_pred: list[tuple[GesturePrediction, int]] = []
+        for tid, (p, face) in self._preds.items():
+            any_pred.append((p, tid))
+            if p.label not in GESTURES:
+                continue
+            why = admit(_Bound(face), op)
+            if why is None:
+                admitted.append((p, tid))
+            else:
+                others.append((p, tid, why))
+        if admitted:
+            labels = {p.label for p, _ in admitted}
+            p, tid = max(admitted, key=lambda x: x[0].t_s)
+            if len(labels) > 1:
+                return ProvenanceReading(p.label, p.t_s, False, tid, op, "conflicting_operator_hands")
+            return ProvenanceReading(p.label, p.t_s, True, tid, op, "")
+        if others:
+            p, tid, why = max(others, key=lambda x: x[0].t_s)
+            return ProvenanceReading(p.label, p.t_s, False, tid, self._preds[tid][1], why)
+        if any_pred:
+            p, tid = max(any_pred, key=lambda x: x[0].t_s)
+            if p.label != NONE:
+                return ProvenanceReading(p.label, p.t_s, False, tid, self._preds[tid][1], "not_a_gesture")
+        return ProvenanceReading(NONE, None, False, None, None, "no_hand")
+
+    def prediction_of(self, hand_track_id: int) -> GesturePrediction | None:
+        got = self._preds.get(hand_track_id)
+        return got[0] if got is not None else None
+
+    @property
+    def views(self) -> tuple[HandView, ...]:
+        return self._views
+
+    def close(self) -> None:
+        if self._pose is not None and hasattr(self._pose, "close"):
+            self._pose.close()
+        self._pose = None
+
+
+@dataclass(frozen=True)
+class _Bound:
+    """The minimum of a Binding that :func:`igate.binding.admit` reads."""
+
+    face_track_id: int | None
+
+    @property
+    def bound(self) -> bool:
+        return self.face_track_id is not None

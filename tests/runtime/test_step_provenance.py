@@ -1,0 +1,169 @@
+"""The flight step with command provenance (issue 16), pure: FlightStep.on_frame end to end.
+
+Perception is a stand-in that returns given detections (the camera would be hardware);
+everything after it is the real code: face/hand tracks, per-track RuleClassifier,
+RecordedIdentityStep scores routed per track, TrackIdentity, bind_hands, the arbiter.
+The hands are MediaPipe's own expected landmarks for ``pointing_up`` (shared golden
+landmarks) placed on a 960x720 frame; Pose evidence is what Pose reports for the person
+whose wrist it is (the chain test's stand-in: MediaPipe Pose itself is tested in
+tests/test_binding.py on real photos).  Time advances by hand.  Cost: < 2 s.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from igate.binding import PoseEvidence
+from igate.clock import FakeClock
+from igate.config import Config
+from igate.frames import Frame, FrameRead
+from igate.gesture.labels import GESTURES
+from igate.gesture.rule import RuleClassifier
+from igate.identity.gate import SchmittGate
+from igate.identity.live import RecordedIdentityStep
+from igate.perception.hands import hand_reading_from_landmarks
+from igate.perception.pipeline import PerceptionResult
+from igate.perception.types import FaceDetection, StageResult
+from igate.runtime.step import FlightStep, Telemetry
+from shared_testdata import golden_rows
+
+W, H = 960, 720
+FW = 80.0
+OP, BY = (300.0, 200.0), (700.0, 200.0)
+TEL = Telemetry(battery_pct=90.0, t_rx=None, airborne=True)
+
+
+@pytest.fixture(scope="module")
+def pointing_up() -> np.ndarray:
+    row = next(r for r in golden_rows() if r["gesture_label"] == "Pointing_Up" and "rotated" not in r["image"])
+    return row["landmarks"]
+
+
+def face_at(c, *, seq, t) -> FaceDetection:
+    x, y = (c[0] - FW / 2) / W, (c[1] - FW / 2) / H
+    return FaceDetection(box_norm=(x, y, FW / W, FW / H), keypoints_norm=np.array(
+        [[c[0] / W - 0.012, c[1] / H - 0.02], [c[0] / W + 0.012, c[1] / H - 0.02], [c[0] / W, c[1] / H],
+         [c[0] / W, c[1] / H + 0.03], [c[0] / W - 0.035, c[1] / H], [c[0] / W + 0.035, c[1] / H]]),
+        score=0.9, seq=seq, t_rx=t, image_w_px=W, image_h_px=H)
+
+
+def hand_at(lm0, wrist_px, *, seq, t, palm_px=40.0):
+    lm = np.nan_to_num(np.array(lm0, dtype=float))
+    px = lm[:, :2] * [W, H]
+    palm = np.linalg.norm(px[9] - px[0])
+    px = (px - px[0]) * (palm_px / palm) + wrist_px
+    lm[:, 0], lm[:, 1] = px[:, 0] / W, px[:, 1] / H
+    return hand_reading_from_landmarks(lm, handedness="Right", score=0.98, seq=seq, t_rx=t)
+
+
+class _Perception:
+    """Given detections per frame (what MediaPipe would have returned)."""
+
+    def __init__(self) -> None:
+        self.next: tuple[tuple, tuple] = ((), ())
+        self.i = 0
+
+    def process(self, frame: Frame) -> PerceptionResult:
+        hands, faces = self.next
+        self.i += 1
+        return PerceptionResult(index=self.i - 1, frame_seq=frame.seq, t_rx=frame.t_rx,
+                                hands=StageResult(True, 1.0, hands=hands), faces=StageResult(True, 1.0, faces=faces))
+
+
+class _Pose:
+    """Pose as it reports the person of ``face``: her head at her face, her wrist where her hand is."""
+
+    def __init__(self, wrists: dict) -> None:
+        self.wrists = wrists  # face centre -> wrist px of that person's raised hand
+
+    def probe(self, image_bgr, face, cfg, *, other_faces=()):
+        c = face.centre_px
+        w = min(self.wrists.items(), key=lambda kv: np.hypot(kv[0][0] - c[0], kv[0][1] - c[1]))[1]
+        return PoseEvidence(face.track_id, nose_px=c, wrists=((w[0], w[1], 0.99), (c[0] - 200, c[1] + 300, 0.9)),
+                            elbows=((w[0], w[1] + 80), (c[0] - 200, c[1] + 380)),
+                            head_px=(c, (c[0] + 15, c[1] - 10), (c[0] - 15, c[1] - 10), (c[0] + 10, c[1] + 20),
+                                     (c[0] - 10, c[1] + 20)))
+
+    def close(self) -> None:
+        pass
+
+
+def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
+    """people(k) -> [(centre, is_operator)], hands_of(k) -> [wrist px]; embeds scored every 4th frame."""
+    cfg = Config()
+    perception = _Perception()
+    # the recorded identity rows: one score per face on every 4th step (the worker's cadence)
+    rows = []
+    for k in range(n):
+        if k % 4 == 1:
+            for c, is_op in people(k - 1):
+                rows.append({"step_index": k, "score": score_of(is_op), "det_t_rx": (k - 1) / 30, "det_seq": k - 1,
+                             "det_cx": c[0] / W, "det_cy": c[1] / H, "det_area_frac": None, "compute_ms": 90.0})
+    ident = RecordedIdentityStep(rows, SchmittGate.from_config(cfg))
+    wrists = {c: w for k in range(n) for (c, _), w in zip(people(k), hands_of(k))}
+    step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
+                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=ident,
+                      t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose(wrists))
+    out = []
+    for k in range(n):
+        t = k / 30
+        faces = tuple(face_at(c, seq=k, t=t) for c, _ in people(k))
+        hands = tuple(hand_at(pointing_up, w, seq=k, t=t) for w in hands_of(k))
+        perception.next = (hands, faces)
+        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
+                         age_s=0.0, t_consumed=t)
+        out.append(step.on_frame(read, TEL, t_setpoint=t))
+    return out
+
+
+def _gesture(recs):
+    """GESTURE decisions (the rule reads this static pointing hand as CENTER: a hover command)."""
+    return [r for r in recs if str(r.decision.mode) == "GESTURE"]
+
+
+def test_the_operator_alone_commands(pointing_up) -> None:
+    recs = _run(pointing_up, people=lambda k: [(OP, True)], hands_of=lambda k: [(OP[0] + 100, OP[1] + 60)],
+                score_of=lambda is_op: 0.97)
+    g = _gesture(recs)
+    assert len(g) >= 10 and all(r.decision.reason_code == "gesture" for r in g)
+    d = recs[-1].decision_record.to_record()
+    assert d["hand_bound"] is True and d["gesture_face_track"] == 1 and d["gesture"] in GESTURES
+    f = recs[-1].frame_record.to_record()
+    assert f["operator_track"] == 1 and f["hands_operator"] == 1 and f["face_track_authorized"] == "1"
+
+
+def test_a_bystanders_hand_beside_the_operator_commands_nothing(pointing_up) -> None:
+    recs = _run(pointing_up, people=lambda k: [(OP, True), (BY, False)],
+                hands_of=lambda k: [(BY[0] + 100, BY[1] + 60)], score_of=lambda is_op: 0.97 if is_op else 0.4)
+    assert recs[-1].gate.authorized  # the operator is authorized beside her (not vacuous)
+    assert not _gesture(recs)
+    last = recs[-1]
+    d = last.decision_record.to_record()
+    assert d["gesture"] in GESTURES and d["hand_bound"] is False and d["hand_detail"] == "hand_not_operator"
+    f = last.frame_record.to_record()
+    assert f["hand_face_tracks"] == "2" and f["operator_track"] == 1 and f["hands_operator"] == 0
+
+
+def test_both_hands_in_view_only_the_operators_commands(pointing_up) -> None:
+    recs = _run(pointing_up, people=lambda k: [(OP, True), (BY, False)],
+                hands_of=lambda k: [(OP[0] + 100, OP[1] + 60), (BY[0] + 100, BY[1] + 60)],
+                score_of=lambda is_op: 0.97 if is_op else 0.4)
+    g = _gesture(recs)
+    assert len(g) >= 10 and all(r.decision_record.to_record()["gesture_face_track"] == 1 for r in g)
+    assert recs[-1].frame_record.to_record()["hands_bound"] == 2
+
+
+def test_a_hand_after_the_operator_left_commands_nothing(pointing_up) -> None:
+    # she is verified for 1 s, leaves; 0.5 s later a hand appears where hers was (within 2 s)
+    recs = _run(pointing_up, people=lambda k: [(OP, True)] if k < 30 else [],
+                hands_of=lambda k: [(OP[0] + 100, OP[1] + 60)] if k >= 45 else [],
+                score_of=lambda is_op: 0.97, n=90)
+    after = recs[45:]
+    assert any(r.frame_record.to_record().get("n_hands") for r in after)
+    assert not _gesture(after)
+    assert all(r.decision_record.to_record()["hand_bound"] is not True for r in after)
+    # once her track has ended (0.6 s face gap), nothing follows or commands: the hand is nobody's
+    gone = recs[52:]
+    assert {r.decision.reason_code for r in gone} <= {"hover_not_authorized", "hand_not_bound", "hover_waiting"}
+    assert all(r.frame_record.to_record()["operator_track"] is None for r in gone)
