@@ -93,15 +93,20 @@ class SessionRig:
     """
 
     def __init__(self, tmp_path: Any, *, faults: FaultConfig | None = None, overrides: tuple[str, ...] = (),
-                 max_duration_s: float = 120.0, **emu_kw: Any) -> None:
-        from igate.clock import SYSTEM_CLOCK
+                 max_duration_s: float = 120.0, speed: float = 1.0, **emu_kw: Any) -> None:
+        from igate.clock import SYSTEM_CLOCK, ScaledClock
         from igate.config import load_config
         from igate.demo.scene import build_scene
         from igate.emulator.local import start_local_emulator
 
-        self.scene, self.script = build_scene(clock=SYSTEM_CLOCK)
+        # speed < 1 (igate demo --speed): the emulator, the host and the cast on one scaled
+        # clock, so an overloaded host's embedder still delivers crops within Delta_max in
+        # scenario seconds; rig.sleep() waits scenario seconds.
+        self.speed = float(speed)
+        self.clock = SYSTEM_CLOCK if self.speed == 1.0 else ScaledClock(self.speed)
+        self.scene, self.script = build_scene(clock=self.clock)
         self.script.done = True  # no demo choreography: the test moves the cast
-        self.emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=self.scene, faults=faults, **emu_kw)
+        self.emu = start_local_emulator(clock=self.clock, scene=self.scene, faults=faults, **emu_kw)
         self.script.emulator = self.emu
         self.cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path)!r}", *overrides])
         self.max_duration_s = max_duration_s
@@ -135,7 +140,8 @@ class SessionRig:
         try:
             self.run_dir = run_fly(self.cfg, FlyOptions(
                 drone="emulator", camera="drone", emulator=self.emu, headless=True,
-                max_duration_s=self.max_duration_s, command_line=["pytest", "faults"]),
+                max_duration_s=self.max_duration_s, command_line=["pytest", "faults"],
+                clock=None if self.speed == 1.0 else self.clock),
                 progress=self.progress.append, session_hook=self._hook)
         except BaseException as e:  # reported by finish()
             self.error = e
@@ -148,6 +154,10 @@ class SessionRig:
             self.finish()
             raise AssertionError(f"the session did not start: {self.error!r}; progress {self.progress[-5:]}")
         return self
+
+    def sleep(self, scenario_s: float) -> None:
+        """Wait ``scenario_s`` seconds of the rig's clock."""
+        time.sleep(scenario_s / self.speed)
 
     # -- the cast
     def wait_airborne(self, timeout_s: float = 30.0) -> float:

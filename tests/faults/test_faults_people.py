@@ -18,13 +18,14 @@ emulator/people.py) through:
 
 This replaces the test that asserted the leak (the operator's face plus another person's
 hand was admitted).  Verdicts come from the emulator's own rc log and the run's tables.
-Cost: one flight of ~80 s plus enrolment (slow).
+Runs at half speed (a ScaledClock shared by the emulator, the host and the cast, as
+``igate demo --speed 0.5``): at full speed on the shared 2-core host the embedder's crops
+arrive later than Δmax = 0.35 s and the gate fails closed.  Cost: ~3 min (slow).
 """
 
 from __future__ import annotations
 
 import bisect
-import time
 
 import pytest
 
@@ -35,6 +36,7 @@ from igate.control.commands import gesture_command
 
 pytestmark = pytest.mark.slow
 
+SPEED = 0.5
 MOVE = ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw")
 
 
@@ -67,22 +69,24 @@ def _wire_sources(rig, dec, t0, t1):
 
 @pytest.fixture(scope="module")
 def people(tmp_path_factory):
-    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=170.0).start()
+    # Half speed (as `igate demo --speed 0.5`): on the shared 2-core host the embedder's crops
+    # arrive 0.4-5 s late at full speed, beyond Delta_max = 0.35 s, and the gate fails closed.
+    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=170.0, speed=SPEED).start()
     marks: dict[str, float] = {}
     s = rig.script
     op, by = s.operator_person, s.bystander_person
     now = rig.emu.clock.now
     try:
-        rig.wait_airborne()
+        rig.wait_airborne(timeout_s=30.0 / SPEED)
         rig.stand_operator()
-        assert wait_until(rig.authorized, 30.0), "the operator's gate never opened"
-        time.sleep(4.0)  # the follow settles at the standoff
+        assert wait_until(rig.authorized, 30.0 / SPEED), "the operator's gate never opened"
+        rig.sleep(4.0)  # the follow settles at the standoff
         # 1. the operator alone gestures RIGHT with her own arm
         marks["alone"] = now()
         op.set_pose("RIGHT")
-        time.sleep(2.5)
+        rig.sleep(2.5)
         op.set_pose("rest")
-        time.sleep(4.0)
+        rig.sleep(4.0)
         # 2. the bystander walks in beside her (the demo's side-by-side staging) and raises her hand
         from igate.demo.scene import SIDE_BY_SIDE_OFFSET_M
 
@@ -92,36 +96,36 @@ def people(tmp_path_factory):
         by.board.facing_deg = op.board.facing_deg
         by.set_face((f[0] + dx, f[1] + dy, f[2] + dz))
         by.visible = True
-        time.sleep(3.0)
+        rig.sleep(3.0)
         marks["bystander"] = now()
         by.set_pose("UP")
-        time.sleep(3.0)
+        rig.sleep(3.0)
         marks["bystander_end"] = now()
         # 3. both hands at once
         op.set_pose("RIGHT")
         marks["both"] = now()
-        time.sleep(2.5)
+        rig.sleep(2.5)
         marks["both_end"] = now()
         op.set_pose("rest")
         by.set_pose("rest")
         by.visible = False
-        time.sleep(3.0)
+        rig.sleep(3.0)
         # 4. the operator leaves; 1 s later a hand appears (someone reaching in)
         op.visible = False
         marks["away"] = now()
-        time.sleep(1.0)
+        rig.sleep(1.0)
         s._place_hand("UP")
         marks["hand_in"] = now()
-        time.sleep(3.0)
+        rig.sleep(3.0)
         s.hand.visible = False
         marks["hand_out"] = now()
         # 5. telemetry lost
         marks["telemetry_loss"] = now()
         rig.emu.set_faults(state_loss=1.0)
-        assert wait_until(lambda: rig.emu.log.commands(name="land"), 12.0), "no land after telemetry loss"
-        time.sleep(1.0)
+        assert wait_until(lambda: rig.emu.log.commands(name="land"), 12.0 / SPEED), "no land after telemetry loss"
+        rig.sleep(1.0)
         rig.emu.set_faults(state_loss=0.0)  # the radio comes back: nothing may take off again
-        time.sleep(3.0)
+        rig.sleep(3.0)
         marks["end"] = now()
     finally:
         run_dir = rig.finish()

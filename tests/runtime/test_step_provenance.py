@@ -104,7 +104,8 @@ def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
     wrists = {c: w for k in range(n) for (c, _), w in zip(people(k), hands_of(k))}
     step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
                       classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=ident,
-                      t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose(wrists))
+                      t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose(wrists),
+                      recheck=lambda image_bgr, face: [])  # nobody else close up: no face the tracks miss
     out = []
     for k in range(n):
         t = k / 30

@@ -80,7 +80,8 @@ class TrackProvenance:
     """Face/hand tracks, per-track identity, per-track classifiers and binding (module docstring)."""
 
     def __init__(self, cfg: Any, *, classifier: GestureClassifier, pose: Any | None = None,
-                 pose_factory: Any | None = None) -> None:
+                 pose_factory: Any | None = None, face_detector: Any | None = None,
+                 recheck: Any | None = None) -> None:
         self.cfg = cfg
         self._prototype = classifier
         self.faces: Tracker[FaceDetection] = face_tracker(cfg)
@@ -97,6 +98,13 @@ class TrackProvenance:
         self._pose = pose
         self._pose_factory = pose_factory
         self.pose_calls = 0
+        # The close-up face re-check of binding (igate.perception.pose.faces_near): faces
+        # around each candidate face that no track has.  ``recheck(image_bgr, face) ->
+        # [FaceRef]`` overrides it (tests); without either, no re-check evidence exists and
+        # (binding.face_recheck_fw > 0) no new binding forms: fail closed.
+        self._face_detector = face_detector
+        self._recheck = recheck
+        self.recheck_calls = 0
 
     # ------------------------------------------------------------------ hands
 
@@ -176,7 +184,28 @@ class TrackProvenance:
             if f.track_id in res.pose_needed:
                 ev[f.track_id] = probe.probe(image_bgr, f, self.cfg, other_faces=faces)
                 self.pose_calls += 1
-        return bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev)
+        found: dict[int, list[FaceRef]] | None = None
+        need_recheck = getattr(res, "recheck_needed", ())
+        if need_recheck:
+            fn = self._recheck_fn()
+            if fn is not None:
+                found = {}
+                for f in faces:
+                    if f.track_id in need_recheck:
+                        found[f.track_id] = list(fn(image_bgr, f))
+                        self.recheck_calls += 1
+        kw = {"recheck": found} if found is not None else {}
+        return bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, **kw)
+
+    def _recheck_fn(self) -> Any | None:
+        if self._recheck is not None:
+            return self._recheck
+        if self._face_detector is None:
+            return None
+        from igate.perception.pose import faces_near
+
+        det = self._face_detector
+        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg)
 
     def _pose_probe(self) -> Any | None:
         if self._pose is None and self._pose_factory is not None and self.cfg.binding.pose_enabled:

@@ -171,7 +171,8 @@ class FlightStep:
     def __init__(self, cfg: Config, *, clock: Clock, perception: Perception, classifier: GestureClassifier,
                  classifier_name: str, identity: IdentityStepper | None, t_start: float,
                  expect_telemetry: bool, binding: PresenceBinding | None = None,
-                 provenance: str = "track", pose_factory: Any | None = None) -> None:
+                 provenance: str = "track", pose_factory: Any | None = None,
+                 recheck: Any | None = None) -> None:
         self.control = cfg.control
         self.perception_cfg = cfg.perception
         self._recent_hands: tuple[HandReading, ...] = ()
@@ -189,7 +190,9 @@ class FlightStep:
         self.provenance: TrackProvenance | None = None
         if provenance == "track":
             self.provenance = TrackProvenance(cfg, classifier=classifier,
-                                              pose_factory=pose_factory if pose_factory is not None else _pose_probe)
+                                              pose_factory=pose_factory if pose_factory is not None else _pose_probe,
+                                              face_detector=getattr(perception, "face_detector", None),
+                                              recheck=recheck)
         self.state = ArbiterState.from_config(t_start, cfg.control, expect_telemetry=expect_telemetry)
         self.step_index = 0
         self.last_seq: int | None = None
