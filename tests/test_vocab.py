@@ -38,3 +38,19 @@ def test_one_range_check_one_error_type(bad) -> None:
         RcSetpoint(0, 0, 0, bad, 0.0)
     for v in (-100, 0, 100):
         assert vocab.check_rc_axis("yaw", v) == v
+
+
+def test_paper_constants_have_no_class_defaults() -> None:
+    """SchmittGate, FollowLaw and SearchSweep take their constants from the config only."""
+    import inspect
+
+    from igate.control.follow import FollowLaw
+    from igate.control.search import SearchSweep
+    from igate.identity.gate import SchmittGate
+
+    for cls in (FollowLaw, SearchSweep):
+        with pytest.raises(TypeError):
+            cls()
+    params = inspect.signature(SchmittGate.__init__).parameters
+    assert all(p.default is inspect.Parameter.empty for n, p in params.items() if n != "self")
+    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for n, p in params.items() if n != "self")

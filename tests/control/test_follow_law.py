@@ -1,4 +1,5 @@
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -44,7 +45,7 @@ def test_pitch_uses_relative_sqrt_area_error():
     # rho = rho*·0.9² -> relative sqrt error 0.1 -> 250·0.1 = 25.
     assert LAW.command(face(area=RHO * 0.81)).pitch == 25
     # Equal steps in sqrt-area give equal steps in pitch (linear in box side, not area).
-    p = [FollowLaw(max_rc=100).command(face(area=RHO * s * s)).pitch for s in (0.96, 0.92, 0.88)]
+    p = [replace(FollowLaw.from_config(ControlConfig()), max_rc=100).command(face(area=RHO * s * s)).pitch for s in (0.96, 0.92, 0.88)]
     assert p[1] - p[0] == p[2] - p[1] == 10
 
 

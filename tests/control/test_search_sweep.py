@@ -1,4 +1,5 @@
 import pytest
+from dataclasses import replace
 
 from igate.config import ControlConfig
 from igate.control.search import SearchSweep
@@ -24,6 +25,6 @@ def test_due_needs_the_absence_and_an_unfinished_sweep():
 
 def test_bad_parameters():
     with pytest.raises(ValueError):
-        SearchSweep(after_s=-1.0)
+        replace(SearchSweep.from_config(ControlConfig()), after_s=-1.0)
     with pytest.raises(ValueError):
-        SearchSweep(yaw_rc=200)
+        replace(SearchSweep.from_config(ControlConfig()), yaw_rc=200)

@@ -22,20 +22,22 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from igate.config import ControlConfig
 from igate.control.commands import RcCommand
 from igate.control.inputs import FaceTarget
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class FollowLaw:
-    """Gains and limits of the face-follow law (defaults are ControlConfig's)."""
+    """Gains and limits of the face-follow law: no defaults here, the paper's values
+    are ControlConfig's (``FollowLaw.from_config``)."""
 
-    target_area_frac: float = 0.075
-    yaw_gain: float = 120.0  # rc per frame width of horizontal offset
-    throttle_gain: float = 120.0  # rc per frame height of vertical offset
-    pitch_gain: float = 250.0  # rc per unit relative sqrt-area error
-    max_rc: int = 30
-    deadband_frac: float = 0.02
+    target_area_frac: float
+    yaw_gain: float  # rc per frame width of horizontal offset
+    throttle_gain: float  # rc per frame height of vertical offset
+    pitch_gain: float  # rc per unit relative sqrt-area error
+    max_rc: int
+    deadband_frac: float
 
     def __post_init__(self) -> None:
         if not (0.0 < self.target_area_frac <= 1.0):
@@ -47,15 +49,14 @@ class FollowLaw:
             raise ValueError(f"FollowLaw.max_rc: expected an int in 0..100, got {self.max_rc!r}")
 
     @classmethod
-    def from_config(cls, cfg: object) -> "FollowLaw":
-        """From a ``ControlConfig``."""
+    def from_config(cls, cfg: ControlConfig) -> "FollowLaw":
         return cls(
-            target_area_frac=cfg.follow_target_area_frac,  # type: ignore[attr-defined]
-            yaw_gain=cfg.follow_yaw_gain,  # type: ignore[attr-defined]
-            throttle_gain=cfg.follow_throttle_gain,  # type: ignore[attr-defined]
-            pitch_gain=cfg.follow_pitch_gain,  # type: ignore[attr-defined]
-            max_rc=cfg.follow_max_rc,  # type: ignore[attr-defined]
-            deadband_frac=cfg.follow_deadband_frac,  # type: ignore[attr-defined]
+            target_area_frac=cfg.follow_target_area_frac,
+            yaw_gain=cfg.follow_yaw_gain,
+            throttle_gain=cfg.follow_throttle_gain,
+            pitch_gain=cfg.follow_pitch_gain,
+            max_rc=cfg.follow_max_rc,
+            deadband_frac=cfg.follow_deadband_frac,
         )
 
     def errors(self, face: FaceTarget) -> tuple[float, float, float]:
@@ -81,5 +82,5 @@ class FollowLaw:
 
 
 def follow_command(face: FaceTarget, law: FollowLaw | None = None) -> RcCommand:
-    """The face-follow setpoint for ``face`` under ``law`` (default gains if omitted)."""
-    return (law or FollowLaw()).command(face)
+    """The face-follow setpoint for ``face`` under ``law`` (the config's defaults if omitted)."""
+    return (law or FollowLaw.from_config(ControlConfig())).command(face)

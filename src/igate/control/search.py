@@ -17,16 +17,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from igate.config import ControlConfig
 from igate.control.commands import RcCommand
 
 _EPS_S = 1e-9  # float slack for comparisons of sums of 0.1 s ticks
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True, slots=True, kw_only=True)
 class SearchSweep:
-    after_s: float = 10.0
-    duration_s: float = 28.0
-    yaw_rc: int = 13
+    """The search sweep's constants: no defaults here (paper: 10 s, 28 s; ControlConfig)."""
+
+    after_s: float
+    duration_s: float
+    yaw_rc: int
 
     def __post_init__(self) -> None:
         if not (self.after_s >= 0.0 and self.duration_s >= 0.0):
@@ -36,13 +39,9 @@ class SearchSweep:
         RcCommand(yaw=self.yaw_rc)  # validates -100..100
 
     @classmethod
-    def from_config(cls, cfg: object) -> "SearchSweep":
-        """From a ``ControlConfig`` (yaw rc from ``search_yaw_rc()``)."""
-        return cls(
-            after_s=cfg.search_after_s,  # type: ignore[attr-defined]
-            duration_s=cfg.search_duration_s,  # type: ignore[attr-defined]
-            yaw_rc=cfg.search_yaw_rc(),  # type: ignore[attr-defined]
-        )
+    def from_config(cls, cfg: ControlConfig) -> "SearchSweep":
+        """Yaw rc from ``search_yaw_rc()``."""
+        return cls(after_s=cfg.search_after_s, duration_s=cfg.search_duration_s, yaw_rc=cfg.search_yaw_rc())
 
     def absent_long_enough(self, *, now_s: float, last_seen_s: float) -> bool:
         return now_s - last_seen_s >= self.after_s - _EPS_S

@@ -25,7 +25,10 @@ from __future__ import annotations
 
 import abc
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 import numpy as np
 
@@ -81,9 +84,7 @@ class EmbedderSpec:
             )
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "EmbedderSpec":
-        """From an :class:`igate.config.IdentityConfig` (or a full Config with ``.identity``)."""
-        ident = getattr(cfg, "identity", cfg)
+    def from_config(cls, ident: IdentityConfig) -> "EmbedderSpec":
         return cls(
             kind=ident.embedder,
             crop=ident.crop,

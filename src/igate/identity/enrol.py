@@ -23,7 +23,10 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Protocol
+from typing import TYPE_CHECKING, Any, Iterable, Protocol
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 import cv2
 import numpy as np
@@ -236,9 +239,9 @@ def enrol(
     return tpl
 
 
-def enrol_from_config(frames: Iterable[Any], detector: FaceDetectorLike, embedder: Embedder, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> Template:
+def enrol_from_config(frames: Iterable[Any], detector: FaceDetectorLike, embedder: Embedder, ident: IdentityConfig, *,
+                      clock: Clock = SYSTEM_CLOCK) -> Template:
     """``enrol`` with the IdentityConfig's N and quality thresholds."""
-    ident = getattr(cfg, "identity", cfg)
     return enrol(
         frames,
         detector,

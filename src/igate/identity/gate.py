@@ -28,7 +28,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Iterable
+from typing import TYPE_CHECKING, Any, Iterable
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 # Reasons (stable strings: they go into per-frame records).
 R_OPEN = "open"  # S_t >= tau_on: opened or stayed open
@@ -94,10 +97,11 @@ class SchmittGate:
         *,
         tau_on: float,
         tau_off: float,
-        k: int = 3,
-        max_crop_age_s: float = 0.35,
-        absence_close_s: float = 2.0,
+        k: int,
+        max_crop_age_s: float,
+        absence_close_s: float,
     ) -> None:
+        # No defaults: the paper's k = 3, Δmax = 0.35 s and the 2 s absence come from IdentityConfig.
         if not (math.isfinite(tau_on) and math.isfinite(tau_off)) or tau_off > tau_on:
             raise ValueError(f"SchmittGate: need finite tau_off <= tau_on, got tau_on={tau_on}, tau_off={tau_off}")
         if int(k) < 1:
@@ -114,9 +118,8 @@ class SchmittGate:
         self.reset()
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "SchmittGate":
-        """From an IdentityConfig (or a Config with ``.identity``); thresholds of the selected embedder."""
-        ident = getattr(cfg, "identity", cfg)
+    def from_config(cls, ident: IdentityConfig) -> "SchmittGate":
+        """Thresholds of the selected embedder."""
         tau_on, tau_off = ident.thresholds()
         return cls(
             tau_on=tau_on,

@@ -35,7 +35,10 @@ import os
 import time
 from dataclasses import dataclass, field
 from multiprocessing import shared_memory
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 import numpy as np
 
@@ -156,8 +159,7 @@ class EmbedderWorker:
         self._job_id = 0
 
     @classmethod
-    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
-        ident = getattr(cfg, "identity", cfg)
+    def from_config(cls, ident: IdentityConfig, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
         return cls(
             EmbedderSpec.from_config(ident),
             max_faces=ident.max_faces_embedded,

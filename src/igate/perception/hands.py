@@ -98,7 +98,7 @@ class HandDetector:
             model_complexity=cfg.hand_model_complexity,
             min_detection_confidence=cfg.min_hand_detection_confidence,
             min_tracking_confidence=cfg.min_hand_tracking_confidence,
-            retrack_gap_s=getattr(cfg, "hand_retrack_gap_s", 0.5),
+            retrack_gap_s=cfg.hand_retrack_gap_s,
         )
 
     def reset(self) -> None:

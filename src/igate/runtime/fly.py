@@ -412,7 +412,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
             # 4. embedder process and enrolment
             say("starting the embedder process")
-            parts.worker = worker = EmbedderWorker.from_config(cfg, clock=clock)
+            parts.worker = worker = EmbedderWorker.from_config(cfg.identity, clock=clock)
             _closing(stack, "embedder", worker.close)
             worker.start(wait=True)
             say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
@@ -424,10 +424,10 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 enrol_clock = FakeClock(start_s=0.0)
                 with VideoFileSource(opts.enrol_from or cam, clock=enrol_clock) as enrol_src:
                     frames = iter_frames(enrol_src, clock=enrol_clock)
-                    template = enrol_from_config(frames, face_detector, embedder, cfg, clock=enrol_clock)
+                    template = enrol_from_config(frames, face_detector, embedder, cfg.identity, clock=enrol_clock)
             else:
                 frames = iter_frames(source, clock=clock, limit_s=cfg.identity.enrol_timeout_s)
-                template = enrol_from_config(frames, face_detector, embedder, cfg, clock=clock)
+                template = enrol_from_config(frames, face_detector, embedder, cfg.identity, clock=clock)
             face_detector.close()
             del embedder
             run.write("events", {"t": clock.now(), "kind": "enrolled", "detail": f"{cfg.identity.enrol_n} crops"})
@@ -435,7 +435,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             if kind == "file":
                 source.start()
 
-            identity = IdentityStep(worker, template, SchmittGate.from_config(cfg), clock=clock, sync=deterministic)
+            identity = IdentityStep(worker, template, SchmittGate.from_config(cfg.identity), clock=clock, sync=deterministic)
             perception = build_perception(cfg)
             _closing(stack, "perception", perception.close)
             narrator = _narrator(cfg, run, clock)

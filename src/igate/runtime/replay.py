@@ -252,7 +252,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                 out.write("commands", row)
 
         clock = FakeClock(start_s=t_start)
-        gate = SchmittGate.from_config(cfg)
+        gate = SchmittGate.from_config(cfg.identity)
         identity: IdentityStepper
         if mode == "recorded":
             identity = RecordedIdentityStep(src.tables["embeds"], gate)
@@ -330,12 +330,12 @@ def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_sta
     detector = FaceDetector.from_config(cfg.perception)
     try:
         template = enrol_from_config(_enrol_frames(src, recording, t_start), detector,
-                                     EmbedderSpec.from_config(cfg.identity).build(), cfg, clock=FakeClock(0.0))
+                                     EmbedderSpec.from_config(cfg.identity).build(), cfg.identity, clock=FakeClock(0.0))
     except UserError as e:
         raise ReplayError(f"re-embedding needs a re-enrolment from the recording, which failed: {e}") from None
     finally:
         detector.close()
-    worker = EmbedderWorker.from_config(cfg, clock=clock)
+    worker = EmbedderWorker.from_config(cfg.identity, clock=clock)
     worker.start(wait=True)
     return IdentityStep(worker, template, gate, clock=clock, sync=True), worker
 
