@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 
-from igate.frames import Frame  # noqa: E402  (the frame contract lives in igate.frames)
+from igate.frames import Frame  # noqa: E402, F401  (re-exported: the frame contract lives in igate.frames)
 
 
 @dataclass(frozen=True, slots=True)
