@@ -8,8 +8,8 @@
 * **Tracking + binding per frame** (pure, target <= 0.5 ms excluding Pose): face and hand
   ``Tracker.update`` plus ``bind_hands`` on real detections of composites of two real people,
   on the geometry path (a new hand: Pose needed) and the temporal path (a bound hand).
-* **Pose per region** (MediaPipe Pose full, static mode) on the same composites: paid only for
-  hand tracks not yet bound (igate.binding rule 3).
+* **Pose per region** (MediaPipe Pose full, static mode) and the close-up face re-check per
+  region on the same composites: paid only for hand tracks not yet bound (igate.binding rule 3).
 
     python -m bench.binding [--quick] [--json-out PATH]
 """
@@ -99,7 +99,7 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     from igate.config import Config
     from igate.perception.faces import FaceDetector
     from igate.perception.hands import HandDetector
-    from igate.perception.pose import PoseProbe
+    from igate.perception.pose import PoseProbe, faces_near
     from igate.perception.tracks import face_tracker, hand_tracker
     from igate.perception.types import Frame
 
@@ -110,7 +110,9 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
             fr = Frame(seq=0, image_bgr=c.image_bgr, t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
             dets.append((c, fd.detect(fr), hd.detect(fr), (fr.width_px, fr.height_px)))
     geo_ms, temporal_ms, track_ms, pose_ms, n_hands, n_faces = [], [], [], [], [], []
-    with PoseProbe() as pp:
+    recheck_ms: list[float] = []
+    n_bound: list[int] = []
+    with PoseProbe() as pp, FaceDetector() as fd2:
         for c, faces, hands, wh in dets:
             n_hands.append(len(hands))
             n_faces.append(len(faces))
@@ -132,7 +134,14 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
                     t0 = time.perf_counter()
                     ev[f.track_id] = pp.probe(c.image_bgr, f, cfg, other_faces=frefs)
                     pose_ms.append((time.perf_counter() - t0) * 1e3)
-            bound = bind_hands(hrefs, frefs, cfg=cfg, pose=ev).as_previous()
+            rc = {}
+            for f in frefs:
+                if f.track_id in res.recheck_needed:
+                    t0 = time.perf_counter()
+                    rc[f.track_id] = faces_near(fd2, c.image_bgr, f, cfg)
+                    recheck_ms.append((time.perf_counter() - t0) * 1e3)
+            bound = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc).as_previous()
+            n_bound.append(len(bound))
             for _ in range(repeats):
                 t0 = time.perf_counter()
                 bind_hands(hrefs, frefs, cfg=cfg, previous=bound)
@@ -141,7 +150,8 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     return {
         "composites": len(dets), "mean_faces": round(float(np.mean(n_faces)), 2), "mean_hands": round(float(np.mean(n_hands)), 2),
         "bind_geometry": g, "bind_temporal": t, "track_update_faces_and_hands": stats_ms(track_ms),
-        "pose_per_region": stats_ms(pose_ms),
+        "pose_per_region": stats_ms(pose_ms), "face_recheck_per_region": stats_ms(recheck_ms),
+        "mean_hands_bound": round(float(np.mean(n_bound)), 2) if n_bound else None,
         "target_bind_le_0.5ms": bool(max(g.get("median_ms", 1e9), t.get("median_ms", 1e9)) <= 0.5),
     }
 
@@ -168,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     b = res["binding"]
     print(f"binding: geometry median {b['bind_geometry']['median_ms']} ms, temporal {b['bind_temporal']['median_ms']} ms, "
           f"track update {b['track_update_faces_and_hands']['median_ms']} ms; pose per region "
-          f"{b['pose_per_region'].get('median_ms')} ms (n {b['pose_per_region']['n']})")
+          f"{b['pose_per_region'].get('median_ms')} ms (n {b['pose_per_region']['n']}), face re-check "
+          f"{b['face_recheck_per_region'].get('median_ms')} ms; hands bound {b['mean_hands_bound']} of {b['mean_hands']}")
     print(f"load average before {load0}, after {res['loadavg_after']}")
     if args.json_out:
         write_json(Path(args.json_out), res)

@@ -30,6 +30,7 @@ from shared_testdata import MEDIAPIPE_WARNINGS, data_path, load_bgr
 pytestmark = MEDIAPIPE_WARNINGS
 CFG = Config()
 BC = CFG.binding
+NOBODY = {1: [], 2: []}  # the close-up face re-check around faces 1 and 2 found nobody else
 
 
 def hand(tid, x, y, *, palm=40.0, label="Right", score=0.99, direction=(0.0, -1.0)):
@@ -64,7 +65,7 @@ def test_one_face_in_reach_needs_body_evidence_by_default() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
     r = bind_hands([h], [f], cfg=CFG)
     assert r.of(7).reason == R_NOT_BOUND and r.of(7).detail == "needs_body_evidence" and r.pose_needed == (1,)
-    r2 = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))})
+    r2 = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))}, recheck=NOBODY)
     b = r2.of(7)
     assert b.reason == R_BOUND and b.face_track_id == 1 and b.detail == "pose" and b.margin > 0
     geo = replace(BC, require_body_evidence=False)
@@ -79,19 +80,35 @@ def test_two_envelopes_are_never_decided_by_geometry() -> None:
         assert r.of(5).detail == "ambiguous_geometry" and set(r.pose_needed) == {1, 2}
     # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b
     pose = {1: pose_at(a, (300, 400)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose).of(5).face_track_id == 2
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
     # both wrists near the hand: ambiguous, no command
     pose2 = {1: pose_at(a, (530, 270)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose2).of(5).detail == "pose_ambiguous"
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose2, recheck=NOBODY).of(5).detail == "pose_ambiguous"
     # a's pose is someone else's (its nose is not at a's face): unknown, so it blocks
     pose3 = {1: PoseEvidence(1, nose_px=(600, 200), wrists=((522, 262, 1.0),)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose3).of(5).reason == R_NOT_BOUND
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose3, recheck=NOBODY).of(5).reason == R_NOT_BOUND
+
+
+def test_pose_alone_is_not_enough_without_the_close_up_face_recheck() -> None:
+    f, h = face(1, 500, 200), hand(7, 600, 220)
+    r = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))})
+    assert r.of(7).detail == "needs_body_evidence" and r.recheck_needed == (1,)
+
+
+def test_a_face_no_track_has_in_reach_of_the_hand_unbinds_it() -> None:
+    f, h = face(1, 500, 200), hand(7, 600, 220)
+    pose = {1: pose_at(f, (605, 225))}
+    stranger = FaceRef(-1, (640.0, 190.0), 80.0)  # found close up; the frame-wide pass missed it
+    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: [stranger]}).of(7).detail == "unseen_face_in_reach"
+    again = FaceRef(-1, (505.0, 198.0), 82.0)  # the same face found again: not a stranger
+    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: [again]}).of(7).face_track_id == 1
+    assert bind_hands([h], [f], cfg=replace(BC, face_recheck_fw=0.0), pose=pose).of(7).face_track_id == 1
 
 
 def test_a_forearm_pointing_elsewhere_is_another_arm() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220, direction=(0.0, -1.0))  # hand points up
     sideways = PoseEvidence(1, nose_px=f.centre_px, wrists=((600, 220, 1.0),), elbows=((600, 160),))  # forearm points down
-    assert bind_hands([h], [f], cfg=CFG, pose={1: sideways}).of(7).detail == "pose_no_match"
+    assert bind_hands([h], [f], cfg=CFG, pose={1: sideways}, recheck=NOBODY).of(7).detail == "pose_no_match"
 
 
 def test_temporal_binding_holds_while_tracked_and_in_reach() -> None:
@@ -109,13 +126,13 @@ def test_three_hands_on_one_person_unbind_them_all() -> None:
     hs = [hand(i, 560 + 10 * i, 240) for i in range(3)]
     pose = {1: PoseEvidence(1, nose_px=f.centre_px, wrists=tuple((560 + 10 * i, 240, 1.0) for i in range(3)),
                             elbows=tuple((560 + 10 * i, 300) for i in range(3)))}
-    r = bind_hands(hs, [f], cfg=CFG, pose=pose)
+    r = bind_hands(hs, [f], cfg=CFG, pose=pose, recheck=NOBODY)
     assert all(b.detail == "too_many_hands" for b in r.bindings)
 
 
 def test_admit_only_the_operators_bound_hand() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
-    b = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (600, 220))}).of(7)
+    b = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (600, 220))}, recheck=NOBODY).of(7)
     assert admit(b, 1) is None
     assert admit(b, 2) == R_NOT_OPERATOR and admit(b, None) == R_NOT_OPERATOR
     assert admit(bind_hands([h], [f], cfg=CFG).of(7), 1) == R_NOT_BOUND and admit(None, 1) == R_NOT_BOUND
@@ -184,11 +201,14 @@ def _refs(image, detectors):
 
 
 def _bind_with_pose(image, faces, hands, detectors):
-    _, _, pp = detectors
+    from igate.perception.pose import faces_near
+
+    fd, _, pp = detectors
     r = bind_hands(hands, faces, cfg=CFG)
     if r.pose_needed:
         ev = {f.track_id: pp.probe(image, f, CFG, other_faces=faces) for f in faces if f.track_id in r.pose_needed}
-        r = bind_hands(hands, faces, cfg=CFG, pose=ev)
+        rc = {f.track_id: faces_near(fd, image, f, CFG) for f in faces if f.track_id in r.recheck_needed}
+        r = bind_hands(hands, faces, cfg=CFG, pose=ev, recheck=rc)
     return r
 
 

@@ -91,7 +91,8 @@ class Scene:
                     own = [h.wrist_px for h, (_, owner) in zip(hrefs, hands) if owner is not None and
                            np.hypot(owner[0] - f.centre_px[0], owner[1] - f.centre_px[1]) < 0.5 * FW]
                     ev[f.track_id] = pose_for(f, own[0] if own else (f.centre_px[0] - 200, f.centre_px[1] + 300))
-            res = bind_hands(hrefs, seen, cfg=self.cfg, pose=ev)
+            # no other face in these scenes, so the close-up re-check would find nobody new
+            res = bind_hands(hrefs, seen, cfg=self.cfg, pose=ev, recheck={f.track_id: [] for f in seen})
         self.bound = res.as_previous()
         return [admit(res.of(h.track_id), st.operator_track_id) for h in hrefs]
 

@@ -42,6 +42,15 @@ track (centre c, width f):
    ``hand_not_bound`` (``ambiguous_geometry`` / ``needs_body_evidence``);
    :attr:`BindResult.pose_needed` names the faces to run Pose on, so Pose runs only for
    hands not yet bound (once per hand track while the binding holds, rule 2).
+   *Unseen faces.*  The owner of a hand is often a person whose face the frame-wide
+   detector missed (small in the frame, a cap, an arm across it, or two close faces merged
+   into one box); Pose on the operator's region may then extend her arm to the stranger's
+   hand.  So body evidence includes a close-up face re-check: face detection on a square
+   of ``2 * face_recheck_fw`` (3.0) face widths around each candidate face (where a face is
+   ~3x larger to the detector than in a 1280 px frame).  A face found there that matches
+   no face track (more than 0.25 fw from every tracked face) and whose envelope holds the
+   hand unbinds it (``unseen_face_in_reach``).  :attr:`BindResult.recheck_needed` names
+   the faces to re-check, with ``pose_needed``; ``face_recheck_fw = 0`` turns it off.
 4. ``require_body_evidence = false`` (not the default) restores geometry-only binding for
    a single candidate (margin = its score, at least ``min_margin``): cheaper, and unsafe
    next to people the face detector misses.
@@ -81,6 +90,7 @@ D_NO_FACE = "no_face_in_reach"
 D_LOW_MARGIN = "low_margin"
 D_AMBIGUOUS = "ambiguous_geometry"  # two or more envelopes hold the wrist, no body evidence yet
 D_NEEDS_BODY = "needs_body_evidence"  # one envelope holds it, no body evidence yet
+D_UNSEEN_FACE = "unseen_face_in_reach"  # the close-up re-check found a face no track has, in reach of the hand
 D_POSE_NO_MATCH = "pose_no_match"
 D_POSE_AMBIGUOUS = "pose_ambiguous"
 D_TOO_MANY = "too_many_hands"
@@ -168,6 +178,7 @@ class Binding:
 class BindResult:
     bindings: tuple[Binding, ...]
     pose_needed: tuple[int, ...] = field(default=())  # face tracks to run Pose on (geometry was ambiguous)
+    recheck_needed: tuple[int, ...] = field(default=())  # face tracks to re-check for neighbours close up
 
     def of(self, hand_track_id: int) -> Binding | None:
         for b in self.bindings:
@@ -237,8 +248,21 @@ def _pose_distance_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
     return best
 
 
+def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any) -> bool:
+    """Did the close-up re-check find a face no track has, whose envelope holds the hand?"""
+    for u in found:
+        # The same face found twice lands within ~0.1 fw; 0.25 fw also catches two faces the
+        # frame-wide pass merged into one box between them (seen at 0.8 fw apart).
+        known = any(math.hypot(u.centre_px[0] - f.centre_px[0], u.centre_px[1] - f.centre_px[1]) <= 0.25 * f.width_px
+                    for f in faces)
+        if not known and geometry_score(hand, u, cfg) is not None:
+            return True
+    return False
+
+
 def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
-              pose: Mapping[int, PoseEvidence] | None, need: set[int]) -> Binding:
+              pose: Mapping[int, PoseEvidence] | None, need: set[int],
+              recheck: Mapping[int, Sequence[FaceRef]] | None, need_recheck: set[int]) -> Binding:
     scored = [(fc, geometry_score(hand, fc, cfg)) for fc in faces]
     cands = sorted(((fc, s) for fc, s in scored if s is not None), key=lambda t: -t[1])
     cand_ids = tuple(fc.track_id for fc, _ in cands)
@@ -263,9 +287,17 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     # may be the arm of a person whose face was not detected (measured: 8 of 225 hands of
     # real composites bound to the wrong person by geometry alone, every one of them a
     # bystander whose face the detector missed next to the operator).
-    if pose is None or not all(fc.track_id in pose for fc, _ in cands):
+    missing_recheck = cfg.face_recheck_fw > 0 and (recheck is None or
+                                                   not all(fc.track_id in recheck for fc, _ in cands))
+    if pose is None or not all(fc.track_id in pose for fc, _ in cands) or missing_recheck:
         need.update(fc.track_id for fc, _ in cands)
+        if missing_recheck:
+            need_recheck.update(fc.track_id for fc, _ in cands)
         return unbound(D_AMBIGUOUS if len(cands) > 1 else D_NEEDS_BODY)
+    if cfg.face_recheck_fw > 0:
+        found = [u for fc, _ in cands for u in recheck[fc.track_id]]
+        if _unseen_face_in_reach(hand, faces, found, cfg):
+            return unbound(D_UNSEEN_FACE)
     dists = sorted(((_pose_distance_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
                    key=lambda t: t[0])
     # A candidate whose pose is missing or belongs to someone else is unknown, not absent:
@@ -288,18 +320,22 @@ def bind_hands(
     cfg: Any,
     previous: Mapping[int, int] | None = None,
     pose: Mapping[int, PoseEvidence] | None = None,
+    recheck: Mapping[int, Sequence[FaceRef]] | None = None,
 ) -> BindResult:
     """Bind every hand track to at most one face track (the module's rule).
 
     ``cfg`` is a :class:`igate.config.BindingConfig` (or a Config with ``.binding``);
     ``previous`` the last frame's :meth:`BindResult.as_previous`; ``pose`` the body evidence
-    per face track, when it was run (call again with it for the faces in ``pose_needed``).
+    per face track, when it was run (call again with it for the faces in ``pose_needed``);
+    ``recheck`` the faces found close up around each face in ``recheck_needed``
+    (:func:`igate.perception.pose.faces_near`).
     """
     bc = getattr(cfg, "binding", cfg)
     faces = list(faces)
     prev = previous or {}
     need: set[int] = set()
-    out = [_bind_one(h, faces, bc, prev, pose, need) for h in hands]
+    need_recheck: set[int] = set()
+    out = [_bind_one(h, faces, bc, prev, pose, need, recheck, need_recheck) for h in hands]
     per_face: dict[int, int] = {}
     for b in out:
         if b.face_track_id is not None:
@@ -309,7 +345,7 @@ def bind_hands(
         if b.face_track_id is not None and per_face[b.face_track_id] > 2 else b
         for b in out
     ]
-    return BindResult(bindings=tuple(out), pose_needed=tuple(sorted(need)))
+    return BindResult(bindings=tuple(out), pose_needed=tuple(sorted(need)), recheck_needed=tuple(sorted(need_recheck)))
 
 
 def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:

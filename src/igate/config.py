@@ -323,6 +323,9 @@ class BindingConfig:
     # the wrong ones (another arm ending at the hand) pointed more than 60 deg away.
     pose_max_forearm_angle_deg: float = _f(60.0, float, "largest angle between the pose forearm (elbow to wrist) and the hand (wrist to middle MCP), degrees", lo=0.0, hi=180.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
+    # The owner of a wrongly bound hand was, in every case looked at, a person whose face the
+    # frame-wide detector missed: re-detect faces on a square around each candidate face (0 = off).
+    face_recheck_fw: float = _f(3.0, float, "half-side of the square around a candidate face re-checked for faces no track has, face widths (0 = off)", lo=0.0)
     # Region around a face track given to Pose: the reach envelope plus margin (face widths).
     pose_region_margin_fw: float = _f(1.0, float, "margin added around the reach envelope for the pose region, face widths", lo=0.0)
 

@@ -96,6 +96,7 @@ def _match(points: Sequence[tuple[float, float]], truth: Sequence[tuple[int, tup
 def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, pose_probe: Any | None, cfg: Any,
                    timings: dict[str, list[float]] | None = None) -> dict[str, Any]:
     """Detect, bind (Pose where needed) and match to the known people.  Returns per-hand facts."""
+    from igate.perception.pose import faces_near  # noqa: PLC0415
     from igate.perception.types import Frame  # noqa: PLC0415
 
     frame = Frame(seq=0, image_bgr=comp.image_bgr, t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
@@ -118,8 +119,10 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
                 if timings is not None:
                     timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
                 pose_calls += 1
+        rc = {fr.track_id: faces_near(face_detector, comp.image_bgr, fr, cfg)
+              for fr in face_refs if fr.track_id in res.recheck_needed}
         t0 = time.perf_counter()
-        res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev)
+        res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev, recheck=rc)
         bind_ms += (time.perf_counter() - t0) * 1e3
     if timings is not None:
         timings.setdefault("bind_ms", []).append(bind_ms)

@@ -22,7 +22,7 @@ import numpy as np
 from igate.binding import FaceRef, PoseEvidence
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
-__all__ = ["PoseProbe", "pose_region_px"]
+__all__ = ["PoseProbe", "faces_near", "pose_region_px"]
 
 # MediaPipe Pose landmark indices
 NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
@@ -104,3 +104,29 @@ class PoseProbe:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Any) -> list[FaceRef]:
+    """Faces on the square of ``2 * binding.face_recheck_fw`` face widths around ``face``.
+
+    The crop makes faces ~3x larger to the detector than in a 1280 px frame, so neighbours the
+    frame-wide pass missed (or merged with this face) are found.  Frame pixels, negative track
+    ids (they belong to no track).
+    """
+    from igate.perception.types import Frame  # noqa: PLC0415
+
+    bc = getattr(cfg, "binding", cfg)
+    img = np.asarray(image_bgr)
+    h, w = img.shape[:2]
+    r = bc.face_recheck_fw * face.width_px
+    cx, cy = face.centre_px
+    x0, y0, x1, y1 = max(0, int(cx - r)), max(0, int(cy - r)), min(w, int(cx + r)), min(h, int(cy + r))
+    if x1 - x0 < 16 or y1 - y0 < 16:
+        return []
+    crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+    dets = face_detector.detect(Frame(seq=0, image_bgr=crop, t_rx=0.0, t_decoded=0.0, decode_ms=0.0))
+    out = []
+    for i, d in enumerate(dets):
+        bx, by, bw, bh = d.box_px
+        out.append(FaceRef(track_id=-1 - i, centre_px=(x0 + bx + bw / 2, y0 + by + bh / 2), width_px=float(bw)))
+    return out
