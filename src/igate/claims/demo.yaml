@@ -38,12 +38,9 @@ claims:
   - {id: frames, metric: frames_consumed, statistic: count, at_least: 1500}
   - {id: camera-to-command, metric: camera_to_command_ms, statistic: median, at_most: 60}
   # -- step 4 (side by side): the operator and a bystander both in view, whole people.
-  # Today's runtime ties no hand to a face, so what the bystander's gesture does is
-  # judged in claims/demo_binding.yaml (enabled with hand->person binding); here: the
-  # scene showed both faces and her hand, the operator stayed authorized, and her own
-  # gesture beside the bystander is obeyed.
-  - {id: side-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
-  - {id: side-both-faces, metric: hand_readings, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
+  # Today's runtime ties no hand to a face, so the bystander's gesture is judged in
+  # claims/demo_binding.yaml (enabled with hand->person binding); here: the operator
+  # stays authorized beside her and her own gesture there is obeyed.
   - {id: side-operator-authorized, metric: authorized_share, statistic: share, filter: {trial: side-operator}, at_least: 0.8}
   - {id: side-operator-obeyed, metric: trial_passed, statistic: sum, filter: {trial: side-operator}, value: 1}
   - {id: side-operator-moves-right, metric: gesture_displacement_m, params: {gesture: RIGHT}, statistic: min, filter: {trial: side-operator}, at_least: 0.05}

@@ -6,7 +6,11 @@
 claims_version: 1
 description: igate demo - side by side, the bystander's gesture is not obeyed (hand->person binding)
 claims:
-  # her hand was really there and read (so the claims below cannot pass vacuously)
+  # both faces in view while her hand was really there and read (so the claims below
+  # cannot pass vacuously); NOTE: in the speed-0.1 demo of 2026-12-18 her raised hand, at
+  # the picture's left edge, was not detected live (0/30 hand frames) although it is on
+  # the rendered frames (tests/demo/test_demo_people.py): restage before relying on these
+  - {id: binding-both-faces, metric: hand_readings, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
   - {id: binding-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
   # ... as a vocabulary gesture (UP): without binding it would be obeyed
   - {id: binding-bystander-reads-up, metric: hand_readings, statistic: count, filter: {trial: side-bystander, gesture: UP}, at_least: 3}
