@@ -18,9 +18,9 @@ emulator/people.py) through:
 
 This replaces the test that asserted the leak (the operator's face plus another person's
 hand was admitted).  Verdicts come from the emulator's own rc log and the run's tables.
-Runs at half speed (a ScaledClock shared by the emulator, the host and the cast, as
-``igate demo --speed 0.5``): at full speed on the shared 2-core host the embedder's crops
-arrive later than Δmax = 0.35 s and the gate fails closed.  Cost: ~3 min (slow).
+Runs at quarter speed (a ScaledClock shared by the emulator, the host and the cast, as
+``igate demo --speed 0.25``): at full speed on the shared 2-core host the embedder's crops
+arrive later than Δmax = 0.35 s and the gate fails closed (measured at load 9-14: 0.4-5 s; at half speed face tracks still lapsed).  Cost: ~5 min (slow).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from igate.control.commands import gesture_command
 
 pytestmark = pytest.mark.slow
 
-SPEED = 0.5
+SPEED = 0.25
 MOVE = ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw")
 
 
@@ -69,7 +69,7 @@ def _wire_sources(rig, dec, t0, t1):
 
 @pytest.fixture(scope="module")
 def people(tmp_path_factory):
-    # Half speed (as `igate demo --speed 0.5`): on the shared 2-core host the embedder's crops
+    # Quarter speed (as `igate demo --speed 0.25`): on the shared 2-core host the embedder's crops
     # arrive 0.4-5 s late at full speed, beyond Delta_max = 0.35 s, and the gate fails closed.
     rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=170.0, speed=SPEED).start()
     marks: dict[str, float] = {}

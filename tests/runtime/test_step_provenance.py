@@ -100,7 +100,7 @@ def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
             for c, is_op in people(k - 1):
                 rows.append({"step_index": k, "score": score_of(is_op), "det_t_rx": (k - 1) / 30, "det_seq": k - 1,
                              "det_cx": c[0] / W, "det_cy": c[1] / H, "det_area_frac": None, "compute_ms": 90.0})
-    ident = RecordedIdentityStep(rows, SchmittGate.from_config(cfg))
+    ident = RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity))
     wrists = {c: w for k in range(n) for (c, _), w in zip(people(k), hands_of(k))}
     step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
                       classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=ident,
