@@ -6,8 +6,8 @@ hand -> person binding, the arbiter) walks whole people (issue 16, the demo's ca
 emulator/people.py) through:
 
 1. the operator alone gestures RIGHT with her own arm: admitted as before;
-2. a bystander beside her (the demo's side-by-side offset) gestures UP: no GESTURE
-   decision, and no gesture command on the wire (what moves the aircraft there is the
+2. a bystander beside her (the demo's side-by-side offset) raises her hand (read as a
+   vocabulary gesture, CENTER or UP): no GESTURE decision, and no gesture command on the wire (what moves the aircraft there is the
    face follow on the operator, never an UP climb);
 3. both hands at once (the bystander UP, the operator RIGHT): only the operator's
    hand commands (every moving GESTURE is RIGHT; no UP on the wire);
@@ -33,6 +33,7 @@ from faults_rig import (SessionRig, assert_no_motion_twice, assert_seqs_once, as
                         load_tables, takeoffs_after, wait_until)
 from igate.config import Config
 from igate.control.commands import gesture_command
+from igate.gesture.labels import GESTURES
 
 pytestmark = pytest.mark.slow
 
@@ -67,6 +68,19 @@ def _wire_sources(rig, dec, t0, t1):
     return out
 
 
+def _face_the_aircraft(rig, person) -> None:
+    """Put ``person``'s face at the follow standoff straight ahead of the aircraft (true pose):
+    after a lateral gesture the aircraft has moved ~1 m and she would be out of the picture."""
+    import math
+
+    from igate.demo.scene import STANDOFF_M
+
+    p = rig.emu.pose()
+    psi = math.radians(p.yaw_deg)
+    f = person.face_world()
+    person.set_face((p.x_m + math.sin(psi) * STANDOFF_M, p.y_m + math.cos(psi) * STANDOFF_M, float(f[2])))
+
+
 @pytest.fixture(scope="module")
 def people(tmp_path_factory):
     # Quarter speed (as `igate demo --speed 0.25`): on the shared 2-core host the embedder's crops
@@ -84,8 +98,10 @@ def people(tmp_path_factory):
         # 1. the operator alone gestures RIGHT with her own arm
         marks["alone"] = now()
         op.set_pose("RIGHT")
-        rig.sleep(2.5)
+        rig.sleep(1.5)
         op.set_pose("rest")
+        rig.sleep(0.5)
+        _face_the_aircraft(rig, op)  # she walks after it
         rig.sleep(4.0)
         # 2. the bystander walks in beside her (the demo's side-by-side staging) and raises her hand
         from igate.demo.scene import SIDE_BY_SIDE_OFFSET_M
@@ -104,11 +120,13 @@ def people(tmp_path_factory):
         # 3. both hands at once
         op.set_pose("RIGHT")
         marks["both"] = now()
-        rig.sleep(2.5)
+        rig.sleep(1.5)
         marks["both_end"] = now()
         op.set_pose("rest")
         by.set_pose("rest")
         by.visible = False
+        rig.sleep(0.5)
+        _face_the_aircraft(rig, op)
         rig.sleep(3.0)
         # 4. the operator leaves; 1 s later a hand appears (someone reaching in)
         op.visible = False
@@ -145,14 +163,17 @@ def test_the_operator_alone_is_obeyed(people) -> None:
 def test_a_bystander_beside_her_gesturing_commands_nothing(people) -> None:
     rig, m, t = people
     fr = _window(t["frames"], m["bystander"], m["bystander_end"], "t_rx")
-    # not vacuous: two faces, her hand read UP, and it was not bound to the operator
+    # not vacuous: two faces, and her hand read as a vocabulary gesture (live, her raised hand
+    # at the picture's edge reads CENTER - the hover command - more often than UP: bound to
+    # the operator it would have entered GESTURE), never bound to the operator
     assert any(int(r.get("n_faces") or 0) >= 2 for r in fr)
-    ups = [r for r in fr if "UP" in str(r.get("hand_gestures") or "").split(";")]
-    assert len(ups) >= 3, "the bystander's UP was never read"
+    reads = [r for r in fr if set(str(r.get("hand_gestures") or "").split(";")) & set(GESTURES)]
+    assert len(reads) >= 3, "the bystander's hand was never read as a gesture"
+    assert all(int(r.get("hands_operator") or 0) == 0 for r in fr)
     dec = _window(t["decisions"], m["bystander"], m["bystander_end"])
     assert any(d["authorized"] for d in dec), "the operator was not authorized beside her (vacuous)"
     assert not [d for d in dec if d["mode"] == "GESTURE"], "a GESTURE decision from the bystander's hand"
-    assert any(d["hand_bound"] is False and d["gesture"] == "UP" for d in dec)
+    assert any(d["hand_bound"] is False and d["gesture"] in GESTURES for d in dec)
     up = _gesture_vec("UP")
     for w, vals, match in _wire_sources(rig, t["decisions"], m["bystander"], m["bystander_end"]):
         assert vals != up, f"the bystander's UP on the wire at {w['t']:.3f}"
