@@ -28,9 +28,17 @@ from __future__ import annotations
 import bisect
 
 import pytest
+from faults_rig import (
+    SessionRig,
+    assert_no_motion_twice,
+    assert_seqs_once,
+    assert_telemetry_complete,
+    executions,
+    load_tables,
+    takeoffs_after,
+    wait_until,
+)
 
-from faults_rig import (SessionRig, assert_no_motion_twice, assert_seqs_once, assert_telemetry_complete, executions,
-                        load_tables, takeoffs_after, wait_until)
 from igate.config import Config
 from igate.control.commands import gesture_command
 from igate.gesture.labels import GESTURES

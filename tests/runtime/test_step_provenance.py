@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from shared_testdata import golden_rows
 
 from igate.binding import PoseEvidence
 from igate.clock import FakeClock
@@ -26,7 +27,6 @@ from igate.perception.hands import hand_reading_from_landmarks
 from igate.perception.pipeline import PerceptionResult
 from igate.perception.types import FaceDetection, StageResult
 from igate.runtime.step import FlightStep, Telemetry
-from shared_testdata import golden_rows
 
 W, H = 960, 720
 FW = 80.0

@@ -33,11 +33,20 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
-from typing import Any, Iterable, Sequence
+from typing import Any
 
-from igate.binding import (R_NOT_BOUND, BindResult, FaceRef, HandRef, PoseEvidence, admit, bind_hands,
-                           pose_due)
+from igate.binding import (
+    R_NOT_BOUND,
+    BindResult,
+    FaceRef,
+    HandRef,
+    PoseEvidence,
+    admit,
+    bind_hands,
+    pose_due,
+)
 from igate.gesture.labels import GESTURES, NONE
 from igate.gesture.prediction import GestureClassifier, GesturePrediction
 from igate.identity.tracks import IdentityState, TrackIdentity, TrackScore
