@@ -12,7 +12,8 @@ emulator/people.py) through:
 3. both hands at once (the bystander UP, the operator RIGHT): only the operator's
    hand commands (every moving GESTURE is RIGHT; no UP on the wire);
 4. the operator leaves and, 1 s later (inside the 2 s window that admitted any hand
-   before issue 16), a hand appears: no command;
+   before issue 16), a hand appears: no gesture command (the follow may steer to her last
+   box for <= 2 s after her track ends, then zeros);
 5. telemetry lost for 7 s (> control.link_lost_land_s = 5 s): LINK_LOST, land, nothing
    takes off after.
 
@@ -206,8 +207,16 @@ def test_a_hand_after_the_operator_left_commands_nothing(people) -> None:
     dec = _window(t["decisions"], m["hand_in"], m["hand_out"])
     assert not [d for d in dec if d["mode"] == "GESTURE" and any(_vec(d))]
     assert not [d for d in dec if d["mode"] == "GESTURE" and d["prev_mode"] != "GESTURE"]
-    wire = _window(rig.emu.log.rc_commands(), m["hand_in"] + 0.3, m["hand_out"])
-    assert wire and all((w["a"], w["b"], w["c"], w["d"]) == (0, 0, 0, 0) for w in wire)
+    # On the wire: no gesture.  What may still move it is the follow steering to her last box
+    # for at most identity.gate_absence_close_s = 2 s after her track ended (the follow hold;
+    # no hand is admitted during it), then zeros.
+    up = _gesture_vec("UP")
+    for w, vals, match in _wire_sources(rig, t["decisions"], m["hand_in"], m["hand_out"]):
+        assert vals != up, f"the hand's UP on the wire at {w['t']:.3f}"
+        assert match and all(d["mode"] == "FACE_FOLLOW" for d in match), (w, match)
+        assert float(w["t"]) <= m["away"] + 0.6 + 2.0 + 0.5, f"the follow hold outlived 2 s: {w}"
+    late = _window(rig.emu.log.rc_commands(), m["away"] + 3.5, m["hand_out"])
+    assert late and all((w["a"], w["b"], w["c"], w["d"]) == (0, 0, 0, 0) for w in late)
 
 
 def test_no_moving_gesture_from_an_unbound_hand_all_run(people) -> None:

@@ -164,7 +164,10 @@ def test_a_hand_after_the_operator_left_commands_nothing(pointing_up) -> None:
     assert any(r.frame_record.to_record().get("n_hands") for r in after)
     assert not _gesture(after)
     assert all(r.decision_record.to_record()["hand_bound"] is not True for r in after)
-    # once her track has ended (0.6 s face gap), nothing follows or commands: the hand is nobody's
+    # once her track has ended (0.6 s face gap) the hand is nobody's: no operator track, the
+    # reading is not bound; only the follow may still steer to her last box (the 2 s hold)
     gone = recs[52:]
-    assert {r.decision.reason_code for r in gone} <= {"hover_not_authorized", "hand_not_bound", "hover_waiting"}
     assert all(r.frame_record.to_record()["operator_track"] is None for r in gone)
+    assert all(r.decision_record.to_record()["hand_bound"] is False for r in gone)
+    assert {r.decision.reason_code for r in gone} <= {"hover_not_authorized", "hand_not_bound", "hover_waiting",
+                                                      "face_follow"}

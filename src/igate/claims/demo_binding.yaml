@@ -1,6 +1,9 @@
 # Claims for `igate demo` with hand->person binding (issue 16) in the flight step: the
 # side-by-side step's bystander gesture must be ignored while the operator, beside her,
-# stays authorized.  `igate demo` audits its run with this file after demo.yaml.
+# stays authorized.  Binding is in the flight step (runtime/provenance.py), but these do
+# not all pass yet (06:33 run: her hand is not read live, and the operator's RIGHT beside
+# her stays pose_ambiguous), so `igate demo` does not audit with this file yet:
+# `igate audit demo_binding RUN` does.
 claims_version: 1
 description: igate demo - side by side, the bystander's gesture is not obeyed (hand->person binding)
 claims:

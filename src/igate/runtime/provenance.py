@@ -111,6 +111,10 @@ class TrackProvenance:
         # around each candidate face that no track has.  ``recheck(image_bgr, face) ->
         # [FaceRef]`` overrides it (tests); without either, no re-check evidence exists and
         # (binding.face_recheck_fw > 0) no new binding forms: fail closed.
+        # The follow hold (see follow_authorized): when the operator's track ENDS (a detection
+        # gap, e.g. the aircraft climbed past her face), the follow may keep its last box.
+        self._op_face: FaceDetection | None = None
+        self._op_lost_t: float | None = None
         self._face_detector = face_detector
         self._recheck = recheck
         self.recheck_calls = 0
@@ -232,14 +236,43 @@ class TrackProvenance:
 
     def on_scores(self, scores: Iterable[Any], *, now: float) -> IdentityState:
         """Apply the embedder's scores (EmbedScore-like: det_seq, det_cx, det_cy, det_t_rx, score) per track."""
+        prev_op = self.identity.operator_track_id
         self.faces.expire(now)
         ts: list[TrackScore] = []
         for s in scores:
             tid = self.track_of(int(s.det_seq), float(s.det_cx), float(s.det_cy))
             if tid is not None:
                 ts.append(TrackScore(tid, float(s.score), float(s.det_t_rx), int(s.det_seq)))
-        self.state = self.identity.update(live_track_ids=[t.id for t in self.faces.tracks], scores=ts, now=now)
+        live = [t.id for t in self.faces.tracks]
+        self.state = self.identity.update(live_track_ids=live, scores=ts, now=now)
+        op = self.state.operator_track_id
+        if op is not None:
+            self._op_face, self._op_lost_t = self.operator_face(), None
+        elif prev_op is not None:
+            # Her track ended (not closed by low scores, not ambiguous): the follow hold starts.
+            self._op_lost_t = now if prev_op not in live and self.state.reason != "ambiguous_operator" else None
+            if self._op_lost_t is None:
+                self._op_face = None
         return self.state
+
+    def follow_authorized(self, now: float) -> bool:
+        """a_t for FACE_FOLLOW: the operator's track lives, or it ENDED at most
+        ``identity.gate_absence_close_s`` (2.0 s, the paper's absence close) ago and no track
+        is authorized since.  Never for gestures: a hand is admitted only while it is bound to
+        the live operator track (:meth:`reading`), so nothing carries over to a hand that
+        appears after she left.  The hold lets the follow bring the aircraft back to her last
+        box (bounded again by ``control.face_hold_s``) after a climb took her out of view."""
+        if self.state.operator_track_id is not None:
+            return True
+        if self._op_lost_t is None or self.state.reason == "ambiguous_operator":
+            return False
+        return now - self._op_lost_t <= self.cfg.identity.gate_absence_close_s
+
+    def follow_face(self, now: float) -> FaceDetection | None:
+        """The box the follow steers to: the operator track's latest, or its last during the hold."""
+        if self.state.operator_track_id is not None:
+            return self.operator_face()
+        return self._op_face if self.follow_authorized(now) else None
 
     def track_of(self, seq: int, cx: float, cy: float) -> int | None:
         for s, dets in reversed(self._assign):

@@ -175,6 +175,7 @@ class FlightStep:
                  recheck: Any | None = None) -> None:
         self.control = cfg.control
         self.perception_cfg = cfg.perception
+        self._prev_auth = False
         self._recent_hands: tuple[HandReading, ...] = ()
         self.clock = clock
         self.perception = perception
@@ -325,8 +326,11 @@ class FlightStep:
             # Identity per face track: a_t is "one live track is the operator's"; the
             # frame-level gate above only scored the crops.
             st = prov.on_scores(upd.scores, now=now)
-            gate = replace(gate, authorized=st.authorized, reason=st.reason, changed=st.changed)
-            op = prov.operator_face()
+            auth = prov.follow_authorized(now)
+            reason = st.reason if st.authorized or not auth else "operator_track_ended_hold"
+            gate = replace(gate, authorized=auth, reason=reason, changed=auth != self._prev_auth)
+            self._prev_auth = auth
+            op = prov.follow_face(now)
             self._follow = FaceTarget.from_detection(op) if op is not None else None
             return gate, upd
         # The follow target: the embedding decides whether to follow, the box where.
