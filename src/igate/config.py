@@ -149,6 +149,10 @@ class IdentityConfig:
     # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
     gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
     max_faces_embedded: int = _f(2, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    # Issue 18 item 3: a dead embedder process is restarted (a dlib child loads in ~3 s);
+    # a child that dies this many times in a row without producing a result is given up
+    # on, and the run and the overlay say identity is lost (the gate stays closed).
+    embedder_max_restarts: int = _f(3, int, "restarts of a dead embedder process before identity is declared lost", lo=0, hi=100)
     dlib: DlibEmbedderConfig = field(default_factory=DlibEmbedderConfig)
     arcface_onnx: ArcfaceOnnxEmbedderConfig = field(default_factory=ArcfaceOnnxEmbedderConfig)
 
@@ -236,6 +240,20 @@ class LinkConfig:
     # a FakeClock keeps the thread.
     rc_sender: str = _f("process", str, "where the 10 Hz RC sender runs (process | thread)",
                         choices=("process", "thread"))
+    # Issue 18 item 2: a hung host (SIGSTOP, deadlock) must not keep the aircraft hovering
+    # on rc zeros forever.  The control loop sets a setpoint on every decision (>= 10 Hz),
+    # each one a heartbeat; past this bound the sender goes silent and the Tello's own
+    # auto-land (15 s after the last command) lands it.  1 s = 10 missed decisions, > 3x
+    # rc_ttl_s; a shorter false trip costs nothing (a silence under 15 s is invisible to
+    # the Tello and sending resumes at the next heartbeat), a longer bound only delays
+    # the landing (bound + 15 s).  See igate/drone/rc.py for why silence and not `land`.
+    # Issue 18 ("also measured"): 3 attempts refused to arm in 3 of 5 sessions under 50 %
+    # reply loss.  8 attempts of read_timeout_s: 0.5^8 = 0.4 % per command at 50 % loss,
+    # <= 8 s; telemetry / video completes command, battery? and streamon earlier (link.py).
+    connect_attempts: int = _f(8, int, "attempts for the set-up commands command, battery? and streamon (completed early by telemetry / video)",
+                               lo=1, hi=50)
+    rc_heartbeat_timeout_s: float = _f(1.0, float, "RC sender stops transmitting (the Tello auto-lands 15 s later) once the pipeline's last heartbeat is older than this",
+                                       lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True)

@@ -136,7 +136,9 @@ def test_video_stall_trips_the_watchdog_and_frames_resume():
 
 
 def test_stalled_setpoint_producer_yields_zeros_on_the_wire_after_ttl():
-    with flight_rig(link_kw=dict(rc_ttl_s=0.3)) as (emu, link):
+    # The heartbeat bound (link.rc_heartbeat_timeout_s, 1 s) would silence the sender
+    # before 1.2 s; this test is about the TTL, so it is set out of the way.
+    with flight_rig(link_kw=dict(rc_ttl_s=0.3, rc_heartbeat_timeout_s=30.0)) as (emu, link):
         link.takeoff()
         t_sp = SYSTEM_CLOCK.now()
         link.set_rc(roll=0, pitch=0, throttle=0, yaw=30, t_setpoint=t_sp)  # then the producer stalls

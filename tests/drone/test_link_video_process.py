@@ -126,6 +126,7 @@ def test_clocks_cross_the_process_boundary_or_fall_back_to_the_thread():
                      clock=FakeClock(), video_receiver="process")
     link._connected = True  # streamon without a drone: only the receiver choice is under test
     link.send_command = lambda *a, **k: "ok"
+    link._with_evidence = lambda *a, **k: "ok"  # streamon completes by its reply or by video evidence
     try:
         link.streamon()
         assert type(link.video) is VideoReceiver

@@ -21,7 +21,7 @@ from drone_stub import free_udp_port
 from igate.clock import FakeClock, ScaledClock
 from igate.drone.link import TelloLink
 from igate.drone.rc import RcSender
-from igate.drone.rc_process import ProcessRcSender, _SharedState
+from igate.drone.rc_process import _N_FIELDS, ProcessRcSender, _SharedState
 from test_link_integration import flight_rig, wait_until
 
 
@@ -211,7 +211,7 @@ def test_the_child_exits_when_its_parent_dies(tmp_path):
 def test_the_seqlock_never_yields_a_torn_setpoint():
     import multiprocessing as mp
 
-    state = _SharedState(mp.get_context("spawn").RawArray("d", 9))
+    state = _SharedState(mp.get_context("spawn").RawArray("d", _N_FIELDS))
     stop = threading.Event()
 
     def writer() -> None:

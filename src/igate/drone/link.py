@@ -28,11 +28,24 @@ Command-channel contract (the djitellopy failures we do not repeat, notes §4):
   height change, no vertical speed and no motor time for ``motion_not_started_s``
   after the send).  Other motions (``up``, ``cw`` …) raise
   :class:`MotionUnverified` when their reply is lost — never re-sent.
+* **Connect completes from evidence** (issue 18, "also measured": under 50 % reply
+  loss 3 of 5 sessions refused to arm although video already flowed).  The set-up
+  commands ``command``, ``battery?`` and ``streamon`` get ``connect_attempts``
+  attempts (default 8: at 50 % loss 0.5^8 = 0.4 % per command, against 12.5 % for
+  3), and between attempts the evidence the Tello gives anyway completes them:
+  telemetry received after ``command`` was sent (the Tello streams state only in
+  SDK mode) completes ``command``; a fresh state packet's ``bat`` answers
+  ``battery?``; video datagrams from the Tello after ``streamon`` was sent complete
+  ``streamon``.  Each completion by evidence is logged and counted
+  (``completed_by_evidence``).
 * ``emergency()`` never waits: it sends the datagram twice and returns.
 * The RC sender (:class:`~igate.drone.rc.RcSender`) runs from ``connect()`` and
   is paused while a blocking motion command runs (an ``rc`` during a manoeuvre
   would cut it short on a real Tello); it is the keep-alive against the 15 s
   auto-land.
+* **Heartbeat**: the RC sender transmits only while the pipeline's last setpoint (or
+  ``heartbeat()``) is younger than ``rc_heartbeat_timeout_s``; a hung host then goes
+  silent and the Tello auto-lands 15 s later (see :mod:`igate.drone.rc` for why).
 * A supervisor re-handshakes (``command``, plus ``streamon`` when streaming) when
   telemetry has been silent for ``rehandshake_after_s`` or the video watchdog
   tripped; counted in ``link_rehandshakes``.
@@ -239,10 +252,15 @@ class TelloLink:
         motion_settle_s: float = 1.0,
         motion_not_started_s: float = 3.0,
         rehandshake_after_s: float = 2.0,
+        rc_heartbeat_timeout_s: float = 1.0,
+        connect_attempts: int = 8,
         clock: Clock = SYSTEM_CLOCK,
     ) -> None:
         if idempotent_retries < 1:
             raise ValueError(f"TelloLink: idempotent_retries must be >= 1, got {idempotent_retries}")
+        if connect_attempts < 1:
+            raise ValueError(f"TelloLink: connect_attempts must be >= 1, got {connect_attempts}")
+        self.connect_attempts = connect_attempts
         self.drone_ip = drone_ip
         self.local_ip_setting = local_ip
         self.local_ip: str | None = None
@@ -277,9 +295,11 @@ class TelloLink:
             from igate.drone.rc_process import ProcessRcSender  # noqa: PLC0415
 
             self.rc = ProcessRcSender(lambda: self._sock, (drone_ip, command_port), clock=clock,
-                                      rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
+                                      rate_hz=rc_rate_hz, ttl_s=rc_ttl_s,
+                                      heartbeat_timeout_s=rc_heartbeat_timeout_s)
         else:
-            self.rc = RcSender(self._transmit_rc, clock=clock, rate_hz=rc_rate_hz, ttl_s=rc_ttl_s)
+            self.rc = RcSender(self._transmit_rc, clock=clock, rate_hz=rc_rate_hz, ttl_s=rc_ttl_s,
+                               heartbeat_timeout_s=rc_heartbeat_timeout_s)
         self._streaming = False
         self._connected = False
         self._closed = False
@@ -301,6 +321,7 @@ class TelloLink:
         self.command_retries = 0
         self.motion_resends = 0
         self.lost_motion_replies = 0
+        self.completed_by_evidence = 0
 
     @classmethod
     def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> "TelloLink":
@@ -317,6 +338,7 @@ class TelloLink:
             video_receiver=lc.video_receiver, rc_sender=lc.rc_sender,
             takeoff_done_height_cm=lc.takeoff_done_height_cm, motion_settle_s=lc.motion_settle_s,
             motion_not_started_s=lc.motion_not_started_s, rehandshake_after_s=lc.rehandshake_after_s,
+            rc_heartbeat_timeout_s=lc.rc_heartbeat_timeout_s, connect_attempts=lc.connect_attempts,
         )
         kw.update(overrides)
         return cls(clock=clock, **kw)
@@ -359,7 +381,10 @@ class TelloLink:
             except Exception as e:
                 raise LinkError(str(e)) from None
             t0 = self._clock.now()
-            self.send_command("command")
+            self.state.latch()  # the first state packet after 'command' fixes the stream's source port
+            state = self.state
+            self._with_evidence("command", lambda: (state.latest() is not None and state.latest().t_rx > t0)
+                                and Reply("ok", "ok (reply lost; SDK mode per telemetry)"), what="telemetry")
             if self.state.wait_for(lambda st: True, after_s=t0 - 1e-9, timeout_s=self.first_state_timeout_s) is None:
                 raise LinkError(
                     f"no telemetry on {self.local_ip}:{self.state_port} within {self.first_state_timeout_s:.1f} s "
@@ -614,7 +639,36 @@ class TelloLink:
         self.send_command("land")
 
     def battery_pct(self) -> int:
-        return self.send_command("battery?").int_value()
+        """``battery?``; a lost reply is answered by fresh telemetry's ``bat`` (see the module docstring)."""
+        def from_state() -> Reply | None:
+            st = self.state
+            if st is None or st.latest() is None or st.age_s() > 1.0:  # 10 packets at 10 Hz
+                return None
+            bat = st.latest().state.bat  # type: ignore[union-attr]
+            return Reply("value", str(bat), value=float(bat))
+
+        return self._with_evidence("battery?", from_state, what="telemetry").int_value()
+
+    def _with_evidence(self, name: str, evidence: Callable[[], Reply | None | bool], *, what: str) -> Reply:
+        """An idempotent set-up command: up to ``connect_attempts`` attempts, completed early by
+        ``evidence()`` (a Reply) once an attempt's reply was lost."""
+        text = format_command(name)
+        with self._cmd_lock:
+            for attempt in range(1, self.connect_attempts + 1):
+                reply, _ = self._exchange(name, text, self.read_timeout_s, attempt)
+                if reply is not None:
+                    if reply.is_error:
+                        raise CommandRefused(text, reply.text)
+                    return reply
+                got = evidence()
+                if isinstance(got, Reply):
+                    self.completed_by_evidence += 1
+                    log.warning("link: no reply to %r (attempt %d); completed by %s: %s", text, attempt, what, got.text)
+                    return got
+                if attempt < self.connect_attempts:
+                    self.command_retries += 1
+                    log.info("link: no reply to %r in %.1f s; retrying (idempotent)", text, self.read_timeout_s)
+        raise CommandTimeout(text, self.read_timeout_s, self.connect_attempts, f"and no {what} to complete it")
 
     def query(self, name: str) -> Reply:
         if not is_read(name):
@@ -635,6 +689,10 @@ class TelloLink:
             except OSError as e:
                 log.error("link: emergency send failed: %s", e)
         self.commands.append(CommandRecord(t, "emergency", 1, "sent", None, self._clock.now()))
+
+    def heartbeat(self) -> None:
+        """The pipeline is alive: keep the RC keep-alive going (setpoints count too; see rc.py)."""
+        self.rc.heartbeat()
 
     def set_rc(self, *, roll: int, pitch: int, throttle: int, yaw: int, t_setpoint: float) -> None:
         """Hand a setpoint to the RC sender (transmitted at the next 10 Hz tick)."""
@@ -661,7 +719,10 @@ class TelloLink:
             self.video.start()
         except Exception as e:
             raise LinkError(str(e)) from None
-        self.send_command("streamon")
+        video = self.video
+        d0 = video.stats().datagrams
+        self._with_evidence("streamon", lambda: video.stats().datagrams > d0
+                            and Reply("ok", "ok (reply lost; video datagrams arriving)"), what="video")
         self._streaming = True
 
     def streamoff(self) -> None:
@@ -703,6 +764,8 @@ class TelloLink:
             self._t_last_rehandshake = self._clock.now()
             log.warning("link: re-handshake #%d (command%s)", self.link_rehandshakes,
                         " + streamon" if self._streaming else "")
+            if self.state is not None and self.state.age_s() > self.rehandshake_after_s:
+                self.state.latch()  # telemetry silent: the Tello may send from a new port now
             for name in ("command", "streamon") if self._streaming else ("command",):
                 reply, _ = self._exchange(name, name, self.read_timeout_s, 1)
                 if reply is None or not reply.ok:
@@ -733,12 +796,16 @@ class TelloLink:
             stale_replies=self.stale_replies, malformed_replies=self.malformed_replies,
             foreign_replies=self.foreign_replies, command_retries=self.command_retries,
             motion_resends=self.motion_resends, lost_motion_replies=self.lost_motion_replies,
+            completed_by_evidence=self.completed_by_evidence,
             rc_sends=self.rc.sends, rc_ttl_zeroed=self.rc.ttl_zeroed,
+            rc_heartbeat_trips=self.rc.heartbeat_trips,
         )
         if self.state is not None:
-            out.update(state_packets=self.state.packets, state_parse_errors=self.state.parse_errors)
+            out.update(state_packets=self.state.packets, state_parse_errors=self.state.parse_errors,
+                       state_wrong_port=self.state.wrong_port_packets, state_relatches=self.state.relatches)
         if self.video is not None:
             st = self.video.stats()
             out.update(video_frames=st.frames_decoded, video_frames_dropped=st.frames_dropped,
-                       video_decode_errors=st.decode_errors)
+                       video_decode_errors=st.decode_errors, video_wrong_port=st.wrong_port_datagrams,
+                       video_relatches=st.relatches)
         return out

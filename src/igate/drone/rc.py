@@ -16,6 +16,22 @@ Contract
 * **Transmit suppression** (hover lock) sits at the transmit boundary only: while
   suppressed the datagram carries zeros but the record still holds the commanded
   values, so logs show what the controller asked for.
+* **Heartbeat** (issue 18 item 2).  Zeros keep a Tello hovering for as long as
+  they arrive, so a hung host (main process SIGSTOPped, deadlocked, swapping) whose
+  sender still runs would keep it in the air forever.  Every ``set_setpoint`` /
+  ``hover`` / ``heartbeat`` call is a heartbeat from the pipeline (the control loop
+  sets a setpoint on every decision, >= 10 Hz).  Once the last one is older than
+  ``heartbeat_timeout_s`` the sender **stops transmitting** (it does not send
+  ``land``), so the Tello's own auto-land 15 s after the last command takes over,
+  exactly as for a SIGKILLed host.  Why silence and not ``land``: (a) a ``land``
+  sent by the sender could be neither verified nor logged by a host that is hung
+  (the link's rule: a motion is never sent blind), and a later ``rc`` from a
+  recovering host would cut that landing short on a real Tello; (b) a silence
+  shorter than 15 s is invisible to the Tello, so a host that recovers (a 2 s swap
+  storm) resumes control with nothing lost, where a ``land`` would end the flight;
+  (c) one mechanism for "the host stopped", already verified for the dead host.
+  Sending resumes at the next heartbeat.  Each silence is counted
+  (``heartbeat_trips``) and reported through ``on_heartbeat(silent, t)``.
 * **Records.**  Per send: t_sent, the values sent, the values commanded, the
   setpoint's t_setpoint, whether the TTL zeroed it, whether it was suppressed, and
   how late the send was against its deadline.
@@ -140,11 +156,15 @@ class RcSender:
         suppressor: Callable[[], bool] | None = None,
         max_records: int = 200_000,  # ~5.5 h at 10 Hz
         on_record: Callable[[RcSendRecord], None] | None = None,
+        heartbeat_timeout_s: float | None = None,
+        on_heartbeat: Callable[[bool, float], None] | None = None,
     ) -> None:
         if rate_hz <= 0:
             raise ValueError(f"RcSender: rate_hz must be > 0, got {rate_hz}")
         if ttl_s <= 0:
             raise ValueError(f"RcSender: ttl_s must be > 0, got {ttl_s}")
+        if heartbeat_timeout_s is not None and not heartbeat_timeout_s > 0:
+            raise ValueError(f"RcSender: heartbeat_timeout_s must be > 0 or None, got {heartbeat_timeout_s}")
         self._transmit = transmit
         self._clock = clock
         self.rate_hz = rate_hz
@@ -165,11 +185,20 @@ class RcSender:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self._saved_switch_interval: float | None = None
+        # None = no heartbeat rule (a bare sender); the link always sets one (link.rc_heartbeat_timeout_s).
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.on_heartbeat = on_heartbeat
+        self._t_heartbeat = clock.now()
+        self.silenced = False  # True while the heartbeat is older than heartbeat_timeout_s
+        self.heartbeat_trips = 0  # silences begun
+        self.heartbeat_skipped = 0  # grid slots not transmitted because of the heartbeat rule
 
     @classmethod
     def from_config(cls, cfg, transmit: Callable[[str], None], *, clock: Clock = SYSTEM_CLOCK,
                     **kw) -> "RcSender":
         """``cfg`` is the top-level ``Config``: rate from control, TTL from link."""
+        # No heartbeat rule here: this path feeds no Tello (igate fly without a link); the
+        # link sets link.rc_heartbeat_timeout_s on the sender it owns.
         return cls(transmit, clock=clock, rate_hz=cfg.control.rc_rate_hz, ttl_s=cfg.link.rc_ttl_s, **kw)
 
     # ---- inputs
@@ -180,11 +209,23 @@ class RcSender:
         sp = RcSetpoint(roll, pitch, throttle, yaw, float(t_setpoint))
         with self._lock:
             self._setpoint = sp
+            self._t_heartbeat = self._clock.now()
 
     def hover(self) -> None:
         """Zero setpoint stamped now."""
         with self._lock:
-            self._setpoint = RcSetpoint(0, 0, 0, 0, self._clock.now())
+            now = self._clock.now()
+            self._setpoint = RcSetpoint(0, 0, 0, 0, now)
+            self._t_heartbeat = now
+
+    def heartbeat(self, *, t_s: float | None = None) -> None:
+        """The pipeline is alive (``t_s``: when; default now).  Setpoints count as heartbeats."""
+        with self._lock:
+            self._t_heartbeat = self._clock.now() if t_s is None else float(t_s)
+
+    @property
+    def t_heartbeat(self) -> float:
+        return self._t_heartbeat
 
     @property
     def setpoint(self) -> RcSetpoint | None:
@@ -229,6 +270,8 @@ class RcSender:
         """Transmit once (unless paused) and record it."""
         if self._paused:
             return None
+        if not self._heartbeat_ok(now):
+            return None
         sent, commanded, t_sp, ttl_zeroed, suppressed = self.values_for(now)
         text = format_command("rc", *sent)
         # Stamped just before the send: sendto() on loopback takes ~15 us, but the thread
@@ -254,6 +297,30 @@ class RcSender:
             except Exception:
                 log.exception("rc: on_record callback failed")
         return rec
+
+    def _heartbeat_ok(self, now: float) -> bool:
+        """Apply the heartbeat rule at ``now``; False = stay silent this slot."""
+        timeout = self.heartbeat_timeout_s
+        if timeout is None:
+            return True
+        stale = now - self._t_heartbeat > timeout
+        if stale != self.silenced:
+            self.silenced = stale
+            if stale:
+                self.heartbeat_trips += 1
+                log.error("rc: no heartbeat from the pipeline for %.2f s (> %.2f s): sending stops so the "
+                          "Tello auto-lands 15 s after the last command", now - self._t_heartbeat, timeout)
+            else:
+                log.warning("rc: the pipeline's heartbeat is back; sending resumes")
+            cb = self.on_heartbeat
+            if cb is not None:
+                try:
+                    cb(stale, now)
+                except Exception:
+                    log.exception("rc: on_heartbeat callback failed")
+        if stale:
+            self.heartbeat_skipped += 1
+        return not stale
 
     # ---- pacing loop
 
@@ -281,6 +348,7 @@ class RcSender:
             self._saved_switch_interval = sys.getswitchinterval()
             sys.setswitchinterval(gil_switch_interval_s)
         self._pacer = DeadlinePacer(self.period_s, start_s=self._clock.now())
+        self.heartbeat(t_s=max(self._t_heartbeat, self._clock.now()))  # starting is a sign of life
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="igate-rc-sender", daemon=True)
         self._thread.start()

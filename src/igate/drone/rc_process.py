@@ -24,7 +24,13 @@ Safety: the TTL is evaluated in the child at send time, against the setpoint's o
 dead parent pipeline yields zeros after ``ttl_s`` as before.  The child exits when the
 parent's pipe closes or the parent process is gone (checked on every wake, <= 0.1 s),
 so it never keeps a Tello alive for a dead host: the 15 s auto-land then applies, as
-with the thread.  It ignores SIGINT (Ctrl-C belongs to the parent, which lands).  A
+with the thread.  A *live* but hung parent (SIGSTOPped, deadlocked) is caught by the
+heartbeat rule of :class:`~igate.drone.rc.RcSender` (see there for why it goes silent
+rather than sending ``land``): the parent's heartbeat time (every setpoint, ``hover``
+and ``heartbeat()``, in CLOCK_MONOTONIC) is one more field of the shared array, and
+the child stops transmitting once it is older than ``heartbeat_timeout_s``; each
+silence and each resumption come back over the pipe (``heartbeat_trips``,
+``on_heartbeat``), read when the parent runs again.  It ignores SIGINT (Ctrl-C belongs to the parent, which lands).  A
 child that dies while the link is connected is restarted (``sender_restarts``).
 
 A FakeClock cannot cross a process boundary: :class:`~igate.drone.link.TelloLink`
@@ -58,8 +64,8 @@ PARENT_CHECK_S = 0.1
 SENDER_NICE = -10
 
 # shared array layout (doubles)
-_SEQ, _ROLL, _PITCH, _THROTTLE, _YAW, _T_SETPOINT, _HAS_SETPOINT, _PAUSED, _SUPPRESSED = range(9)
-_N_FIELDS = 9
+_SEQ, _ROLL, _PITCH, _THROTTLE, _YAW, _T_SETPOINT, _HAS_SETPOINT, _PAUSED, _SUPPRESSED, _HEARTBEAT = range(10)
+_N_FIELDS = 10
 
 
 class _SharedState:
@@ -97,7 +103,7 @@ class _SharedState:
 
 _FIELD_INDEX = {"roll": _ROLL, "pitch": _PITCH, "throttle": _THROTTLE, "yaw": _YAW,
                 "t_setpoint": _T_SETPOINT, "has_setpoint": _HAS_SETPOINT, "paused": _PAUSED,
-                "suppressed": _SUPPRESSED}
+                "suppressed": _SUPPRESSED, "heartbeat": _HEARTBEAT}
 
 
 def _apply(sender: RcSender, snap: tuple[float, ...]) -> None:
@@ -110,6 +116,7 @@ def _apply(sender: RcSender, snap: tuple[float, ...]) -> None:
     else:
         sender.resume()
     sender.suppress_transmit(bool(snap[_SUPPRESSED]))
+    sender.heartbeat(t_s=snap[_HEARTBEAT])  # the parent's heartbeat, not this child's set_setpoint()
 
 
 def _raise_priority(nice: int) -> None:
@@ -147,8 +154,15 @@ def _sender_main(spec: dict[str, Any], sock: socket.socket, arr: Any, conn: Any)
         conn.send(("rec", rec.t_sent, rec.sent, rec.commanded, rec.t_setpoint, rec.ttl_zeroed, rec.suppressed,
                    rec.late_s))
 
+    def on_heartbeat(silent: bool, t: float) -> None:
+        conn.send(("hb", bool(silent), float(t)))
+
     sender = RcSender(transmit, clock=clock, rate_hz=spec["rate_hz"], ttl_s=spec["ttl_s"], max_records=1,
-                      on_record=on_record)
+                      on_record=on_record, heartbeat_timeout_s=spec["heartbeat_timeout_s"],
+                      on_heartbeat=on_heartbeat)
+    first = shared.read()
+    if first is not None:
+        sender.heartbeat(t_s=first[_HEARTBEAT])
     # Start on the parent's grid (a restarted child keeps the phase of the first one).
     pacer = DeadlinePacer(sender.period_s, start_s=float(spec["grid_start_s"]))
     pacer.advance(clock.now() - sender.period_s)  # skip the slots that passed while spawning
@@ -207,6 +221,8 @@ class ProcessRcSender:
         on_record: Callable[[RcSendRecord], None] | None = None,
         start_timeout_s: float = START_TIMEOUT_S,
         nice: int = SENDER_NICE,
+        heartbeat_timeout_s: float | None = None,
+        on_heartbeat: Callable[[bool, float], None] | None = None,
     ) -> None:
         if rate_hz <= 0:
             raise ValueError(f"ProcessRcSender: rate_hz must be > 0, got {rate_hz}")
@@ -221,6 +237,12 @@ class ProcessRcSender:
         self.ttl_s = ttl_s
         self.start_timeout_s = start_timeout_s
         self.nice = int(nice)
+        if heartbeat_timeout_s is not None and not heartbeat_timeout_s > 0:
+            raise ValueError(f"ProcessRcSender: heartbeat_timeout_s must be > 0 or None, got {heartbeat_timeout_s}")
+        self.heartbeat_timeout_s = heartbeat_timeout_s
+        self.on_heartbeat = on_heartbeat
+        self.heartbeat_trips = 0
+        self.silenced = False
         self._on_record = on_record
         ctx = mp.get_context("spawn")  # MediaPipe's threads and fork() do not mix
         self._ctx = ctx
@@ -248,7 +270,15 @@ class ProcessRcSender:
         sp = RcSetpoint(roll, pitch, throttle, yaw, float(t_setpoint))  # validates -100..100
         self._setpoint = sp
         self._shared.write(roll=sp.roll, pitch=sp.pitch, throttle=sp.throttle, yaw=sp.yaw,
-                           t_setpoint=sp.t_setpoint, has_setpoint=1.0)
+                           t_setpoint=sp.t_setpoint, has_setpoint=1.0, heartbeat=self._clock.now())
+
+    def heartbeat(self, *, t_s: float | None = None) -> None:
+        """The pipeline is alive (see :class:`~igate.drone.rc.RcSender`); setpoints count too."""
+        self._shared.write(heartbeat=self._clock.now() if t_s is None else float(t_s))
+
+    @property
+    def t_heartbeat(self) -> float:
+        return float(self._shared.arr[_HEARTBEAT])
 
     def hover(self) -> None:
         self.set_setpoint(roll=0, pitch=0, throttle=0, yaw=0, t_setpoint=self._clock.now())
@@ -283,6 +313,7 @@ class ProcessRcSender:
         self._stopping.clear()
         if self._grid_start_s is None:
             self._grid_start_s = self._clock.now()
+        self.heartbeat(t_s=max(self.t_heartbeat, self._clock.now()))  # starting is a sign of life
         self._proc, self._conn = self._spawn()
         self._reader = threading.Thread(target=self._read_loop, name="igate-rc-proc-reader", daemon=True)
         self._reader.start()
@@ -294,7 +325,8 @@ class ProcessRcSender:
             raise RuntimeError("ProcessRcSender: no command socket to send from (connect the link first)")
         parent, child = self._ctx.Pipe(duplex=True)
         spec = dict(clock=self._clock_spec, address=self.address, parent_pid=os.getpid(), rate_hz=self.rate_hz,
-                    ttl_s=self.ttl_s, grid_start_s=self._grid_start_s, nice=self.nice)
+                    ttl_s=self.ttl_s, grid_start_s=self._grid_start_s, nice=self.nice,
+                    heartbeat_timeout_s=self.heartbeat_timeout_s)
         proc = self._ctx.Process(target=_sender_main, args=(spec, sock, self._shared.arr, child),
                                  name="igate-rc-sender", daemon=True)
         proc.start()
@@ -364,6 +396,16 @@ class ProcessRcSender:
                     cb(rec)
                 except Exception:
                     log.exception("rc: on_record callback failed")
+        elif msg[0] == "hb":
+            _, silent, t = msg
+            self.silenced = bool(silent)
+            self.heartbeat_trips += bool(silent)
+            cb = self.on_heartbeat
+            if cb is not None:
+                try:
+                    cb(bool(silent), float(t))
+                except Exception:
+                    log.exception("rc: on_heartbeat callback failed")
         elif msg[0] == "bye":
             _, _sends, errors, torn = msg
             self.transmit_errors += int(errors)

@@ -3,7 +3,19 @@
 Contract: ``process(data, now)`` parses one datagram; a malformed packet is
 counted (``parse_errors``) and logged (first few at WARNING, then DEBUG), never
 raised.  Datagrams from any address other than ``source_ip`` are counted as
-``foreign_packets`` and ignored.  ``latest()`` returns (state, t_rx) or None,
+``foreign_packets`` and ignored.
+
+**Source-port latch** (issue 18 item 4): the protocol fixes only the host's ports,
+not the Tello's source port, so filtering by IP alone accepted a spoofed ``bat:10``
+from the Tello's address but another port (logged as telemetry, it forced a
+failsafe landing).  The listener starts *armed*: the first well-formed packet from
+``source_ip`` latches its source port (the link arms it just before ``command``);
+from then on packets from any other port are dropped and counted
+(``wrong_port_packets``).  ``latch()`` re-arms it (the link's re-handshake after
+telemetry went silent): a packet from the old port cancels the re-arm, one from a
+new port latches that port (``relatches``).  Left over: a spoofer who sends before
+the Tello's first packet after ``command`` (or during a silent re-handshake) wins
+the latch.  ``latest()`` returns (state, t_rx) or None,
 ``age_s(now)`` the staleness (inf before the first packet).  ``wait_for`` blocks
 until a predicate on a state *received after* a given time holds.
 """
@@ -47,6 +59,10 @@ class StateListener:
         self.packets = 0
         self.parse_errors = 0
         self.foreign_packets = 0
+        self.wrong_port_packets = 0
+        self.relatches = 0
+        self.source_port: int | None = None  # latched by the first good packet (see the module docstring)
+        self._latch_armed = True
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -57,9 +73,21 @@ class StateListener:
 
     # ---- logic
 
-    def process(self, data: bytes, now: float, *, source_ip: str | None = None) -> StateSample | None:
+    def latch(self) -> None:
+        """Re-arm the source-port latch: the next good packet from ``source_ip`` sets the port."""
+        with self._cond:
+            self._latch_armed = True
+
+    def process(self, data: bytes, now: float, *, source_ip: str | None = None,
+                source_port: int | None = None) -> StateSample | None:
         if self.source_ip is not None and source_ip is not None and source_ip != self.source_ip:
             self.foreign_packets += 1
+            return None
+        if source_port is not None and not self._latch_armed and source_port != self.source_port:
+            self.wrong_port_packets += 1
+            level = logging.WARNING if self.wrong_port_packets <= _LOUD_ERRORS else logging.DEBUG
+            log.log(level, "state: packet #%d from port %d dropped (the stream is latched to port %s)",
+                    self.wrong_port_packets, source_port, self.source_port)
             return None
         try:
             st = parse_state(data)
@@ -69,6 +97,12 @@ class StateListener:
             log.log(level, "state: malformed packet #%d ignored: %s", self.parse_errors, e)
             return None
         sample = StateSample(st, now)
+        if source_port is not None and self._latch_armed:
+            with self._cond:
+                if self.source_port is not None and source_port != self.source_port:
+                    self.relatches += 1
+                    log.warning("state: stream re-latched from port %d to %d", self.source_port, source_port)
+                self.source_port, self._latch_armed = source_port, False
         with self._cond:
             self._latest = sample
             self.packets += 1
@@ -142,7 +176,7 @@ class StateListener:
                 self._stop.wait(0.05)
                 continue
             try:
-                self.process(data, self._clock.now(), source_ip=addr[0])
+                self.process(data, self._clock.now(), source_ip=addr[0], source_port=addr[1])
             except Exception:
                 log.exception("state: unexpected error")
 

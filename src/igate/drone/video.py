@@ -34,6 +34,13 @@ Contracts
 * **Watchdog**: no new decoded frame for ``watchdog_s`` reopens the decoder and
   resets the reassembler (``video_reconnects``); an ``on_stall`` callback lets the
   link re-handshake (``command``/``streamon``).
+* **Source-port latch** (issue 18 item 4): the first datagram from ``source_ip``
+  after ``arm()`` (at ``streamon``) latches its source port; datagrams from any other
+  port are dropped and counted (``wrong_port_datagrams``), so a spoofer on the
+  Tello's address cannot inject video.  A watchdog reconnect re-arms the latch: an
+  encoder that restarted from a new source port is silent to us for ``watchdog_s``,
+  then the next datagram (the old port's, if it is still alive, else the new one's)
+  latches, and decoding resumes at the next IDR (``relatches`` counts port changes).
 """
 
 from __future__ import annotations
@@ -402,6 +409,8 @@ class VideoStats:
     closed_short: int
     closed_next_start: int
     closed_idle: int
+    wrong_port_datagrams: int = 0  # from source_ip but not the latched source port (dropped)
+    relatches: int = 0  # the latched source port changed (after a watchdog reconnect)
 
 
 class VideoReceiver:
@@ -442,6 +451,10 @@ class VideoReceiver:
         self._t_armed: float | None = None
         self.access_units = 0
         self.foreign_datagrams = 0
+        self.wrong_port_datagrams = 0
+        self.relatches = 0
+        self.source_port: int | None = None
+        self._latch_armed = True
         self.video_reconnects = 0
         self._sock: socket.socket | None = None
         self._thread: threading.Thread | None = None
@@ -456,8 +469,9 @@ class VideoReceiver:
     # ---- logic (clock passed in)
 
     def arm(self, now: float) -> None:
-        """Start the no-new-frame watchdog (called at streamon)."""
+        """Start the no-new-frame watchdog and arm the source-port latch (called at streamon)."""
         self._t_armed = now
+        self._latch_armed = True
 
     def _publish(self, aus: list[AccessUnit]) -> None:
         for au in aus:
@@ -477,10 +491,23 @@ class VideoReceiver:
                 except Exception:  # recording must never stop the stream
                     log.exception("video: on_access_unit tap failed")
 
-    def process_datagram(self, data: bytes, now: float, *, source_ip: str | None = None) -> None:
+    def process_datagram(self, data: bytes, now: float, *, source_ip: str | None = None,
+                         source_port: int | None = None) -> None:
         if self.source_ip is not None and source_ip is not None and source_ip != self.source_ip:
             self.foreign_datagrams += 1
             return
+        if source_port is not None:
+            if self._latch_armed:
+                if self.source_port is not None and source_port != self.source_port:
+                    self.relatches += 1
+                    log.warning("video: stream re-latched from port %d to %d", self.source_port, source_port)
+                self.source_port, self._latch_armed = source_port, False
+            elif source_port != self.source_port:
+                self.wrong_port_datagrams += 1
+                if self.wrong_port_datagrams <= 5 or self.wrong_port_datagrams % 1000 == 0:
+                    log.warning("video: datagram #%d from port %d dropped (the stream is latched to port %s)",
+                                self.wrong_port_datagrams, source_port, self.source_port)
+                return
         with self._lock:
             self._publish(self.reassembler.feed(data, now))
 
@@ -502,6 +529,7 @@ class VideoReceiver:
             self.reassembler.reset()
             self.video_reconnects += 1
             self._t_armed = now
+            self._latch_armed = True  # an encoder restarted from a new port is taken up here
         log.warning("video: no new frame for %.1f s; decoder reopened (video_reconnects=%d)",
                     now - ref, self.video_reconnects)
         if self._on_stall is not None:
@@ -524,6 +552,7 @@ class VideoReceiver:
             dropped_unsynced=d.dropped_unsynced, video_reconnects=self.video_reconnects,
             orphan_datagrams=r.orphan_datagrams, closed_short=r.closed_short,
             closed_next_start=r.closed_next_start, closed_idle=r.closed_idle,
+            wrong_port_datagrams=self.wrong_port_datagrams, relatches=self.relatches,
         )
 
     # ---- thread
@@ -577,7 +606,8 @@ class VideoReceiver:
             now = self._clock.now()
             try:
                 if data is not None:
-                    self.process_datagram(data, now, source_ip=addr[0] if addr else None)
+                    self.process_datagram(data, now, source_ip=addr[0] if addr else None,
+                                          source_port=addr[1] if addr else None)
                 else:
                     self.poll(now)
                 self.check_watchdog(now)

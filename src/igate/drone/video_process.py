@@ -65,7 +65,7 @@ _SLOT_B = 8 + MAX_FRAME_B
 STATS_PERIOD_S = 0.1
 #: spawn + importing PyAV and numpy take ~1 s here; allow for a loaded machine.
 START_TIMEOUT_S = 30.0
-_ZERO_STATS = VideoStats(0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+_ZERO_STATS = VideoStats(*([0] * len(fields(VideoStats))))
 
 
 class _ShmPublisher:

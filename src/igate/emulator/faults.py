@@ -63,6 +63,7 @@ class FaultConfig:
     video_stalls: tuple[tuple[float, float], ...] = ()  # (t_start_s, duration_s): nothing is sent
     encoder_restarts: tuple[float, ...] = ()  # t_s of encoder restarts
     parameter_sets_after_restart: bool = True  # False: SPS/PPS never sent again after a restart
+    new_port_after_restart: bool = False  # True: the restarted encoder sends from a new source port
     fps_cap: float | None = None  # 4..30; None = no cap
 
     def __post_init__(self) -> None:

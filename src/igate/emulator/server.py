@@ -562,7 +562,15 @@ class Emulator:
                     self._encoder = None
                 if restart is not None:
                     self._omit_parameter_sets = not restart
-                    self.log.add("events", t=now, kind="encoder_restart", parameter_sets=restart)
+                    new_port = None
+                    if self._faults.config.new_port_after_restart and self._video_sock is not None:
+                        old = self._video_sock
+                        self._video_sock = self._bind(0)  # a new ephemeral source port, same address
+                        self._video_sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 * 1024 * 1024)
+                        old.close()
+                        new_port = self._video_sock.getsockname()[1]
+                    self.log.add("events", t=now, kind="encoder_restart", parameter_sets=restart,
+                                 new_port=new_port)
             if self._encoder is None:
                 self._encoder = H264Encoder(fps=fps, idr_interval_s=self.idr_interval_s, bitrate_kbps=self.bitrate_kbps)
             t_encode_start = self.clock.now()
