@@ -178,7 +178,10 @@ def test_startup_error_in_the_child_is_a_typed_error(tmp_path):
 def test_a_dead_child_makes_the_worker_unhealthy_without_raising(tmp_path, face):
     from test_onnx_embedder import tiny_model
 
-    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(tiny_model(tmp_path / "t.onnx"))))
+    events = []
+    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(tiny_model(tmp_path / "t.onnx"))),
+                       max_restarts=0)  # no restart allowed: the loss itself must be loud
+    w.on_event = lambda kind, detail: events.append((kind, detail))
     w.start(wait=True, timeout_s=WAIT_S)
     try:
         rgb, det = face
@@ -187,7 +190,105 @@ def test_a_dead_child_makes_the_worker_unhealthy_without_raising(tmp_path, face)
         wait_results(w)
         os.kill(w._proc.pid, signal.SIGKILL)
         w._proc.join(10)
-        assert w.poll() == [] and not w.healthy and "exited" in (w.error or "")
+        assert w.poll() == [] and not w.healthy and "lost" in (w.error or "")
         assert w.submit(rgb, [with_time(det, seq=2, t_rx=w.clock.now())]) == "unhealthy"
+        assert w.status == "lost" and [k for k, _ in events] == ["embedder_died", "embedder_lost"]
+        assert "code -9" in events[0][1]
     finally:
         w.close()
+
+
+# --- issue 18 item 3: embedder death is detected, logged, restarted -- or said to be lost
+
+
+def test_a_killed_embedder_is_restarted_with_a_new_segment_and_results_resume(tmp_path, face):
+    from test_onnx_embedder import tiny_model
+
+    events = []
+    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(tiny_model(tmp_path / "t.onnx"))))
+    w.on_event = lambda kind, detail: events.append(kind)
+    w.start(wait=True, timeout_s=WAIT_S)
+    try:
+        rgb, det = face
+        assert w.status == "ok"
+        old_pid, old_shm = w._proc.pid, w.shm_name
+        os.kill(old_pid, signal.SIGKILL)
+        w._proc.join(10)
+        w.poll()
+        assert events == ["embedder_died"] and w.restarts == 1 and w.status == "restarting"
+        assert w._proc.pid != old_pid and w.shm_name != old_shm
+        deadline = time.monotonic() + WAIT_S
+        got = []
+        while not got and time.monotonic() < deadline:  # the new child loads, then serves
+            w.submit(rgb, [with_time(det, seq=3, t_rx=w.clock.now())])
+            got = w.poll()
+            time.sleep(0.01)
+        assert got and got[0].embeddings.shape == (1, 8)
+        assert w.status == "ok" and events == ["embedder_died", "embedder_restarted"] and w.healthy
+    finally:
+        w.close()
+
+
+def test_an_embedder_that_cannot_come_back_is_declared_lost(tmp_path, face):
+    from test_onnx_embedder import tiny_model
+
+    model = tiny_model(tmp_path / "t.onnx")
+    events = []
+    w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path=str(model)), max_restarts=2)
+    w.on_event = lambda kind, detail: events.append(kind)
+    w.start(wait=True, timeout_s=WAIT_S)
+    try:
+        model.write_bytes(b"\x00garbage" * 64)  # every new child now fails at start-up
+        os.kill(w._proc.pid, signal.SIGKILL)
+        deadline = time.monotonic() + WAIT_S
+        while w.status != "lost" and time.monotonic() < deadline:
+            w.poll()
+            time.sleep(0.01)
+        assert w.status == "lost" and w.restarts == 2
+        assert events == ["embedder_died"] * 3 + ["embedder_lost"]
+        rgb, det = face
+        assert w.submit(rgb, [with_time(det, seq=1, t_rx=w.clock.now())]) == "unhealthy" and not w.healthy
+    finally:
+        w.close()
+
+
+# --- issue 18 item 7: no face-crop segment survives a SIGKILL of the whole process group
+
+
+def test_sigkill_of_the_process_group_leaves_no_segment_in_dev_shm(tmp_path):
+    import subprocess
+    import sys
+    import textwrap
+
+    from test_onnx_embedder import tiny_model
+
+    model = tiny_model(tmp_path / "t.onnx")
+    out = tmp_path / "shm_name"
+    script = tmp_path / "host.py"
+    script.write_text(textwrap.dedent(f"""
+        import time
+        from igate.identity.embedder import EmbedderSpec
+        from igate.identity.worker import EmbedderWorker
+        if __name__ == "__main__":
+            w = EmbedderWorker(EmbedderSpec(kind="arcface_onnx", model_path={str(model)!r}))
+            w.start(wait=True, timeout_s=120)
+            open({str(out)!r}, "w").write(w._shm.name)  # (the name before any unlink)
+            time.sleep(600)
+    """))
+    proc = subprocess.Popen([sys.executable, str(script)], start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out.exists() and out.read_text()) and time.monotonic() < deadline:
+            assert proc.poll() is None, "the host died before its embedder was ready"
+            time.sleep(0.05)
+        name = out.read_text()
+        assert name
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # what systemd / docker do: the whole group at once
+        proc.wait(10)
+    time.sleep(0.2)
+    leaked = os.path.exists(f"/dev/shm/{name}")
+    if leaked:
+        os.unlink(f"/dev/shm/{name}")  # do not leave the leak on the test host
+    assert not leaked, f"/dev/shm/{name} outlived the processes"
+

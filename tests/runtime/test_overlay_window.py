@@ -77,3 +77,10 @@ def test_no_display_is_a_clear_error_not_an_abort(monkeypatch) -> None:
     with pytest.raises(ow.OverlayWindowError, match="use --headless"):
         ow.check_display()
     assert ow._DISPLAY_OK is None
+
+
+def test_a_lost_or_restarting_embedder_is_said_on_the_overlay():
+    """Issue 18 item 3: never a silent loss of identity."""
+    assert not any("IDENTITY" in line for line in OverlayModel(identity_status="ok").status_lines())
+    assert any(line.startswith("IDENTITY LOST") for line in OverlayModel(identity_status="lost").status_lines())
+    assert any(line.startswith("IDENTITY DOWN") for line in OverlayModel(identity_status="restarting").status_lines())

@@ -26,6 +26,22 @@ objects carrying the detection's ``seq`` and ``t_rx``.  A dead or failed child n
 raises from ``submit``/``poll``: the worker reports ``healthy == False`` and ``error``,
 and no results arrive, so the gate closes by its absence rule.  Start-up errors
 (corrupt model file, ...) raise :class:`EmbedderWorkerError` from ``start``/``wait_ready``.
+
+Lifecycle (issue 18 items 3 and 7):
+
+* **Death is never silent.**  ``poll()`` notices a child that exited after it was
+  ready (killed, OOM, a crash in dlib): it reports ``embedder_died`` through
+  ``on_event(kind, detail)``, drops the job in flight, and starts a new child (with
+  a new shared-memory segment, as the RC sender is restarted) without blocking;
+  ``embedder_restarted`` follows when the new one is ready.  After
+  ``max_restarts`` consecutive deaths with no result in between it gives up:
+  ``embedder_lost``, ``status == "lost"`` (shown on the overlay), the gate stays
+  closed for the rest of the flight.  ``status`` is "starting" / "ok" /
+  "restarting" / "lost"; ``restarts`` counts the children started after a death.
+* **No segment outlives the processes.**  The face-chip segment is unlinked from
+  /dev/shm as soon as both sides have it mapped (the child's "ready"), so a SIGKILL
+  of the whole process group (systemd, docker) leaves no face crops behind; the
+  mappings stay valid until each side closes them.
 """
 
 from __future__ import annotations
@@ -85,15 +101,18 @@ def _worker_main(spec: EmbedderSpec, shm_name: str, conn: Any) -> None:
         os.nice(5)
     except OSError:
         pass
+    shm = shared_memory.SharedMemory(name=shm_name, create=False)
+    # No resource_tracker.unregister here: a spawned child shares the parent's tracker,
+    # where the name is one set entry; the parent unregisters it once when it unlinks.
+    # Mapped on both sides: the parent unlinks the name now, before the model loads (s).
+    conn.send(("attached",))
     try:
         embedder = spec.build()
     except Exception as exc:  # report any start-up failure as text; the parent raises it typed
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        shm.close()
         conn.close()
         return
-    shm = shared_memory.SharedMemory(name=shm_name, create=False)
-    # No resource_tracker.unregister here: a spawned child shares the parent's tracker,
-    # where the name is one set entry; the parent unregisters it once when it unlinks.
     conn.send(("ready", embedder.embedder_id, int(embedder.dim), int(embedder.chip_size_px)))
     try:
         while True:
@@ -131,6 +150,7 @@ class EmbedderWorker:
         max_crop_age_s: float = 0.35,
         clock: Clock = SYSTEM_CLOCK,
         start_method: str = "spawn",
+        max_restarts: int = 3,
     ) -> None:
         if start_method not in ("spawn", "forkserver"):
             raise ValueError(f"EmbedderWorker start_method: 'spawn' or 'forkserver' (never fork), got {start_method!r}")
@@ -154,6 +174,15 @@ class EmbedderWorker:
         self._in_flight: tuple[int, _Pending, float] | None = None  # (job_id, submission, t_submitted)
         self._pending: _Pending | None = None
         self._job_id = 0
+        self.max_restarts = int(max_restarts)
+        self.restarts = 0  # children started after a death
+        self._deaths_in_a_row = 0  # reset by a result
+        self._lost = False
+        self._closing = False
+        self._unlinked = False
+        # Called with (kind, detail) for embedder_died / embedder_restarted / embedder_lost
+        # (``igate fly`` writes them as events); never raises into the caller.
+        self.on_event: Any = None
 
     @classmethod
     def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
@@ -163,6 +192,7 @@ class EmbedderWorker:
             max_faces=ident.max_faces_embedded,
             max_crop_age_s=ident.max_crop_age_s,
             clock=clock,
+            max_restarts=getattr(ident, "embedder_max_restarts", 3),
         )
 
     # ------------------------------------------------------------------ lifecycle
@@ -172,8 +202,10 @@ class EmbedderWorker:
         phase only; spawning + importing dlib takes a few seconds on this CPU)."""
         if self._proc is not None:
             return self
+        self._closing = False
         nbytes = self.max_faces * self.chip_size_px * self.chip_size_px * 3
         self._shm = shared_memory.SharedMemory(create=True, size=nbytes)
+        self._unlinked = False
         parent_conn, child_conn = self._ctx.Pipe(duplex=True)
         self._conn = parent_conn
         self._proc = self._ctx.Process(
@@ -212,7 +244,87 @@ class EmbedderWorker:
     def healthy(self) -> bool:
         return self.error is None and self._proc is not None and self._proc.is_alive()
 
+    @property
+    def status(self) -> str:
+        """'starting' | 'ok' | 'restarting' (a new child after a death) | 'lost' (gave up) | 'closed'."""
+        if self._lost:
+            return "lost"
+        if self._closing:
+            return "closed"
+        if self._ready:
+            return "ok"
+        return "restarting" if self.restarts else "starting"
+
+    @property
+    def shm_name(self) -> str | None:
+        return None if self._shm is None else self._shm.name
+
+    def _event(self, kind: str, detail: str) -> None:
+        cb = self.on_event
+        if cb is None:
+            return
+        try:
+            cb(kind, detail)
+        except Exception:  # an event sink must never take the identity path down
+            import logging  # noqa: PLC0415
+
+            logging.getLogger(__name__).exception("embedder: on_event callback failed")
+
+    def _unlink_shm(self) -> None:
+        """Remove the segment's name from /dev/shm (both mappings stay valid)."""
+        if self._shm is not None and not self._unlinked:
+            self._unlinked = True
+            try:
+                self._shm.unlink()
+            except FileNotFoundError:
+                pass
+
+    def _release_child(self) -> None:
+        """Forget a dead child: reap it, close its pipe and its segment."""
+        if self._proc is not None:
+            self._proc.join(0.1)
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._shm is not None:
+            self._unlink_shm()
+            try:
+                self._shm.close()
+            except BufferError:
+                pass
+            self._shm = None
+        self._ready = False
+        self._in_flight = None
+
+    def _check_alive(self) -> None:
+        """Detect a child that died after start-up and restart it (or give up, loudly)."""
+        if self._closing or self._lost or self._proc is None:
+            return
+        if self._proc.is_alive():
+            return  # alive (a bad 'ready' or a job error is reported through error, not here)
+        code = self._proc.exitcode
+        was = "ready" if self._ready else "starting"
+        self._deaths_in_a_row += 1
+        detail = f"embedder process exited (code {code}) while {was}; identity is unavailable"
+        self._event("embedder_died", detail)
+        self._release_child()
+        if self._deaths_in_a_row > self.max_restarts:
+            self._lost = True
+            self.error = f"embedder process lost after {self.restarts} restart(s) (last exit code {code})"
+            self._event("embedder_lost", self.error + "; the gate stays closed for the rest of the flight")
+            return
+        self.restarts += 1
+        self.error = None
+        try:
+            self.start(wait=False)
+        except Exception as exc:  # noqa: BLE001 - cannot even spawn: give up loudly
+            self._lost = True
+            self.error = f"embedder process could not be restarted: {type(exc).__name__}: {exc}"
+            self._event("embedder_lost", self.error)
+
     def close(self, *, timeout_s: float = 5.0) -> None:
+        self._closing = True
         if self._proc is not None:
             try:
                 self._conn.send(("stop",))
@@ -228,10 +340,7 @@ class EmbedderWorker:
             self._conn = None
         if self._shm is not None:
             self._shm.close()
-            try:
-                self._shm.unlink()
-            except FileNotFoundError:
-                pass
+            self._unlink_shm()
             self._shm = None
         self._ready = False
         self._in_flight = None
@@ -272,8 +381,10 @@ class EmbedderWorker:
         return "pending"
 
     def poll(self) -> list[EmbedResult]:
-        """Results received since the last call (non-blocking); dispatches the pending job."""
+        """Results received since the last call (non-blocking); dispatches the pending job.
+        Also the place a dead child is noticed and restarted (see the module docstring)."""
         results = self._drain()
+        self._check_alive()
         if self._ready and self._in_flight is None and self._pending is not None:
             sub, self._pending = self._pending, None
             now = self.clock.now()
@@ -319,11 +430,19 @@ class EmbedderWorker:
             while self._conn.poll(0):
                 msg = self._conn.recv()
                 kind = msg[0]
-                if kind == "ready":
+                if kind == "attached":
+                    # Both sides have the segment mapped: its name can go, so a SIGKILL of the
+                    # whole process group leaves no face crops in /dev/shm (issue 18 item 7).
+                    self._unlink_shm()
+                elif kind == "ready":
                     _, self.embedder_id, self.dim, chip = msg
                     if chip != self.chip_size_px:
                         self.error = f"child chip size {chip} != expected {self.chip_size_px}"
                     self._ready = True
+                    self._unlink_shm()  # (already done at 'attached'; idempotent)
+                    if self.restarts:
+                        self._event("embedder_restarted", f"embedder process #{self.restarts + 1} ready "
+                                                          f"(pid {self._proc.pid if self._proc else '?'})")
                 elif kind == "error":
                     self.error = msg[1]
                 elif kind in ("result", "job_error"):
@@ -336,6 +455,7 @@ class EmbedderWorker:
                         self.stats.job_errors += 1
                         continue
                     embs, compute_ms = msg[2], float(msg[3])
+                    self._deaths_in_a_row = 0  # a child that produced a result was a working one
                     self.stats.results += 1
                     self.stats.compute_ms.append(compute_ms)
                     out.append(

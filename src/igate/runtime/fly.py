@@ -328,6 +328,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         # 4. embedder process and enrolment
         say("starting the embedder process")
         worker = EmbedderWorker.from_config(cfg, clock=clock)
+        # issue 18 item 3: a dead / restarted / lost embedder is an event, never silent
+        worker.on_event = lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind, "detail": detail})
         worker.start(wait=True)
         say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
         face_detector = FaceDetector.from_config(cfg.perception)
@@ -392,6 +394,11 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             on_frame=ui.on_frame, on_step=ui.on_step,
         )
         rc._on_record = session.on_rc_record  # one commands row per transmission
+        if link is not None:  # issue 18 item 2: the sender went silent for a hung pipeline / resumed
+            rc.on_heartbeat = lambda silent, t: run.write("events", {
+                "t": t, "kind": "rc_heartbeat_lost" if silent else "rc_heartbeat_back",
+                "detail": "no setpoint from the pipeline: rc stopped, the Tello auto-lands 15 s later"
+                          if silent else "setpoints again: rc resumed"})
         if session_hook is not None:
             session_hook(session)
 
@@ -469,6 +476,8 @@ class _OperatorUi:
             p.on_step(session.run, now)
             cue = cue or p.cue_text(now)
         self.view.cue = cue
+        worker = getattr(getattr(session, "identity", None), "worker", None)
+        self.view.identity_status = str(getattr(worker, "status", ""))
         if self.window is not None:
             if self.view.seq != self._shown_seq:
                 key = self.window.show(self.view)
@@ -620,6 +629,8 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
             st = worker.stats
             summary["embedder"] = {"submissions": st.submissions, "results": st.results,
                                    "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
-                                   "pending_replaced": st.pending_replaced}
+                                   "pending_replaced": st.pending_replaced,
+                                   "restarts": getattr(worker, "restarts", 0),
+                                   "status": getattr(worker, "status", None)}
         run.write_summary(summary)
         run.close()

@@ -54,6 +54,7 @@ class OverlayModel:
     frame_age_ms: float | None = None
     cue: str | None = None  # a protocol's prompt (cued holds)
     hover_lock: bool = False
+    identity_status: str = ""  # the embedder process: '' / ok / starting / restarting / lost (issue 18 item 3)
     _t_frames: collections.deque = field(default_factory=lambda: collections.deque(maxlen=FPS_WINDOW_FRAMES))
 
     @property
@@ -100,6 +101,10 @@ class OverlayModel:
         ]
         if self.hover_lock:
             lines.append("HOVER LOCK: transmitted rc is zero")
+        if self.identity_status == "lost":
+            lines.append("IDENTITY LOST: the embedder process is gone; the gate stays closed")
+        elif self.identity_status == "restarting":
+            lines.append("IDENTITY DOWN: restarting the embedder process; the gate is closed")
         if self.cue:
             lines.append(self.cue)
         return lines
