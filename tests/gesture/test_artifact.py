@@ -165,3 +165,53 @@ def test_save_checks(tmp_path, fitted):
         save_artifact(tmp_path / "m.npz", model, metadata={"feature_variant": "image"})
     with pytest.raises(ArtifactError, match=".npz"):
         save_artifact(tmp_path / "m.pkl", model, metadata={"feature_variant": "kinivi2d"})
+
+
+# --- issue 18 item 5: class labels outside the vocabulary are refused before arming
+
+
+def _evil(tmp_path, fitted, bad: str = "EVIL"):
+    import dataclasses
+
+    _, model, _ = fitted
+    classes = np.array([bad if i == 0 else str(c) for i, c in enumerate(model.classes)])
+    evil = SvmModel(dataclasses.replace(model.params, classes=classes))
+    path = tmp_path / "evil.npz"
+    save_artifact(path, evil, metadata={"feature_variant": "kinivi2d", "training_data_sha256": "ab" * 32})
+    return path
+
+
+def test_a_class_label_outside_the_vocabulary_is_refused_at_load(tmp_path, fitted):
+    path = _evil(tmp_path, fitted)
+    with pytest.raises(ArtifactError, match=r"class label\(s\) 'EVIL' not in the gesture vocabulary"):
+        load_artifact(path)
+
+
+def test_the_vocabulary_is_read_from_the_labels_module(monkeypatch, tmp_path, fitted):
+    from igate.gesture import labels
+    from igate.gesture.artifact import model_vocabulary
+
+    assert set(labels.GESTURES) <= set(model_vocabulary()) and labels.NONE not in model_vocabulary()
+    path = _evil(tmp_path, fitted, bad="OTHERWISE")
+    with pytest.raises(ArtifactError, match="OTHERWISE"):
+        load_artifact(path)
+    monkeypatch.setattr(labels, "OTHERWISE", "OTHERWISE", raising=False)  # a label the vocabulary gains
+    model, _ = load_artifact(path)
+    assert "OTHERWISE" in list(model.classes)
+
+
+def test_fly_with_an_evil_model_is_one_line_non_zero_and_starts_nothing(tmp_path, fitted):
+    import subprocess
+    import sys
+
+    path = _evil(tmp_path, fitted)
+    runs = tmp_path / "runs"
+    video = tmp_path / "none.mp4"
+    video.write_bytes(b"")  # never opened: the model is checked first
+    p = subprocess.run([sys.executable, "-m", "igate", "fly", "--drone", "none", "--camera", str(video),
+                        "--classifier", "svm", "--model", str(path), "--headless"],
+                       capture_output=True, text=True, timeout=120, cwd=tmp_path)  # run.runs_dir = ./runs
+    assert p.returncode != 0
+    err = p.stderr.strip().splitlines()
+    assert len(err) == 1 and "EVIL" in err[0] and "Traceback" not in p.stderr, p.stderr
+    assert not runs.exists() or not any(runs.iterdir())

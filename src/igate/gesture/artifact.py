@@ -143,6 +143,37 @@ def save_artifact(path: str | os.PathLike[str], model: SvmModel, *, metadata: Ma
     return digest
 
 
+def model_vocabulary() -> tuple[str, ...]:
+    """The labels a model may decode: every label :mod:`igate.gesture.labels` defines
+    (the seven commands and any non-command answer it adds), except ``NONE`` ("no hand
+    was read" is never a class).  Read from the module, not listed here, so a label
+    added to the vocabulary is accepted without touching this file."""
+    from igate.gesture import labels  # noqa: PLC0415
+
+    out: list[str] = []
+    for key, value in vars(labels).items():
+        if key.startswith("_") or not key.isupper():  # the module's public constants only
+            continue
+        items = value if isinstance(value, (tuple, frozenset)) else (value,) if isinstance(value, str) else ()
+        for v in items:
+            if isinstance(v, str) and v != labels.NONE and v not in out:
+                out.append(v)
+    return tuple(out)
+
+
+def _check_class_labels(name: str, classes: np.ndarray) -> None:
+    """Issue 18 item 5: a class outside the vocabulary (``"EVIL"``) passed every hash check and
+    crashed the flight loop at its first reading; it is refused here, before arming."""
+    vocab = model_vocabulary()
+    if classes.ndim != 1 or classes.dtype.kind not in "US":
+        raise ArtifactError(f"SVM artifact {name!r}: classes must be a 1-D array of label strings, "
+                            f"got dtype {classes.dtype} shape {classes.shape}")
+    bad = [str(c) for c in classes.tolist() if str(c) not in vocab]
+    if bad:
+        raise ArtifactError(f"SVM artifact {name!r}: class label(s) {', '.join(map(repr, bad))} not in the "
+                            f"gesture vocabulary; expected labels from {', '.join(vocab)}")
+
+
 def load_artifact(
     path: str | os.PathLike[str],
     *,
@@ -214,6 +245,7 @@ def load_artifact(
         )
     if _params_sha256(arrays) != meta.get("params_sha256"):
         raise ArtifactError(f"SVM artifact {name!r}: parameters do not match their recorded params_sha256 (edited?)")
+    _check_class_labels(name, arrays["classes"])
     try:
         model = SvmModel(
             SvmParams(
