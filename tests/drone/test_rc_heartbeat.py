@@ -61,6 +61,19 @@ def test_thread_sender_goes_silent_past_the_bound_and_resumes_on_the_next_heartb
     assert changes[-1][0] is False and not s.silenced
 
 
+def test_the_rule_is_armed_by_the_first_heartbeat_not_by_start():
+    """Connect and enrolment happen on the ground before the pipeline's first setpoint:
+    zeros go on as before; takeoff ends with the link's own hover(), which arms the rule."""
+    clock = FakeClock(start_s=0.0)
+    sent: list[str] = []
+    s = RcSender(sent.append, clock=clock, heartbeat_timeout_s=1.0)
+    s.run_until(5.0)
+    assert len(sent) == 50 and s.heartbeat_trips == 0
+    s.hover()  # e.g. the end of takeoff
+    s.run_until(8.0)
+    assert s.heartbeat_trips == 1 and len(sent) == 50 + 11  # 5.0 .. 6.0 inclusive, then silence
+
+
 def _emulator(clock):
     sp = free_udp_port("127.0.0.1")
     return Emulator(ip="127.0.0.2", command_port=0, state_port=sp, video_port=free_udp_port("127.0.0.1"),

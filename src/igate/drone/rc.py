@@ -30,7 +30,10 @@ Contract
   shorter than 15 s is invisible to the Tello, so a host that recovers (a 2 s swap
   storm) resumes control with nothing lost, where a ``land`` would end the flight;
   (c) one mechanism for "the host stopped", already verified for the dead host.
-  Sending resumes at the next heartbeat.  Each silence is counted
+  Sending resumes at the next heartbeat.  The rule is armed by the first heartbeat
+  after ``start()``: until the pipeline has produced a setpoint (connect, enrolment,
+  all on the ground) zeros go out as before, and every airborne phase is covered
+  because ``takeoff`` ends with the link's own ``hover()``.  Each silence is counted
   (``heartbeat_trips``) and reported through ``on_heartbeat(silent, t)``.
 * **Records.**  Per send: t_sent, the values sent, the values commanded, the
   setpoint's t_setpoint, whether the TTL zeroed it, whether it was suppressed, and
@@ -189,6 +192,7 @@ class RcSender:
         self.heartbeat_timeout_s = heartbeat_timeout_s
         self.on_heartbeat = on_heartbeat
         self._t_heartbeat = clock.now()
+        self._hb_armed = False  # set by the first heartbeat (see the module docstring)
         self.silenced = False  # True while the heartbeat is older than heartbeat_timeout_s
         self.heartbeat_trips = 0  # silences begun
         self.heartbeat_skipped = 0  # grid slots not transmitted because of the heartbeat rule
@@ -210,6 +214,7 @@ class RcSender:
         with self._lock:
             self._setpoint = sp
             self._t_heartbeat = self._clock.now()
+            self._hb_armed = True
 
     def hover(self) -> None:
         """Zero setpoint stamped now."""
@@ -217,11 +222,13 @@ class RcSender:
             now = self._clock.now()
             self._setpoint = RcSetpoint(0, 0, 0, 0, now)
             self._t_heartbeat = now
+            self._hb_armed = True
 
     def heartbeat(self, *, t_s: float | None = None) -> None:
         """The pipeline is alive (``t_s``: when; default now).  Setpoints count as heartbeats."""
         with self._lock:
             self._t_heartbeat = self._clock.now() if t_s is None else float(t_s)
+            self._hb_armed = True
 
     @property
     def t_heartbeat(self) -> float:
@@ -301,7 +308,7 @@ class RcSender:
     def _heartbeat_ok(self, now: float) -> bool:
         """Apply the heartbeat rule at ``now``; False = stay silent this slot."""
         timeout = self.heartbeat_timeout_s
-        if timeout is None:
+        if timeout is None or not self._hb_armed:
             return True
         stale = now - self._t_heartbeat > timeout
         if stale != self.silenced:
@@ -348,7 +355,8 @@ class RcSender:
             self._saved_switch_interval = sys.getswitchinterval()
             sys.setswitchinterval(gil_switch_interval_s)
         self._pacer = DeadlinePacer(self.period_s, start_s=self._clock.now())
-        self.heartbeat(t_s=max(self._t_heartbeat, self._clock.now()))  # starting is a sign of life
+        with self._lock:  # starting is a sign of life (it does not arm the rule)
+            self._t_heartbeat = max(self._t_heartbeat, self._clock.now())
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="igate-rc-sender", daemon=True)
         self._thread.start()

@@ -116,7 +116,11 @@ def _apply(sender: RcSender, snap: tuple[float, ...]) -> None:
     else:
         sender.resume()
     sender.suppress_transmit(bool(snap[_SUPPRESSED]))
-    sender.heartbeat(t_s=snap[_HEARTBEAT])  # the parent's heartbeat, not this child's set_setpoint()
+    # The parent's heartbeat, not this child's set_setpoint(); 0 = none yet (the rule is not armed).
+    if snap[_HEARTBEAT] > 0:
+        sender.heartbeat(t_s=snap[_HEARTBEAT])
+    else:
+        sender._hb_armed = False  # _apply's set_setpoint() above must not arm it
 
 
 def _raise_priority(nice: int) -> None:
@@ -161,7 +165,7 @@ def _sender_main(spec: dict[str, Any], sock: socket.socket, arr: Any, conn: Any)
                       on_record=on_record, heartbeat_timeout_s=spec["heartbeat_timeout_s"],
                       on_heartbeat=on_heartbeat)
     first = shared.read()
-    if first is not None:
+    if first is not None and first[_HEARTBEAT] > 0:
         sender.heartbeat(t_s=first[_HEARTBEAT])
     # Start on the parent's grid (a restarted child keeps the phase of the first one).
     pacer = DeadlinePacer(sender.period_s, start_s=float(spec["grid_start_s"]))
@@ -313,7 +317,8 @@ class ProcessRcSender:
         self._stopping.clear()
         if self._grid_start_s is None:
             self._grid_start_s = self._clock.now()
-        self.heartbeat(t_s=max(self.t_heartbeat, self._clock.now()))  # starting is a sign of life
+        if self.t_heartbeat > 0:  # a restart after stop(): starting is a sign of life
+            self.heartbeat(t_s=max(self.t_heartbeat, self._clock.now()))
         self._proc, self._conn = self._spawn()
         self._reader = threading.Thread(target=self._read_loop, name="igate-rc-proc-reader", daemon=True)
         self._reader.start()
