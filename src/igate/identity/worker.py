@@ -180,6 +180,7 @@ class EmbedderWorker:
         self._lost = False
         self._closing = False
         self._unlinked = False
+        self.final_status: str | None = None
         # Called with (kind, detail) for embedder_died / embedder_restarted / embedder_lost
         # (``igate fly`` writes them as events); never raises into the caller.
         self.on_event: Any = None
@@ -324,6 +325,8 @@ class EmbedderWorker:
             self._event("embedder_lost", self.error)
 
     def close(self, *, timeout_s: float = 5.0) -> None:
+        if not self._closing:
+            self.final_status = self.status  # what the run's summary reports (ok / restarting / lost)
         self._closing = True
         if self._proc is not None:
             try:

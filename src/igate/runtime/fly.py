@@ -328,8 +328,12 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         # 4. embedder process and enrolment
         say("starting the embedder process")
         worker = EmbedderWorker.from_config(cfg, clock=clock)
-        # issue 18 item 3: a dead / restarted / lost embedder is an event, never silent
-        worker.on_event = lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind, "detail": detail})
+        # issue 18 item 3: a dead / restarted / lost embedder is an event and a console line, never silent
+        def _embedder_event(kind: str, detail: str) -> None:
+            run.write("events", {"t": clock.now(), "kind": kind, "detail": detail})
+            say(f"identity: {kind}: {detail}")
+
+        worker.on_event = _embedder_event
         worker.start(wait=True)
         say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
         face_detector = FaceDetector.from_config(cfg.perception)
@@ -625,12 +629,16 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
         if link is not None:
             summary.update({"video_reconnects": link.video_reconnects,
                             "link_rehandshakes": link.link_rehandshakes})
+            try:  # issue 18: spoofed-port drops, re-latches, heartbeat trips, evidence completions ...
+                summary["link"] = link.counters()
+            except Exception as e:  # never fail the shutdown on a counter
+                log.warning("shutdown: link counters unavailable: %s", e)
         if worker is not None:
             st = worker.stats
             summary["embedder"] = {"submissions": st.submissions, "results": st.results,
                                    "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
                                    "pending_replaced": st.pending_replaced,
                                    "restarts": getattr(worker, "restarts", 0),
-                                   "status": getattr(worker, "status", None)}
+                                   "status": getattr(worker, "final_status", None)}
         run.write_summary(summary)
         run.close()
