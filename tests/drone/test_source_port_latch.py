@@ -10,6 +10,8 @@ import dataclasses
 import socket
 import time
 
+import pytest
+
 from drone_h264_helpers import encode_frames, packetize
 from igate.clock import FakeClock
 from igate.drone.protocol import TelloState, format_state
@@ -93,9 +95,10 @@ def test_a_spoofed_low_battery_from_another_port_is_never_telemetry():
         assert link.counters()["state_relatches"] == 0
 
 
-def test_video_survives_an_encoder_restart_from_a_new_source_port():
+@pytest.mark.parametrize("receiver", ["thread", "process"])
+def test_video_survives_an_encoder_restart_from_a_new_source_port(receiver):
     faults = FaultConfig(encoder_restarts=(3.0,), new_port_after_restart=True)
-    with flight_rig(faults=faults, link_kw=dict(video_watchdog_s=2.0)) as (emu, link):
+    with flight_rig(faults=faults, link_kw=dict(video_watchdog_s=2.0, video_receiver=receiver)) as (emu, link):
         link.streamon()
         before = collect_frames(link, 5, timeout_s=10.0)
         assert len(before) == 5
@@ -107,5 +110,7 @@ def test_video_survives_an_encoder_restart_from_a_new_source_port():
         after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq)
         assert len(after) == 10, link.counters()
         c = link.counters()
-        assert link.video.source_port == ev["new_port"] and c["video_relatches"] == 1
+        if receiver == "thread":
+            assert link.video.source_port == ev["new_port"]
+        assert c["video_relatches"] == 1
         assert c["video_wrong_port"] >= 1 and link.video_reconnects >= 1
