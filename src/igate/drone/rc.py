@@ -230,6 +230,14 @@ class RcSender:
             self._t_heartbeat = self._clock.now() if t_s is None else float(t_s)
             self._hb_armed = True
 
+    def mirror_heartbeat(self, t_s: float | None) -> None:
+        """Take another process's heartbeat state: its time, or None = none yet (rule not armed)."""
+        with self._lock:
+            if t_s is None:
+                self._hb_armed = False
+            else:
+                self._t_heartbeat, self._hb_armed = float(t_s), True
+
     @property
     def t_heartbeat(self) -> float:
         return self._t_heartbeat

@@ -117,10 +117,7 @@ def _apply(sender: RcSender, snap: tuple[float, ...]) -> None:
         sender.resume()
     sender.suppress_transmit(bool(snap[_SUPPRESSED]))
     # The parent's heartbeat, not this child's set_setpoint(); 0 = none yet (the rule is not armed).
-    if snap[_HEARTBEAT] > 0:
-        sender.heartbeat(t_s=snap[_HEARTBEAT])
-    else:
-        sender._hb_armed = False  # _apply's set_setpoint() above must not arm it
+    sender.mirror_heartbeat(snap[_HEARTBEAT] if snap[_HEARTBEAT] > 0 else None)
 
 
 def _raise_priority(nice: int) -> None:
@@ -165,8 +162,8 @@ def _sender_main(spec: dict[str, Any], sock: socket.socket, arr: Any, conn: Any)
                       on_record=on_record, heartbeat_timeout_s=spec["heartbeat_timeout_s"],
                       on_heartbeat=on_heartbeat)
     first = shared.read()
-    if first is not None and first[_HEARTBEAT] > 0:
-        sender.heartbeat(t_s=first[_HEARTBEAT])
+    if first is not None:
+        sender.mirror_heartbeat(first[_HEARTBEAT] if first[_HEARTBEAT] > 0 else None)
     # Start on the parent's grid (a restarted child keeps the phase of the first one).
     pacer = DeadlinePacer(sender.period_s, start_s=float(spec["grid_start_s"]))
     pacer.advance(clock.now() - sender.period_s)  # skip the slots that passed while spawning
