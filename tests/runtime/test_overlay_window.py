@@ -79,6 +79,13 @@ def test_no_display_is_a_clear_error_not_an_abort(monkeypatch) -> None:
     assert ow._DISPLAY_OK is None
 
 
+def test_a_lost_or_restarting_embedder_is_said_on_the_overlay():
+    """Issue 18 item 3: never a silent loss of identity."""
+    assert not any("IDENTITY" in line for line in OverlayModel(identity_status="ok").status_lines())
+    assert any(line.startswith("IDENTITY LOST") for line in OverlayModel(identity_status="lost").status_lines())
+    assert any(line.startswith("IDENTITY DOWN") for line in OverlayModel(identity_status="restarting").status_lines())
+
+
 # --------------------------------------------------------------------------- a real window (Xvfb)
 
 from igate.runtime.overlay_window import fit_window  # noqa: E402

@@ -328,6 +328,12 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         # 4. embedder process and enrolment
         say("starting the embedder process")
         worker = EmbedderWorker.from_config(cfg, clock=clock)
+        # issue 18 item 3: a dead / restarted / lost embedder is an event and a console line, never silent
+        def _embedder_event(kind: str, detail: str) -> None:
+            run.write("events", {"t": clock.now(), "kind": kind, "detail": detail})
+            say(f"identity: {kind}: {detail}")
+
+        worker.on_event = _embedder_event
         worker.start(wait=True)
         say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
         face_detector = FaceDetector.from_config(cfg.perception)
@@ -392,6 +398,11 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             on_frame=ui.on_frame, on_step=ui.on_step,
         )
         rc._on_record = session.on_rc_record  # one commands row per transmission
+        if link is not None:  # issue 18 item 2: the sender went silent for a hung pipeline / resumed
+            rc.on_heartbeat = lambda silent, t: run.write("events", {
+                "t": t, "kind": "rc_heartbeat_lost" if silent else "rc_heartbeat_back",
+                "detail": "no setpoint from the pipeline: rc stopped, the Tello auto-lands 15 s later"
+                          if silent else "setpoints again: rc resumed"})
         if session_hook is not None:
             session_hook(session)
 
@@ -469,6 +480,8 @@ class _OperatorUi:
             p.on_step(session.run, now)
             cue = cue or p.cue_text(now)
         self.view.cue = cue
+        worker = getattr(getattr(session, "identity", None), "worker", None)
+        self.view.identity_status = str(getattr(worker, "status", ""))
         if self.window is not None:
             if self.view.seq != self._shown_seq:
                 key = self.window.show(self.view)
@@ -616,10 +629,16 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
         if link is not None:
             summary.update({"video_reconnects": link.video_reconnects,
                             "link_rehandshakes": link.link_rehandshakes})
+            try:  # issue 18: spoofed-port drops, re-latches, heartbeat trips, evidence completions ...
+                summary["link"] = link.counters()
+            except Exception as e:  # never fail the shutdown on a counter
+                log.warning("shutdown: link counters unavailable: %s", e)
         if worker is not None:
             st = worker.stats
             summary["embedder"] = {"submissions": st.submissions, "results": st.results,
                                    "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
-                                   "pending_replaced": st.pending_replaced}
+                                   "pending_replaced": st.pending_replaced,
+                                   "restarts": getattr(worker, "restarts", 0),
+                                   "status": getattr(worker, "final_status", None)}
         run.write_summary(summary)
         run.close()
