@@ -29,7 +29,7 @@ sentences:
   - {facts: follow_80,       accept: true,  topic: number, text: "Following the verified operator (similarity 96%) with the battery at 80%."}
   - {facts: follow_80,       accept: false, topic: number, text: "Following the verified operator for 12 seconds."}
   - {facts: search_50,       accept: false, topic: number, text: "Nothing was seen for 10 seconds, so the drone is searching."}
-  - {facts: search_50,       accept: true,  topic: number, text: "Nothing was seen, so the drone is searching with half of its charge, 50%, left."}
+  - {facts: search_50,       accept: true,  topic: number, text: "Nothing was seen, so the drone is searching with 50% of its charge left."}
   # --- thresholds --------------------------------------------------------------
   - {facts: failsafe_14,     accept: true,  topic: threshold, text: "Battery at 14% is below the 15% failsafe threshold, so the drone is landing."}
   - {facts: failsafe_14,     accept: false, topic: threshold, text: "Battery at 14% is below the 20% failsafe threshold, so the drone is landing."}

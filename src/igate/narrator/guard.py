@@ -1,35 +1,59 @@
-"""The fact guard: is a model sentence consistent with the facts the model was given?
+"""The fact guard: is every claim of a model sentence grounded in its decision's facts?
 
-A sentence is **accepted** only if every check below passes; the first failure
-is the rejection reason (logged; the template is logged instead).  Checks, in
-order:
+Grounding, not a blacklist.  A sentence is **accepted** only if every check below
+passes; the first failure is the rejection reason (logged in the narrator
+table's ``guard_reason``; the template sentence is logged instead).  Claim
+extraction is explicit: the sentence is tokenised into words, numbers (with the
+token after them as their unit) and punctuation, and
 
-1. form — non-empty, at most :data:`MAX_CHARS` characters, no control
+- every word must be in the closed vocabulary (:mod:`igate.narrator.lexicon`):
+  function words, negators, and the content words tied to a fact.  An invented
+  entity, place, object or unit ("runway", "camera", "15 feet", "ninety") has no
+  word there, so it cannot pass;
+- every content word is then checked against its fact by the claim checks below
+  (mode words → ``mode``/``prev_mode``, direction words → ``gesture``, battery
+  words → ``battery_pct`` vs ``failsafe_pct``, authorization words →
+  ``authorized``, numbers → the fact of their role, in the fact's unit);
+- every negator (not, no, never, n't, without, nothing, ...) must negate a
+  boolean fact that is false: the first fact-bearing word in its scope (up to the
+  next clause boundary) names the fact; a negation that negates nothing the facts
+  state is rejected.
+
+Checks, in order:
+
+0. form — non-empty, at most :data:`MAX_CHARS` characters, no control
    characters (a random-weight model emits raw bytes; a log line must not);
-2. numbers — every number must equal a fact *as written* (within the rounding its
+1. vocabulary — every word is in :data:`igate.narrator.lexicon.VOCABULARY`;
+   a number followed by a unit other than ``%``/``percent`` is rejected (the
+   facts hold no distance, speed or duration);
+2. negation scope (see above);
+3. whose hand — "the operator's gesture/hand/command" only when the operator
+   is authorized (otherwise the hand is nobody's the gate knows);
+4. numbers — every number must equal a fact *as written* (within the rounding its
    written decimals imply: "94" matches 94.4, "0.97" matches 0.968).  A number
    next to a role word must match *that* fact: battery/charge/power → battery_pct,
    threshold/failsafe/limit → failsafe_pct, similarity/score/cosine → similarity;
-   a bare number may match any fact.  Percent numbers may also match
-   ``similarity * 100``;
-3. battery claims — "low battery", "battery (is) low/critical/...", "running low
+   a number with a percent sign may match battery, threshold or
+   ``similarity * 100``; a bare number only the similarity (its unit: none);
+5. battery claims — "low battery", "battery (is) low/critical/...", "running low
    on power", "below the threshold" only when battery_pct ≤ failsafe_pct (the
    paper's "at or below" rule; its model wrote "low battery" at 94 %);
    "battery ok/fine/healthy/full", "above the threshold" only when above it;
-4. authorization — negative phrases (unauthorized, not verified, unrecognised,
+6. authorization — negative phrases (unauthorized, not verified, unrecognised,
    impostor, gate closed, ...) only when ``authorized`` is False; positive words
    (authorized, verified, recognised, gate open, ...) only when True.  Negatives
    are matched and removed first so "not verified" is never read as "verified";
-5. gesture — left/right/up/down/forward/back(ward)/center/centre must name
+7. gesture — left/right/up/down/forward/back(ward)/center/centre must name
    ``facts.gesture`` (idioms "back to", "right now", "right away", "left the" and
    "60% left" are not directions); a bare "gesture" needs a gesture label or a gesture mode;
-6. mode — words for hover, search, follow, gesture mode, failsafe, landing, link
+8. mode — words for hover, search, follow, gesture mode, failsafe, landing, link
    lost and stale video must describe ``facts.mode``; a mention cued as past
    ("from hover", "was following", "no longer searching", "hover ended") must
    describe ``facts.prev_mode`` instead.
 
 The reason code (``facts.reason``) is removed before checking, so a sentence may
-quote it.  Spelled-out numbers ("ninety-four") are not recognised — a known gap.
+quote it.  Spelled-out numbers ("ninety-four") are not in the vocabulary, so a
+sentence using one is rejected.
 """
 
 from __future__ import annotations
@@ -40,6 +64,7 @@ import unicodedata
 from dataclasses import dataclass
 
 from igate.narrator.facts import DecisionFacts
+from igate.narrator.lexicon import FOREIGN_UNITS, NEGATORS, in_vocabulary
 
 #: A log sentence longer than this is not "one sentence" (the template's longest is ~150).
 MAX_CHARS = 300
@@ -117,9 +142,8 @@ def _check_numbers(text: str, f: DecisionFacts) -> GuardVerdict:
                 have = "unknown" if value is None else _fmt(value)
                 return _reject(f"number_role: {tok.strip()} given for {role}, fact is {have}")
             continue
-        candidates = [f.battery_pct, f.failsafe_pct, f.similarity]
-        if is_pct:
-            candidates.append(sim_pct)
+        # A fact's value in the fact's unit: percentages carry "%", the cosine score none.
+        candidates = [f.battery_pct, f.failsafe_pct, sim_pct] if is_pct else [f.similarity]
         if not any(_matches(written, v) for v in candidates):
             return _reject(f"number_unmatched: {tok.strip()} is not a fact")
     return _ACCEPT
@@ -169,7 +193,7 @@ _NEG_AUTH = re.compile(
     r"\b(?:"
     r"un(?:authori[sz]ed|verified|recogni[sz]ed|authenticated|identified|known\s+(?:person|face|operator|user))"
     rf"|(?:not|never|no\s+longer|isn't|wasn't|is\s+not|was\s+not)\s+(?:been\s+|be\s+|yet\s+)?{_AUTH_VERB}"
-    r"|(?:impostor|imposter|stranger|intruder)s?"
+    r"|(?:impostor|imposter|stranger|intruder|bystander)s?|someone\s+else"
     r"|(?:authori[sz]ation|verification|identity|access|control)\s+(?:was\s+|is\s+|has\s+been\s+)?(?:lost|failed|denied|revoked|refused|rejected|withdrawn)"
     r"|(?:lost|losing|loses|failed|fails)\s+(?:the\s+)?(?:authori[sz]ation|verification)"
     r"|(?:operator|face|identity|person)\s+(?:was\s+|is\s+)?(?:rejected|denied)"
@@ -303,6 +327,130 @@ def _check_mode(text: str, f: DecisionFacts) -> GuardVerdict:
     return _ACCEPT
 
 
+
+# --------------------------------------------------------------------------- claim extraction
+
+# Words (with an optional 's or n't), numbers, "%", and clause punctuation.
+_CLAIM_TOKEN_RE = re.compile(r"\d+(?:\.\d+)?|[a-z]+(?:'[a-z]+)?|%|[,;:()\[\]!?]|\.(?!\d)")
+_NUM_RE = re.compile(r"^\d+(?:\.\d+)?$")
+
+
+def claim_tokens(text: str) -> list[str]:
+    """The sentence as the guard reads it: lower-case words, numbers, "%" and punctuation.
+
+    Hyphens and slashes split words ("stale-video" → stale, video; "km/h" → km, h).
+    """
+    return _CLAIM_TOKEN_RE.findall(text)
+
+
+def _base(word: str) -> str:
+    return word[:-2] if word.endswith("'s") else word
+
+
+def _check_vocabulary(tokens: list[str], f: DecisionFacts) -> GuardVerdict:
+    for i, tok in enumerate(tokens):
+        if _NUM_RE.match(tok):
+            nxt = tokens[i + 1] if i + 1 < len(tokens) else ""
+            if nxt in FOREIGN_UNITS:
+                return _reject(f"number_unit: '{tok} {nxt}' — the facts hold no quantity in {nxt!r}")
+            continue
+        if tok in _BARRIERS or tok == "%":
+            continue
+        if not (in_vocabulary(tok) or in_vocabulary(_base(tok))):
+            return _reject(f"ungrounded_word: {tok!r} is not in the narrator's vocabulary")
+    return _ACCEPT
+
+
+# A negator's scope ends at a clause boundary.
+_SCOPE_END = frozenset(",;:()[]!?.") | {"and", "but", "so", "because", "while", "or", "since", "as", "then", "yet"}
+_SCOPE_MAX = 6  # tokens; "is not yet been verified by the gate" needs 5
+
+_SCOPE_CONCEPTS: tuple[tuple[str, frozenset[str]], ...] = (
+    ("authorization", frozenset(
+        "verified authorized authorised recognized recognised authenticated identified enrolled "
+        "verification authorization authorisation".split())),
+    ("battery_low", frozenset("low lower critical critically depleted drained below under".split())),
+    ("battery_ok", frozenset("ok okay fine healthy good high full sufficient adequate normal above".split())),
+    ("gesture", frozenset({"gesture", "gestures", "command", "commands", "sign", "pose"}
+                          | {w for w in _GESTURE_WORDS})),
+    ("video", frozenset({"video", "frame", "frames"})),
+    ("link", frozenset({"link", "connection", "telemetry", "signal"})),
+    ("hover", frozenset("hover hovers hovering hovered stationary".split())),
+    ("search", frozenset("search searches searching searched sweep sweeps sweeping scan scans scanning".split())),
+    ("follow", frozenset("follow follows following followed tracking tracks tracked track".split())),
+    ("landing", frozenset("land lands landing landed".split())),
+    ("failsafe", frozenset({"failsafe"})),
+    ("presence", frozenset(
+        "seen visible view face faces operator operators person user pilot hand hands one".split())),
+)
+_CONCEPT_MODES = {
+    "hover": frozenset({"HOVER", "VIDEO_STALE"}), "search": frozenset({"SEARCH"}),
+    "follow": frozenset({"FACE_FOLLOW"}), "landing": frozenset({"BATTERY_FAILSAFE", "LINK_LOST"}),
+    "failsafe": frozenset({"BATTERY_FAILSAFE"}),
+}
+
+
+def _negation_holds(concept: str, word: str, f: DecisionFacts) -> bool:
+    """Is "not <concept>" true of ``f``?"""
+    if concept == "authorization":
+        return not f.authorized
+    if concept == "battery_low":
+        return f.battery_low is False
+    if concept == "battery_ok":
+        return f.battery_low is True
+    if concept == "gesture":
+        said = _GESTURE_WORDS.get(word)
+        return f.gesture is None if said is None else f.gesture != said
+    if concept == "video":  # "no new frame arrived": the stale-video hover
+        return f.mode == "VIDEO_STALE"
+    if concept == "link":
+        return f.mode == "LINK_LOST"
+    if concept == "presence":  # "nothing/no face is seen": the search sweep's condition
+        return f.mode == "SEARCH" or (concept == "presence" and word in ("operator", "one") and not f.authorized)
+    return f.mode not in _CONCEPT_MODES[concept]
+
+
+def _check_negations(tokens: list[str], f: DecisionFacts) -> GuardVerdict:
+    for i, tok in enumerate(tokens):
+        if tok not in NEGATORS:
+            continue
+        scope: list[str] = []
+        for nxt in tokens[i + 1:]:
+            if nxt in _SCOPE_END or len(scope) >= _SCOPE_MAX:
+                break
+            scope.append(nxt)
+        found = None
+        for w in scope:
+            w = _base(w)
+            for concept, words in _SCOPE_CONCEPTS:
+                if w in words:
+                    found = (concept, w)
+                    break
+            if found:
+                break
+        if found is None:
+            said = " ".join([tok, *scope]).strip()
+            return _reject(f"negation_unscoped: {said!r} negates nothing the facts state")
+        concept, w = found
+        if not _negation_holds(concept, w, f):
+            return _reject(f"negation_claim: {tok!r} negates {concept} ({w!r}), which the facts hold true")
+    return _ACCEPT
+
+
+# "the operator's gesture": the hand is the operator's only when the gate says so.
+_OPERATORS_HAND = re.compile(
+    r"\b(?:operator|pilot|user)'s\s+(?:[a-z]+\s+)?(?:gesture|gestures|hand|hands|command|commands|sign)\b"
+    r"|\b(?:gesture|gestures|hand|command|commands|sign)\s+(?:is\s+|was\s+)?(?:from|of|by)\s+the\s+(?:verified\s+|authori[sz]ed\s+)?(?:operator|pilot|user)\b"
+)
+
+
+def _check_whose_hand(text: str, f: DecisionFacts) -> GuardVerdict:
+    m = _OPERATORS_HAND.search(text)
+    if m and not f.authorized:
+        return _reject(f"hand_claim: {m.group(0)!r} but the operator is not authorized (the hand is unattributed)")
+    return _ACCEPT
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -323,7 +471,12 @@ def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
         code = re.escape(facts.reason.lower())
         text = re.sub(rf"(?<![\w.:-]){code}(?![\w:-]|\.\w)", " ", text)
     text = re.sub(r"\s+", " ", text)
-    for check in (_check_numbers, _check_battery):
+    tokens = claim_tokens(text)
+    for tcheck in (_check_vocabulary, _check_negations):
+        v = tcheck(tokens, facts)
+        if not v:
+            return v
+    for check in (_check_whose_hand, _check_numbers, _check_battery):
         v = check(text, facts)
         if not v:
             return v
