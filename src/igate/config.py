@@ -248,6 +248,8 @@ class NarratorConfig:
     n_threads: int = _f(1, int, "embedded/gguf: llama.cpp CPU threads", lo=1, hi=64)
     model_sha256: str = _f("", str, "gguf:PATH: pin the model's SHA-256 (hex); empty = no pin", nullable=True)
     openai_model: str = _f("", str, "openai:URL: the request's model name (e.g. an Ollama tag)", nullable=True)
+    # The model only chooses among true phrasings (GBNF grammar / JSON-schema enums; docs/narrator.md).
+    constrained: bool = _f(True, bool, "model backends: restrict output to phrasings built from the facts")
 
 
 @dataclass(frozen=True)

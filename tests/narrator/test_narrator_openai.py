@@ -125,7 +125,9 @@ def test_connection_refused_is_a_backend_error():
 
 
 def test_narrator_logs_true_sentences_and_replaces_false_ones(server, sink, make_facts):
-    with Narrator(sink=sink, backend=f"openai:{_base(server, 'ok')}", clock=SystemClock(), deadline_s=10) as n:
+    """Free text (constrained=False): the fact guard alone decides."""
+    with Narrator(sink=sink, backend=f"openai:{_base(server, 'ok')}", clock=SystemClock(), deadline_s=10,
+                  constrained=False) as n:
         n.observe(make_facts(battery_pct=94))
         (ok,) = sink.wait_for(1)
         server.content = "Battery low at 94%, so the drone hovers."
@@ -150,3 +152,27 @@ def test_narrator_logs_the_template_on_failures(server, sink, make_facts, kind, 
     assert row["timed_out"] is (kind == "slow") and row["guard_rejected"] is False
     st = n.stats()
     assert (st.timeouts, st.backend_errors) == ((1, 0) if kind == "slow" else (0, 1))
+
+
+def test_constrained_request_sends_a_json_schema_and_reads_the_slots_back(server, sink, make_facts):
+    from igate.narrator.phrasing import phrasebook
+
+    f = make_facts(battery_pct=94)
+    book = phrasebook(f)
+    server.content = json.dumps({"what": book.what[-1], "why": book.why[0], "detail": book.detail[-1]})
+    with Narrator(sink=sink, backend=f"openai:{_base(server, 'ok')}", clock=SystemClock(), deadline_s=10) as n:
+        n.observe(f)
+        (row,) = sink.wait_for(1)
+        # A server that ignores response_format and writes free text: rejected, template logged.
+        server.content = "The drone hovers over the runway."
+        n.observe(make_facts(battery_pct=94, mode="SEARCH"))
+        rows = sink.wait_for(2)
+    _, req = server.requests[0]
+    schema = req["response_format"]["json_schema"]["schema"]
+    assert req["response_format"]["type"] == "json_schema"
+    assert schema["properties"]["what"]["enum"] == list(book.what) and schema["required"] == ["what", "why", "detail"]
+    assert row["source"] == "model"
+    assert row["sentence"] == book.render(book.what[-1], book.why[0], book.detail[-1])
+    bad = rows[1]
+    assert bad["source"] == "template" and bad["guard_rejected"] is True
+    assert bad["guard_reason"].startswith("constraint:") and "runway" in bad["guard_reason"]

@@ -25,6 +25,7 @@ from typing import Any, Callable
 
 from igate.narrator.backend import Deadline
 from igate.narrator.errors import BackendError, BackendTimeout, ModelUnavailable
+from igate.narrator.phrasing import Phrasebook
 from igate.narrator.smollm import locate_smollm2, verify_model_file
 
 #: Prompt (~150 tokens) + 48 generated tokens fit easily; a model's own default
@@ -37,6 +38,8 @@ class LlamaCppBackend:
     """A GGUF chat model run by xllamacpp; the GGUF's own chat template formats the messages."""
 
     is_model = True
+    #: generate() takes ``constraint=``: a GBNF grammar restricts sampling to its phrasings.
+    supports_constraint = True
 
     def __init__(
         self,
@@ -91,7 +94,15 @@ class LlamaCppBackend:
             raise ModelUnavailable(f"xllamacpp could not load {str(path)!r}: {e}") from None
         self.model_path = Path(path)
 
-    def generate(self, messages: list[dict[str, str]], *, max_tokens: int, deadline: Deadline) -> str:
+    def generate(
+        self,
+        messages: list[dict[str, str]],
+        *,
+        max_tokens: int,
+        deadline: Deadline,
+        constraint: Phrasebook | None = None,
+    ) -> str:
+        """Stream a reply; with ``constraint`` llama.cpp samples only from its grammar."""
         if self._server is None:
             raise BackendError(f"{self.name}: generate() before load()")
         pieces: list[str] = []
@@ -122,6 +133,9 @@ class LlamaCppBackend:
             "stream": True,
             "cache_prompt": True,
         }
+        if constraint is not None:
+            # llama.cpp masks every token that would leave the grammar (server param "grammar").
+            request["grammar"] = constraint.gbnf()
         with self._lock:
             try:
                 self._server.handle_chat_completions(request, on_chunk)

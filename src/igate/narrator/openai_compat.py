@@ -16,6 +16,7 @@ from typing import Any
 
 from igate.narrator.backend import Deadline, parse_backend_spec
 from igate.narrator.errors import BackendError, BackendTimeout
+from igate.narrator.phrasing import Phrasebook
 
 #: A chat reply for one sentence is ~1 kB; anything past this is not a reply.
 MAX_REPLY_BYTES = 1 << 20
@@ -34,6 +35,8 @@ def chat_completions_url(url: str) -> str:
 
 class OpenAICompatBackend:
     is_model = True
+    #: generate() takes ``constraint=``: sent as ``response_format`` (a JSON schema of enums).
+    supports_constraint = True
 
     def __init__(self, url: str, *, model: str = "") -> None:
         parse_backend_spec("openai:" + url)  # validates the scheme; raises BackendSpecError
@@ -46,7 +49,14 @@ class OpenAICompatBackend:
         # Nothing to load; an unreachable server shows up as a BackendError per call.
         return None
 
-    def generate(self, messages: list[dict[str, str]], *, max_tokens: int, deadline: Deadline) -> str:
+    def generate(
+        self,
+        messages: list[dict[str, str]],
+        *,
+        max_tokens: int,
+        deadline: Deadline,
+        constraint: Phrasebook | None = None,
+    ) -> str:
         payload: dict[str, Any] = {
             "messages": messages,
             "max_tokens": int(max_tokens),
@@ -55,6 +65,10 @@ class OpenAICompatBackend:
         }
         if self.model:
             payload["model"] = self.model
+        if constraint is not None:
+            # Structured output (llama-server, Ollama, vLLM, OpenAI): the reply is a JSON object
+            # whose slots are enums of true clauses; a server that ignores it fails Phrasebook.parse.
+            payload["response_format"] = constraint.response_format()
         req = urllib.request.Request(
             self.url,
             data=json.dumps(payload).encode("utf-8"),

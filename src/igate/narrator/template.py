@@ -62,12 +62,18 @@ def _main_clause(f: DecisionFacts) -> str:
     if m == "VIDEO_STALE":
         return "No new video frame arrived in time, so the drone hovers"
     if m == "GESTURE":
+        if not f.authorized:
+            # The release hold (0.8 s): the mode is still GESTURE but the command is zero.
+            ignored = f"The {f.gesture} gesture is ignored and t" if f.gesture is not None else "T"
+            return f"{ignored}he drone stays still because {_operator(f)}"
         if f.gesture is None:
             return f"Gesture control continues because {_operator(f)}"
         if f.gesture in _MOTION:
             return f"The {f.gesture} gesture is admitted because {_operator(f)}, so the drone {_MOTION[f.gesture]}"
         return f"The {f.gesture} gesture is admitted because {_operator(f)}"
     if m == "FACE_FOLLOW":
+        if not f.authorized:
+            return f"Face following continues while {_operator(f)}"
         return f"The drone follows the face because {_operator(f)}"
     if m == "SEARCH":
         return "Nothing has been seen for a while, so the drone runs the search sweep"

@@ -16,6 +16,10 @@ Off the actuation path by construction:
   waited past it in the queue is not sent to the model at all — and the template
   sentence is logged instead (counted as a timeout).  A backend that ignores the
   deadline delays only the worker; control never waits for it;
+- with ``constrained`` (the default) and a backend that supports it, the model
+  may only choose among true phrasings (:mod:`igate.narrator.phrasing`: a GBNF
+  grammar in llama.cpp, a JSON schema on OpenAI-compatible endpoints); a reply
+  outside them is rejected (``constraint: ...``);
 - every model sentence passes the fact guard or is replaced by the template
   (the rejected text and the reason go to ``guard_reason``);
 - rows go to the ``sink`` given at construction (the run directory's
@@ -38,6 +42,7 @@ from igate.narrator.backend import Deadline, NarratorBackend, TemplateBackend, m
 from igate.narrator.errors import BackendError, BackendTimeout, FactsError, NarratorError
 from igate.narrator.facts import DecisionFacts
 from igate.narrator.guard import check_sentence
+from igate.narrator.phrasing import phrasebook
 from igate.narrator.prompt import build_messages, clean_reply
 from igate.narrator.template import template_sentence
 
@@ -91,6 +96,7 @@ class Narrator:
         max_tokens: int = 48,
         battery_bands_pct: Sequence[float] = (50.0, 25.0),
         battery_hysteresis_pct: float = 1.0,
+        constrained: bool = True,
         start: bool = True,
     ) -> None:
         if not callable(sink):
@@ -110,6 +116,7 @@ class Narrator:
         self._max_tokens = int(max_tokens)
         self._bands = tuple(sorted((float(b) for b in battery_bands_pct), reverse=True))
         self._hyst = float(battery_hysteresis_pct)
+        self._constrained = bool(constrained)
 
         self._cond = threading.Condition(threading.Lock())
         self._queue: deque[_Item] = deque()
@@ -136,7 +143,8 @@ class Narrator:
         )
         return cls(
             sink=sink, backend=backend, clock=clock, queue_size=n.queue_size,
-            deadline_s=n.deadline_s, max_tokens=n.max_tokens, **kw,
+            deadline_s=n.deadline_s, max_tokens=n.max_tokens,
+            constrained=getattr(n, "constrained", True), **kw,
         )
 
     # ------------------------------------------------------------------ control side
@@ -295,8 +303,19 @@ class Narrator:
             self._count("timeouts")
             return
         t0 = self._clock.now()
+        book = None
+        if self._constrained and getattr(self._backend, "supports_constraint", False):
+            book = phrasebook(item.facts)
+        extra: dict[str, Any] = {} if book is None else {"constraint": book}
+        max_tokens = self._max_tokens
+        if book is not None:
+            # The grammar bounds the length; a token is at least one character, so this
+            # cap can never cut a phrasing short (the deadline still bounds the time).
+            max_tokens = max(max_tokens, book.max_chars() + 8)
         try:
-            raw = self._backend.generate(build_messages(item.facts), max_tokens=self._max_tokens, deadline=deadline)
+            raw = self._backend.generate(
+                build_messages(item.facts), max_tokens=max_tokens, deadline=deadline, **extra
+            )
         except BackendTimeout as e:
             row["latency_ms"] = (self._clock.now() - t0) * 1000.0
             row["timed_out"] = True
@@ -320,7 +339,16 @@ class Narrator:
             row["guard_reason"] = "timeout: the backend returned after the deadline"
             self._count("timeouts")
             return
-        sentence = clean_reply(raw)
+        if book is not None:
+            chosen = book.parse(raw)
+            if chosen is None:
+                row["guard_rejected"] = True
+                row["guard_reason"] = _clip(f"constraint: the reply is not one of the offered phrasings; rejected: {raw!r}")
+                self._count("guard_rejections")
+                return
+            sentence = chosen
+        else:
+            sentence = clean_reply(raw)
         verdict = check_sentence(sentence, item.facts)
         if verdict:
             row["source"] = "model"
