@@ -418,6 +418,8 @@ def _check_negations(tokens: list[str], f: DecisionFacts) -> GuardVerdict:
         for nxt in tokens[i + 1:]:
             if nxt in _SCOPE_END or len(scope) >= _SCOPE_MAX:
                 break
+            if nxt in NEGATORS:  # "not not verified", "no ... never": no double negatives in a log
+                return _reject(f"double_negation: {tok!r} ... {nxt!r}")
             scope.append(nxt)
         found = None
         for w in scope:

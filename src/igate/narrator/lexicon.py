@@ -99,7 +99,7 @@ CONTENT_WORDS: frozenset[str] = frozenset(
         switched switches switching changed changes entered enters returned returns
         started starts stopped stops ended ends leaves left exited
         away toward towards pointed points pointing raised
-        reason code longer over makes make made force
+        reason code longer over makes make made force gives give giving
         previous previously last
         percent
         """.split()

@@ -1,0 +1,116 @@
+"""Build the narrator corpus: real decision facts from run directories, and each model's sentences.
+
+Not a test (pytest does not collect it).  Usage, from the worktree root:
+
+    PYTHONPATH=src python tests/narrator/data/make_corpus.py facts RUN_DIR... > facts.jsonl
+    PYTHONPATH=src python tests/narrator/data/make_corpus.py generate facts.jsonl MODEL=SPEC... > raw.jsonl
+
+``facts`` replays each run's ``decisions`` table (joined with ``frames.similarity``
+by ``seq``, carried forward as the gate's last score) through the narrator's own
+narratable-change filter, and keeps distinct decisions.  ``generate`` runs every
+model on every decision twice, free text and constrained (the phrasebook grammar),
+interleaved per decision so load affects all conditions alike, with a 30 s
+generation cap (the latency is measured, not cut at the 2 s deadline) and records
+the raw reply, the cleaned sentence and the latency.  The guard's verdict is *not*
+written: labels are given by hand (see README.md) before the guard is run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+from igate.clock import SystemClock
+from igate.narrator import DecisionFacts, Deadline, Narrator
+from igate.narrator.backend import make_backend
+from igate.narrator.phrasing import phrasebook
+from igate.narrator.prompt import build_messages, clean_reply
+
+
+def _float(x: str):
+    return None if x in ("", "None", "nan") else float(x)
+
+
+def facts_from_run(run: Path) -> list[dict]:
+    sims: dict[str, float | None] = {}
+    with open(run / "frames.csv", newline="") as fh:
+        for r in csv.DictReader(fh):
+            sims[r["seq"]] = _float(r.get("similarity", ""))
+    captured: list[DecisionFacts] = []
+
+    class _Capture(Narrator):  # the narrator's own change filter, without a worker
+        def __init__(self) -> None:
+            super().__init__(sink=lambda row: None, backend="template", start=False)
+
+    filt = _Capture()
+    last_sim = None
+    out = []
+    with open(run / "decisions.csv", newline="") as fh:
+        for r in csv.DictReader(fh):
+            s = sims.get(r["seq"])
+            if s is not None:
+                last_sim = s
+            f = DecisionFacts.from_mapping({
+                "t_s": float(r["t"]), "mode": r["mode"], "prev_mode": r["prev_mode"] or None,
+                "reason": r["reason"], "authorized": r["authorized"] in ("1", "True", "true"),
+                "similarity": None if last_sim is None else round(last_sim, 3),
+                "gesture": r["gesture"], "battery_pct": _float(r["battery_pct"]),
+                "failsafe_pct": float(r["failsafe_threshold_pct"]),
+            })
+            before = filt.stats().enqueued
+            filt.observe(f)
+            if filt.stats().enqueued > before:
+                out.append(f)
+    return [dict(f.to_dict(), run=run.name) for f in out]
+
+
+def cmd_facts(runs: list[str]) -> None:
+    seen = set()
+    for run in runs:
+        for d in facts_from_run(Path(run)):
+            key = tuple((k, v) for k, v in d.items() if k not in ("t_s", "run"))
+            if key in seen:
+                continue
+            seen.add(key)
+            print(json.dumps(d))
+
+
+def cmd_generate(facts_file: str, models: list[str]) -> None:
+    rows = [json.loads(line) for line in open(facts_file)]
+    backends = {}
+    for m in models:
+        name, spec = m.split("=", 1)
+        b = make_backend(spec)
+        b.load()
+        backends[name] = b
+    clock = SystemClock()
+    with open("/proc/loadavg") as fh:
+        print(json.dumps({"meta": "start", "loadavg": fh.read().split()[:3]}), file=sys.stderr)
+    for i, d in enumerate(rows):
+        f = DecisionFacts.from_mapping({k: v for k, v in d.items() if k != "run"})
+        for name, b in backends.items():
+            for condition in ("free", "constrained"):
+                book = phrasebook(f) if condition == "constrained" else None
+                kw = {} if book is None else {"constraint": book}
+                t0 = time.perf_counter()
+                raw = b.generate(build_messages(f), max_tokens=48 if book is None else max(48, book.max_chars() + 8),
+                                 deadline=Deadline(clock, clock.now() + 30.0), **kw)
+                ms = (time.perf_counter() - t0) * 1000.0
+                sentence = clean_reply(raw) if book is None else (book.parse(raw) or clean_reply(raw))
+                print(json.dumps({"id": f"{i:03d}-{name}-{condition}", "facts_id": i, "model": name,
+                                  "condition": condition, "facts": d, "raw": raw, "sentence": sentence,
+                                  "latency_ms": round(ms, 1)}), flush=True)
+    with open("/proc/loadavg") as fh:
+        print(json.dumps({"meta": "end", "loadavg": fh.read().split()[:3]}), file=sys.stderr)
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 3 or sys.argv[1] not in ("facts", "generate"):
+        sys.exit("usage: make_corpus.py facts RUN_DIR... | generate FACTS.jsonl NAME=SPEC...")
+    if sys.argv[1] == "facts":
+        cmd_facts(sys.argv[2:])
+    else:
+        cmd_generate(sys.argv[2], sys.argv[3:])
