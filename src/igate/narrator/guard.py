@@ -34,7 +34,8 @@ Checks, in order:
    next to a role word must match *that* fact: battery/charge/power → battery_pct,
    threshold/failsafe/limit → failsafe_pct, similarity/score/cosine → similarity;
    a number with a percent sign may match battery, threshold or
-   ``similarity * 100``; a bare number only the similarity (its unit: none);
+   ``similarity * 100``; a bare decimal only the similarity (its unit: none); a
+   bare whole number ("mode 1") is never a fact;
 5. battery claims — "low battery", "battery (is) low/critical/...", "running low
    on power", "below the threshold" only when battery_pct ≤ failsafe_pct (the
    paper's "at or below" rule; its model wrote "low battery" at 94 %);
@@ -142,7 +143,10 @@ def _check_numbers(text: str, f: DecisionFacts) -> GuardVerdict:
                 have = "unknown" if value is None else _fmt(value)
                 return _reject(f"number_role: {tok.strip()} given for {role}, fact is {have}")
             continue
-        # A fact's value in the fact's unit: percentages carry "%", the cosine score none.
+        # A fact's value in the fact's unit: percentages carry "%", the cosine score none —
+        # and a bare whole number ("mode 1", "step 2") is a count or a label, never the score.
+        if not is_pct and "." not in written:
+            return _reject(f"number_unmatched: {tok.strip()} has no unit and no role word; not a fact")
         candidates = [f.battery_pct, f.failsafe_pct, sim_pct] if is_pct else [f.similarity]
         if not any(_matches(written, v) for v in candidates):
             return _reject(f"number_unmatched: {tok.strip()} is not a fact")

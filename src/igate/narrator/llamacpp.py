@@ -32,6 +32,8 @@ from igate.narrator.smollm import locate_smollm2, verify_model_file
 #: (32 k for Qwen2.5) would allocate a KV cache hundreds of MB large for nothing.
 DEFAULT_N_CTX = 1024
 SEED = 42
+#: Free text ends at the first sentence end (the guard sees only that sentence anyway).
+FREE_TEXT_STOP = (". ", ".\n", "! ", "? ")
 
 
 class LlamaCppBackend:
@@ -136,6 +138,10 @@ class LlamaCppBackend:
         if constraint is not None:
             # llama.cpp masks every token that would leave the grammar (server param "grammar").
             request["grammar"] = constraint.gbnf()
+        else:
+            # Only the first sentence is kept (prompt.clean_reply): stop there instead of
+            # spending the deadline on more.  ". " never matches inside "0.97".
+            request["stop"] = list(FREE_TEXT_STOP)
         with self._lock:
             try:
                 self._server.handle_chat_completions(request, on_chunk)

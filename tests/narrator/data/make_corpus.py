@@ -4,12 +4,13 @@ Not a test (pytest does not collect it).  Usage, from the worktree root:
 
     PYTHONPATH=src python tests/narrator/data/make_corpus.py facts RUN_DIR... > facts.jsonl
     PYTHONPATH=src python tests/narrator/data/make_corpus.py generate facts.jsonl MODEL=SPEC... > raw.jsonl
+    PYTHONPATH=src python tests/narrator/data/make_corpus.py score corpus.jsonl   # after labelling
 
 ``facts`` replays each run's ``decisions`` table (joined with ``frames.similarity``
 by ``seq``, carried forward as the gate's last score) through the narrator's own
 narratable-change filter, and keeps distinct decisions.  ``generate`` runs every
 model on every decision twice, free text and constrained (the phrasebook grammar),
-interleaved per decision so load affects all conditions alike, with a 30 s
+interleaved per decision so load affects all conditions alike, with a 60 s
 generation cap (the latency is measured, not cut at the 2 s deadline) and records
 the raw reply, the cleaned sentence and the latency.  The guard's verdict is *not*
 written: labels are given by hand (see README.md) before the guard is run.
@@ -26,8 +27,12 @@ from pathlib import Path
 from igate.clock import SystemClock
 from igate.narrator import DecisionFacts, Deadline, Narrator
 from igate.narrator.backend import make_backend
+from igate.narrator.errors import BackendTimeout
 from igate.narrator.phrasing import phrasebook
 from igate.narrator.prompt import build_messages, clean_reply
+
+
+CAP_S = 60.0  # per generation: long enough to measure, short enough to finish
 
 
 def _float(x: str):
@@ -80,6 +85,10 @@ def cmd_facts(runs: list[str]) -> None:
 
 def cmd_generate(facts_file: str, models: list[str]) -> None:
     rows = [json.loads(line) for line in open(facts_file)]
+    shard = [m for m in models if m.startswith("shard=")]  # shard=K/N: every N-th decision from K
+    start = [int(m.split("=")[1]) for m in models if m.startswith("from=")]  # resume at decision K
+    models = [m for m in models if not m.startswith(("shard=", "from="))]
+    k, n = (int(x) for x in shard[0].split("=")[1].split("/")) if shard else (0, 1)
     backends = {}
     for m in models:
         name, spec = m.split("=", 1)
@@ -90,27 +99,79 @@ def cmd_generate(facts_file: str, models: list[str]) -> None:
     with open("/proc/loadavg") as fh:
         print(json.dumps({"meta": "start", "loadavg": fh.read().split()[:3]}), file=sys.stderr)
     for i, d in enumerate(rows):
+        if i % n != k or (start and i < start[0]):
+            continue
         f = DecisionFacts.from_mapping({k: v for k, v in d.items() if k != "run"})
         for name, b in backends.items():
             for condition in ("free", "constrained"):
                 book = phrasebook(f) if condition == "constrained" else None
                 kw = {} if book is None else {"constraint": book}
                 t0 = time.perf_counter()
-                raw = b.generate(build_messages(f), max_tokens=48 if book is None else max(48, book.max_chars() + 8),
-                                 deadline=Deadline(clock, clock.now() + 30.0), **kw)
+                timed_out = False
+                try:
+                    raw = b.generate(build_messages(f), max_tokens=48 if book is None else max(48, book.max_chars() + 8),
+                                     deadline=Deadline(clock, clock.now() + CAP_S), **kw)
+                except BackendTimeout as e:  # counted, not a sentence (the narrator logs the template)
+                    raw, timed_out = e.partial_text, True
                 ms = (time.perf_counter() - t0) * 1000.0
                 sentence = clean_reply(raw) if book is None else (book.parse(raw) or clean_reply(raw))
                 print(json.dumps({"id": f"{i:03d}-{name}-{condition}", "facts_id": i, "model": name,
                                   "condition": condition, "facts": d, "raw": raw, "sentence": sentence,
-                                  "latency_ms": round(ms, 1)}), flush=True)
+                                  "latency_ms": round(ms, 1), "timed_out": timed_out}), flush=True)
     with open("/proc/loadavg") as fh:
         print(json.dumps({"meta": "end", "loadavg": fh.read().split()[:3]}), file=sys.stderr)
 
 
+def score(rows: list[dict], *, deadline_ms: float = 2000.0) -> dict[tuple[str, str], dict]:
+    """Per (model, condition): the guard against the hand labels, and latency."""
+    import statistics
+
+    from igate.narrator import check_sentence
+
+    out: dict[tuple[str, str], dict] = {}
+    for key in sorted({(r["model"], r["condition"]) for r in rows}):
+        sub = [r for r in rows if (r["model"], r["condition"]) == key]
+        kept_correct = kept_wrong = n_correct = n_wrong = 0
+        for r in sub:
+            f = DecisionFacts.from_mapping({k: v for k, v in r["facts"].items() if k != "run"})
+            kept = bool(check_sentence(r["sentence"], f))
+            if r["label"] == "correct":
+                n_correct += 1
+                kept_correct += kept
+            else:
+                n_wrong += 1
+                kept_wrong += kept
+        lat = sorted(r["latency_ms"] for r in sub)
+        p95 = lat[min(len(lat) - 1, int(round(0.95 * (len(lat) - 1))))]
+        out[key] = {
+            "n": len(sub), "correct": n_correct, "wrong": n_wrong,
+            "hallucinated_kept": kept_wrong, "correct_kept": kept_correct,
+            "correct_kept_frac": (kept_correct / n_correct) if n_correct else None,
+            "latency_median_ms": statistics.median(lat), "latency_p95_ms": p95,
+            "within_deadline_frac": sum(x <= deadline_ms for x in lat) / len(lat),
+            # what a user's log would show: model sentences that are both kept and correct
+            "logged_model_frac": kept_correct / len(sub),
+        }
+    return out
+
+
+def cmd_score(corpus: str) -> None:
+    rows = [json.loads(line) for line in open(corpus) if line.strip()]
+    print("| model | condition | n | labelled correct | hallucinated kept | correct kept | "
+          "latency median / p95 (ms) | within 2 s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for (model, cond), m in score(rows).items():
+        frac = "—" if m["correct_kept_frac"] is None else f"{m['correct_kept']}/{m['correct']} ({100 * m['correct_kept_frac']:.0f}%)"
+        print(f"| {model} | {cond} | {m['n']} | {m['correct']} | {m['hallucinated_kept']}/{m['wrong']} | {frac} | "
+              f"{m['latency_median_ms']:.0f} / {m['latency_p95_ms']:.0f} | {100 * m['within_deadline_frac']:.0f}% |")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) < 3 or sys.argv[1] not in ("facts", "generate"):
-        sys.exit("usage: make_corpus.py facts RUN_DIR... | generate FACTS.jsonl NAME=SPEC...")
+    if len(sys.argv) < 3 or sys.argv[1] not in ("facts", "generate", "score"):
+        sys.exit("usage: make_corpus.py facts RUN_DIR... | generate FACTS.jsonl NAME=SPEC... | score CORPUS.jsonl")
     if sys.argv[1] == "facts":
         cmd_facts(sys.argv[2:])
-    else:
+    elif sys.argv[1] == "generate":
         cmd_generate(sys.argv[2], sys.argv[3:])
+    else:
+        cmd_score(sys.argv[2])
