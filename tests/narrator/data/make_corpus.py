@@ -5,6 +5,7 @@ Not a test (pytest does not collect it).  Usage, from the worktree root:
     PYTHONPATH=src python tests/narrator/data/make_corpus.py facts RUN_DIR... > facts.jsonl
     PYTHONPATH=src python tests/narrator/data/make_corpus.py generate facts.jsonl MODEL=SPEC... > raw.jsonl
     PYTHONPATH=src python tests/narrator/data/make_corpus.py score corpus.jsonl   # after labelling
+    PYTHONPATH=src python tests/narrator/data/make_corpus.py latency facts.jsonl embedded 20
 
 ``facts`` replays each run's ``decisions`` table (joined with ``frames.similarity``
 by ``seq``, carried forward as the gate's last score) through the narrator's own
@@ -122,6 +123,61 @@ def cmd_generate(facts_file: str, models: list[str]) -> None:
         print(json.dumps({"meta": "end", "loadavg": fh.read().split()[:3]}), file=sys.stderr)
 
 
+def cmd_latency(facts_file: str, spec: str, repeats: int) -> None:
+    """One model, one process: free vs grammar vs JSON schema, interleaved per decision."""
+    import statistics
+
+    rows = [json.loads(line) for line in open(facts_file)]
+    b = make_backend(spec)
+    b.load()
+    clock = SystemClock()
+    with open("/proc/loadavg") as fh:
+        load0 = fh.read().split()[:3]
+    times: dict[str, list[float]] = {"free": [], "grammar": [], "json_schema": []}
+    for d in rows[: max(1, repeats)]:
+        f = DecisionFacts.from_mapping({k: v for k, v in d.items() if k != "run"})
+        book = phrasebook(f)
+        for cond in times:
+            t0 = time.perf_counter()
+            msgs = build_messages(f)
+            if cond == "free":
+                b.generate(msgs, max_tokens=48, deadline=Deadline(clock, clock.now() + CAP_S))
+            elif cond == "grammar":
+                b.generate(msgs, max_tokens=max(48, book.max_chars() + 8),
+                           deadline=Deadline(clock, clock.now() + CAP_S), constraint=book)
+            else:  # what an OpenAI-compatible llama-server does with response_format
+                _json_schema_generate(b, msgs, book)
+            times[cond].append((time.perf_counter() - t0) * 1000.0)
+    with open("/proc/loadavg") as fh:
+        load1 = fh.read().split()[:3]
+    print(f"loadavg before {load0}, after {load1}; n={len(times['free'])} decisions")
+    base = statistics.median(times["free"])
+    for cond, xs in times.items():
+        xs = sorted(xs)
+        p95 = xs[min(len(xs) - 1, int(round(0.95 * (len(xs) - 1))))]
+        med = statistics.median(xs)
+        print(f"| {cond} | {med:.0f} | {p95:.0f} | {100 * sum(x <= 2000 for x in xs) / len(xs):.0f}% | {med / base:.2f} |")
+
+
+def _json_schema_generate(b, msgs, book) -> str:
+    out: list[str] = []
+
+    def cb(chunk):
+        if isinstance(chunk, dict):
+            for c in chunk.get("choices") or ():
+                piece = (c.get("delta") or {}).get("content")
+                if piece:
+                    out.append(piece)
+        return False
+
+    b._server.handle_chat_completions(
+        {"messages": msgs, "max_tokens": 256, "temperature": 0.0, "stream": True,
+         "response_format": book.response_format()}, cb)
+    text = "".join(out)
+    assert book.parse(text) is not None, text
+    return text
+
+
 def score(rows: list[dict], *, deadline_ms: float = 2000.0) -> dict[tuple[str, str], dict]:
     """Per (model, condition): the guard against the hand labels, and latency."""
     import statistics
@@ -167,6 +223,9 @@ def cmd_score(corpus: str) -> None:
 
 
 if __name__ == "__main__":
+    if len(sys.argv) >= 4 and sys.argv[1] == "latency":
+        cmd_latency(sys.argv[2], sys.argv[3], int(sys.argv[4]) if len(sys.argv) > 4 else 20)
+        sys.exit(0)
     if len(sys.argv) < 3 or sys.argv[1] not in ("facts", "generate", "score"):
         sys.exit("usage: make_corpus.py facts RUN_DIR... | generate FACTS.jsonl NAME=SPEC... | score CORPUS.jsonl")
     if sys.argv[1] == "facts":
