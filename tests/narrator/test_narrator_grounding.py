@@ -315,3 +315,28 @@ def test_a_slow_or_failing_constrained_model_never_delays_a_decision(sink, fail)
     assert first["source"] == "template" and first["sentence"] == template_sentence(f)
     assert first["guard_reason"].startswith("backend_error" if fail else "timeout")
     assert backend.constraints[0] is not None and backend.constraints[0].what == phrasebook(f).what
+
+
+def test_whose_hand_follows_the_gate():
+    closed = _real(lambda f: f.mode == "HOVER" and not f.authorized and f.gesture is not None)
+    opened = _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture is not None)
+    v = check_sentence(f"The operator's {closed.gesture} gesture is ignored, so the drone hovers.", closed)
+    assert not v and v.reason.startswith("hand_claim")
+    assert not check_sentence(f"The {closed.gesture} gesture from the operator is ignored.", closed)
+    assert check_sentence(f"The {closed.gesture} gesture is ignored because the operator is not verified.", closed)
+    assert check_sentence(f"The operator's {opened.gesture} gesture is admitted.", opened)
+
+
+def test_motion_claims_need_a_motion_command():
+    ignored = _real(lambda f: f.mode == "HOVER" and not f.authorized and f.gesture not in (None, "CENTER"))
+    d = ignored.gesture.lower()
+    # The direction word names the gesture it saw, but the gate is closed: no command, no motion.
+    v = check_sentence(f"The drone moves {d}.", ignored)
+    assert not v and v.reason.startswith("motion_claim")
+    assert check_sentence(f"The {ignored.gesture} gesture is ignored and the drone stays still.", ignored)
+    moving = _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture == "UP")
+    assert check_sentence("The drone climbs on the verified operator's UP gesture.", moving)
+    assert not check_sentence("The drone descends on the verified operator's gesture.", moving)
+    assert not check_sentence("The drone stays still while the operator is verified.", moving)
+    center = _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture == "CENTER")
+    assert not check_sentence("The CENTER gesture moves the drone.", center)

@@ -50,7 +50,9 @@ Checks, in order:
 8. mode — words for hover, search, follow, gesture mode, failsafe, landing, link
    lost and stale video must describe ``facts.mode``; a mention cued as past
    ("from hover", "was following", "no longer searching", "hover ended") must
-   describe ``facts.prev_mode`` instead.
+   describe ``facts.prev_mode`` instead;
+9. motion — "moves/flies/climbs" only when a command moves the drone (an
+   admitted non-CENTER gesture, following, the sweep); "stays still" only when not.
 
 The reason code (``facts.reason``) is removed before checking, so a sentence may
 quote it.  Spelled-out numbers ("ninety-four") are not in the vocabulary, so a
@@ -457,6 +459,38 @@ def _check_whose_hand(text: str, f: DecisionFacts) -> GuardVerdict:
     return _ACCEPT
 
 
+
+# --------------------------------------------------------------------------- motion
+
+# A motion verb claims a non-zero command: only an admitted motion gesture (GESTURE mode,
+# operator authorized, not CENTER) moves the drone in a direction; following and the sweep
+# move it too, without one.  Stillness is the converse.
+_MOTION_RE = re.compile(
+    r"\b(?:moves?|moving|moved|flies|fly|flying|climbs?|climbing|descends?|descending)\b"
+)
+_STILL_RE = re.compile(r"\b(?:stays?|staying|remains?|holds?|holding|keeps?|keeping)\s+still\b")
+_MOTION_GESTURES = frozenset({"LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK"})
+
+
+def _moving(f: DecisionFacts) -> bool:
+    return (f.mode == "GESTURE" and f.authorized and f.gesture in _MOTION_GESTURES) or f.mode in (
+        "FACE_FOLLOW", "SEARCH")
+
+
+def _check_motion(text: str, f: DecisionFacts) -> GuardVerdict:
+    m = _MOTION_RE.search(text)
+    if m and not _moving(f):
+        return _reject(f"motion_claim: {m.group(0)!r} but no motion command is given in {f.mode}")
+    if m and m.group(0).startswith("climb") and f.mode == "GESTURE" and f.gesture != "UP":
+        return _reject(f"motion_claim: {m.group(0)!r} but the gesture is {f.gesture}")
+    if m and m.group(0).startswith("descend") and f.mode == "GESTURE" and f.gesture != "DOWN":
+        return _reject(f"motion_claim: {m.group(0)!r} but the gesture is {f.gesture}")
+    m = _STILL_RE.search(text)
+    if m and _moving(f):
+        return _reject(f"motion_claim: {m.group(0)!r} but the drone is moving ({f.mode}, {f.gesture})")
+    return _ACCEPT
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -489,7 +523,7 @@ def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
     v, text = _check_authorization(text, facts)
     if not v:
         return v
-    for check in (_check_gesture, _check_mode):
+    for check in (_check_gesture, _check_mode, _check_motion):
         v = check(text, facts)
         if not v:
             return v
