@@ -340,3 +340,41 @@ def test_motion_claims_need_a_motion_command():
     assert not check_sentence("The drone stays still while the operator is verified.", moving)
     center = _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture == "CENTER")
     assert not check_sentence("The CENTER gesture moves the drone.", center)
+
+
+def _closed():
+    return _real(lambda f: f.mode == "HOVER" and not f.authorized and f.gesture is not None and f.battery_pct is not None)
+
+
+def _admitted():
+    return _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture is not None)
+
+
+FALSE_USES = [  # (which real decision, sentence, the check that must catch it)
+    (_closed, lambda f: f"The {f.gesture} gesture is admitted.", "gesture_claim"),
+    (_closed, lambda f: f"The {f.gesture} gesture is accepted, so the drone hovers.", "gesture_claim"),
+    (_admitted, lambda f: f"The {f.gesture} gesture is ignored.", "gesture_claim"),
+    (_admitted, lambda f: "The command is denied.", "gesture_claim"),
+    (_closed, lambda f: "The operator holds the drone.", "ungrounded_use"),
+    (lambda: _real(lambda f: f.mode == "FACE_FOLLOW"), lambda f: "The drone follows the hand.", "mode_claim"),
+    (_closed, lambda f: f"The drone hovers because the battery is at {f.battery_pct:.0f}%.", "cause_claim"),
+    (_closed, lambda f: f"The battery is at {f.battery_pct:.0f}%, so the drone hovers.", "cause_claim"),
+    (_closed, lambda f: "The drone hovers since the battery is fine.", "cause_claim"),
+]
+
+
+@pytest.mark.parametrize("k", range(len(FALSE_USES)))
+def test_false_uses_and_causes_are_rejected(k):
+    pick, write, check = FALSE_USES[k]
+    f = pick()
+    v = check_sentence(write(f), f)
+    assert not v and v.reason.startswith(check), (write(f), v.reason)
+
+
+def test_a_plain_word_reason_code_hides_no_claim():
+    """Reason "gesture" is removed where quoted as the code, not wherever the word occurs."""
+    f = _admitted()
+    assert f.reason == "gesture"
+    assert check_sentence(template_sentence(f), f)  # "... (reason gesture)."
+    v = check_sentence("The gesture is rejected.", f)
+    assert not v and v.reason.startswith("gesture_claim")

@@ -52,7 +52,11 @@ Checks, in order:
    ("from hover", "was following", "no longer searching", "hover ended") must
    describe ``facts.prev_mode`` instead;
 9. motion — "moves/flies/climbs" only when a command moves the drone (an
-   admitted non-CENTER gesture, following, the sweep); "stays still" only when not.
+   admitted non-CENTER gesture, following, the sweep); "stays still" only when not;
+10. uses and causes — "admitted/accepted" only for an admitted gesture (GESTURE,
+   authorized), "ignored" only otherwise; "hold" only as holding position;
+   following follows a face, not a hand; the battery as a cause ("because the
+   battery …", "battery at 14%, so …") only in the battery failsafe.
 
 The reason code (``facts.reason``) is removed before checking, so a sentence may
 quote it.  Spelled-out numbers ("ninety-four") are not in the vocabulary, so a
@@ -491,6 +495,63 @@ def _check_motion(text: str, f: DecisionFacts) -> GuardVerdict:
     return _ACCEPT
 
 
+
+# --------------------------------------------------------------------------- causes and uses
+
+_ADMIT_RE = re.compile(r"\b(?:admitted|admits|accepted|accepts|obeys|obeyed|executes|executed|carried\s+out|acted\s+on)\b")
+_IGNORE_RE = re.compile(
+    r"\b(?:ignored|ignores|ignoring)\b|\b(?:gestures?|commands?|sign)\s+(?:is\s+|was\s+)?(?:rejected|denied)\b"
+)
+# "hold" only as the hover: "holds its position", "holds still", "holds in place".
+_HOLD_RE = re.compile(r"\bhold(?:s|ing)?\b(?!\s+(?:its\s+|the\s+)?(?:position|still|place|in\s+place))")
+_FOLLOW_HAND_RE = re.compile(
+    r"\b(?:follow|follows|following|followed|tracks|tracking|tracked)\s+(?:the\s+|a\s+)?(?:[a-z]+'s\s+)?(?:[a-z]+\s+)?(?:hands?|gestures?)\b"
+)
+_CAUSE_AFTER = frozenset({"because", "since", "due"})
+_CAUSE_BEFORE = frozenset({"so", "therefore", "hence", "thus"})
+_CLAUSE_END = frozenset(",;:()[]!?.") | {"and", "but", "while", "because", "so", "or"}
+_BATTERY_CAUSE = frozenset("battery charge power threshold failsafe fail safe low".split())
+
+
+def _check_uses(text: str, tokens: list[str], f: DecisionFacts) -> GuardVerdict:
+    admitted = f.mode == "GESTURE" and f.authorized and f.gesture is not None
+    m = _ADMIT_RE.search(text)
+    if m and not admitted:
+        return _reject(f"gesture_claim: {m.group(0)!r} but no gesture is admitted ({f.mode}, authorized={f.authorized})")
+    m = _IGNORE_RE.search(text)
+    if m and admitted:
+        return _reject(f"gesture_claim: {m.group(0)!r} but the {f.gesture} gesture is admitted")
+    m = _HOLD_RE.search(text)
+    if m:
+        return _reject(f"ungrounded_use: {m.group(0)!r} other than holding position")
+    m = _FOLLOW_HAND_RE.search(text)
+    if m:
+        return _reject(f"mode_claim: {m.group(0)!r} — following follows a face, not a hand")
+    # A battery cause ("because the battery ...", "battery at 14%, so ...") only for the failsafe.
+    if f.mode != "BATTERY_FAILSAFE":
+        for i, tok in enumerate(tokens):
+            if tok in _CAUSE_AFTER:
+                span = []
+                for t in tokens[i + 1:]:
+                    if t in _CLAUSE_END:
+                        break
+                    span.append(t)
+            elif tok in _CAUSE_BEFORE:
+                span = []
+                j = i - 1
+                if j >= 0 and tokens[j] == ",":
+                    j -= 1
+                while j >= 0 and tokens[j] not in _CLAUSE_END:
+                    span.append(tokens[j])
+                    j -= 1
+            else:
+                continue
+            hit = next((t for t in span if t in _BATTERY_CAUSE), None)
+            if hit is not None:
+                return _reject(f"cause_claim: the battery ({hit!r}) is given as a cause but the mode is {f.mode}")
+    return _ACCEPT
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -507,9 +568,14 @@ def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
         return _reject("form: control characters in the sentence")
     text = " " + s.lower().replace("\u2019", "'") + " "
     if facts.reason:
-        # Whole code only: a code "n" must not delete every "n" in the sentence.
+        # Whole code only: a code "n" must not delete every "n" in the sentence.  A code that
+        # is a plain word ("gesture", "hold") is removed only where it is quoted as the code
+        # ("reason gesture", "(gesture)"): elsewhere it is a word with a claim to check.
         code = re.escape(facts.reason.lower())
-        text = re.sub(rf"(?<![\w.:-]){code}(?![\w:-]|\.\w)", " ", text)
+        if re.fullmatch(r"[a-z]+", facts.reason.lower()):
+            text = re.sub(rf"(\breason\s+(?:code\s+)?|\(\s*){code}\b", r"\1", text)
+        else:
+            text = re.sub(rf"(?<![\w.:-]){code}(?![\w:-]|\.\w)", " ", text)
     text = re.sub(r"\s+", " ", text)
     tokens = claim_tokens(text)
     for tcheck in (_check_vocabulary, _check_negations):
@@ -527,4 +593,7 @@ def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
         v = check(text, facts)
         if not v:
             return v
+    v = _check_uses(text, tokens, facts)
+    if not v:
+        return v
     return _ACCEPT
