@@ -360,6 +360,15 @@ FALSE_USES = [  # (which real decision, sentence, the check that must catch it)
     (_closed, lambda f: f"The drone hovers because the battery is at {f.battery_pct:.0f}%.", "cause_claim"),
     (_closed, lambda f: f"The battery is at {f.battery_pct:.0f}%, so the drone hovers.", "cause_claim"),
     (_closed, lambda f: "The drone hovers since the battery is fine.", "cause_claim"),
+    (_closed, lambda f: "The similarity is high, but the drone hovers.", "similarity_claim"),
+    (_closed, lambda f: "The face is a good match.", "similarity_claim"),
+    (_admitted, lambda f: "The similarity is low.", "similarity_claim"),
+    (_admitted, lambda f: "The operator is verified and the face is unknown.", "authorization_claim"),
+    (_closed, lambda f: "The battery is full.", "battery_claim"),
+    (_closed, lambda f: "The drone hovers and the operator is in view.", "presence_claim"),
+    (_closed, lambda f: f"The operator shows a {f.gesture} gesture.", "hand_claim"),
+    (lambda: _real(lambda f: f.mode == "SEARCH"), lambda f: "The drone is searching although the face is visible.",
+     "presence_claim"),
 ]
 
 

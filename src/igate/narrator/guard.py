@@ -56,7 +56,11 @@ Checks, in order:
 10. uses and causes — "admitted/accepted" only for an admitted gesture (GESTURE,
    authorized), "ignored" only otherwise; "hold" only as holding position;
    following follows a face, not a hand; the battery as a cause ("because the
-   battery …", "battery at 14%, so …") only in the battery failsafe.
+   battery …", "battery at 14%, so …") only in the battery failsafe;
+11. qualities and presence — "high similarity/good match" only when authorized,
+   "low similarity" only when not; "battery full" only at 100%; something
+   "seen/visible/in view" (not negated) never in the sweep, and "the operator"
+   seen only when verified.
 
 The reason code (``facts.reason``) is removed before checking, so a sentence may
 quote it.  Spelled-out numbers ("ninety-four") are not in the vocabulary, so a
@@ -207,6 +211,7 @@ _NEG_AUTH = re.compile(
     r"|(?:authori[sz]ation|verification|identity|access|control)\s+(?:was\s+|is\s+|has\s+been\s+)?(?:lost|failed|denied|revoked|refused|rejected|withdrawn)"
     r"|(?:lost|losing|loses|failed|fails)\s+(?:the\s+)?(?:authori[sz]ation|verification)"
     r"|(?:operator|face|identity|person)\s+(?:was\s+|is\s+)?(?:rejected|denied)"
+    r"|(?:operator|face|person|user)\s+(?:was\s+|is\s+)?(?:unknown|unrecogni[sz]ed|unverified)"
     r"|(?:gate|identity\s+gate)\s+(?:is\s+|was\s+|has\s+)?(?:closed|shut|closes|closing)"
     r"|(?:closed|shut)\s+(?:the\s+)?gate"
     r"|no\s+(?:authori[sz]ed|verified|recogni[sz]ed)\s+(?:operator|face|person|user)"
@@ -453,6 +458,7 @@ def _check_negations(tokens: list[str], f: DecisionFacts) -> GuardVerdict:
 _OPERATORS_HAND = re.compile(
     r"\b(?:operator|pilot|user)'s\s+(?:[a-z]+\s+)?(?:gesture|gestures|hand|hands|command|commands|sign)\b"
     r"|\b(?:gesture|gestures|hand|command|commands|sign)\s+(?:is\s+|was\s+)?(?:from|of|by)\s+the\s+(?:verified\s+|authori[sz]ed\s+)?(?:operator|pilot|user)\b"
+    r"|\b(?:operator|pilot|user)\s+(?:shows|showed|showing|gives|gave|makes|made|raises|raised|points|pointed)\b"
 )
 
 
@@ -552,6 +558,43 @@ def _check_uses(text: str, tokens: list[str], f: DecisionFacts) -> GuardVerdict:
     return _ACCEPT
 
 
+
+# --------------------------------------------------------------------------- qualities and presence
+
+# The score's quality is the gate's verdict: "high similarity" only when authorized.
+_SIM_WORD = r"(?:similarity|score|match|confidence|cosine)"
+_SIM_GOOD = re.compile(rf"\b(?:high|good|strong)\s+{_SIM_WORD}\b|\b{_SIM_WORD}\s+(?:is\s+|was\s+)?(?:very\s+)?(?:high|good|strong)\b|\bgood\s+match\b")
+_SIM_BAD = re.compile(rf"\b(?:low|poor|weak)\s+{_SIM_WORD}\b|\b{_SIM_WORD}\s+(?:is\s+|was\s+)?(?:very\s+)?(?:low|poor|weak)\b")
+_FULL_BATTERY = re.compile(r"\b(?:battery|charge|power)\s+(?:is\s+|was\s+)?full\b|\bfull\s+(?:battery|charge|power)\b")
+_PRESENCE = frozenset({"seen", "visible", "view"})
+
+
+def _check_qualities(text: str, tokens: list[str], f: DecisionFacts) -> GuardVerdict:
+    m = _SIM_GOOD.search(text)
+    if m and not f.authorized:
+        return _reject(f"similarity_claim: {m.group(0)!r} but the operator is not authorized")
+    m = _SIM_BAD.search(text)
+    if m and f.authorized:
+        return _reject(f"similarity_claim: {m.group(0)!r} but the operator is authorized")
+    m = _FULL_BATTERY.search(text)
+    if m and not (f.battery_pct is not None and f.battery_pct >= 99.5):
+        return _reject(f"battery_claim: {m.group(0)!r} but the battery is {f.battery_pct}")
+    # Something "seen/visible/in view", not negated: false in the sweep (nothing is seen), and
+    # "the operator ... seen" needs the operator verified.
+    clause: list[str] = []
+    for tok in tokens + ["."]:
+        if tok in _SCOPE_END:
+            if any(t in _PRESENCE for t in clause) and not any(t in NEGATORS for t in clause):
+                if f.mode == "SEARCH":
+                    return _reject("presence_claim: something is seen, but the sweep runs because nothing is")
+                if "operator" in (_base(t) for t in clause) and not f.authorized:
+                    return _reject("presence_claim: the operator is said to be seen, but is not verified")
+            clause = []
+        else:
+            clause.append(tok)
+    return _ACCEPT
+
+
 # --------------------------------------------------------------------------- entry point
 
 
@@ -594,6 +637,9 @@ def check_sentence(sentence: str, facts: DecisionFacts) -> GuardVerdict:
         if not v:
             return v
     v = _check_uses(text, tokens, facts)
+    if not v:
+        return v
+    v = _check_qualities(text, tokens, facts)
     if not v:
         return v
     return _ACCEPT
