@@ -12,6 +12,7 @@ Real decision facts (tests/narrator/data/facts.jsonl, from an ``igate demo`` run
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 import threading
@@ -346,6 +347,16 @@ def _closed():
     return _real(lambda f: f.mode == "HOVER" and not f.authorized and f.gesture is not None and f.battery_pct is not None)
 
 
+def _failsafe():
+    # The real failsafe decisions came after the gate had closed; the claims below are false
+    # even for an authorized operator, so test them there (where no other check fires).
+    return dataclasses.replace(_real(lambda f: f.mode == "BATTERY_FAILSAFE"), authorized=True, similarity=0.95)
+
+
+def _moving():
+    return _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture not in (None, "CENTER"))
+
+
 def _admitted():
     return _real(lambda f: f.mode == "GESTURE" and f.authorized and f.gesture is not None)
 
@@ -356,7 +367,7 @@ FALSE_USES = [  # (which real decision, sentence, the check that must catch it)
     (_admitted, lambda f: f"The {f.gesture} gesture is ignored.", "gesture_claim"),
     (_admitted, lambda f: "The command is denied.", "gesture_claim"),
     (_closed, lambda f: "The operator holds the drone.", "ungrounded_use"),
-    (lambda: _real(lambda f: f.mode == "FACE_FOLLOW"), lambda f: "The drone follows the hand.", "mode_claim"),
+    (lambda: _real(lambda f: f.mode == "FACE_FOLLOW"), lambda f: "The drone follows the hand.", "gesture_claim"),
     (_closed, lambda f: f"The drone hovers because the battery is at {f.battery_pct:.0f}%.", "cause_claim"),
     (_closed, lambda f: f"The battery is at {f.battery_pct:.0f}%, so the drone hovers.", "cause_claim"),
     (_closed, lambda f: "The drone hovers since the battery is fine.", "cause_claim"),
@@ -369,6 +380,13 @@ FALSE_USES = [  # (which real decision, sentence, the check that must catch it)
     (_closed, lambda f: f"The operator shows a {f.gesture} gesture.", "hand_claim"),
     (lambda: _real(lambda f: f.mode == "SEARCH"), lambda f: "The drone is searching although the face is visible.",
      "presence_claim"),
+    (_failsafe, lambda f: "The drone is landing because the operator is verified.", "cause_claim"),
+    (_failsafe, lambda f: "The drone lands at the operator's command.", "gesture_claim"),
+    (_moving, lambda f: "The drone moves to the operator.", "ungrounded_use"),
+    (_closed, lambda f: "The drone hovers above the operator.", "ungrounded_use"),
+    (_moving, lambda f: f"The drone moves by {f.failsafe_pct:.0f}%.", "number_unbound"),
+    (lambda: _real(lambda f: f.mode == "HOVER" and f.authorized), lambda f: "The drone hovers because the operator is verified.",
+     "cause_claim"),
 ]
 
 

@@ -109,8 +109,8 @@ _ROLE_WORDS = {
     "similarity": "similarity", "score": "similarity", "cosine": "similarity",
     "confidence": "similarity", "match": "similarity",
 }
-_ROLE_BEFORE = 3  # tokens looked at before a number ("battery is at 94")
-_ROLE_AFTER = 2  # and after it ("15% failsafe threshold")
+_ROLE_BEFORE = 5  # tokens looked at before a number ("battery is critically low at 15%")
+_ROLE_AFTER = 3  # and after it ("15% failsafe threshold", "50% of its charge")
 
 
 def _fmt(v: float) -> str:
@@ -157,6 +157,9 @@ def _check_numbers(text: str, f: DecisionFacts) -> GuardVerdict:
         # and a bare whole number ("mode 1", "step 2") is a count or a label, never the score.
         if not is_pct and "." not in written:
             return _reject(f"number_unmatched: {tok.strip()} has no unit and no role word; not a fact")
+        # A percentage that names no fact ("moves up by 60%") is a claim about something else.
+        if is_pct:
+            return _reject(f"number_unbound: {tok.strip()} is not said to be the battery, threshold or similarity")
         candidates = [f.battery_pct, f.failsafe_pct, sim_pct] if is_pct else [f.similarity]
         if not any(_matches(written, v) for v in candidates):
             return _reject(f"number_unmatched: {tok.strip()} is not a fact")
@@ -260,7 +263,7 @@ _GESTURE_IDIOMS = re.compile(
     # "60% left", "battery left": remaining charge, not a direction
     r"|(?:\d\s*%|\bpercent|\bbattery|\bcharge|\bpower)\s*,?\s+left\b"
 )
-_BARE_GESTURE = re.compile(r"\bgestures?\b")
+_BARE_GESTURE = re.compile(r"\b(?:gestures?|hands?|commands?)\b")
 
 
 def _check_gesture(text: str, f: DecisionFacts) -> GuardVerdict:
@@ -271,7 +274,7 @@ def _check_gesture(text: str, f: DecisionFacts) -> GuardVerdict:
             have = f.gesture or "no gesture"
             return _reject(f"gesture_claim: {m.group(1)!r} but the gesture is {have}")
     if f.gesture is None and "GESTURE" not in (f.mode, f.prev_mode):
-        no_gesture = re.sub(r"\bno\s+gestures?\b", " ", scrubbed)
+        no_gesture = re.sub(r"\bno\s+(?:gestures?|commands?)\b", " ", scrubbed)
         m = _BARE_GESTURE.search(no_gesture)
         if m:
             return _reject("gesture_claim: a gesture is mentioned but none was read")
@@ -519,6 +522,43 @@ _CLAUSE_END = frozenset(",;:()[]!?.") | {"and", "but", "while", "because", "so",
 _BATTERY_CAUSE = frozenset("battery charge power threshold failsafe fail safe low".split())
 
 
+_RELATIVE_RE = re.compile(
+    r"\b(?:moves?|moving|moved|flies|flying|climbs?|descends?)\b[^,;:.()]*?\b(?:to|toward|towards|at)\s+(?:the\s+)?(?:[a-z]+'s\s+)?(?:verified\s+)?(?:operator|face|person|user|pilot)\b"
+)
+_SPATIAL_RE = re.compile(
+    r"\b(?:above|below|under)\s+(?!(?:the\s+)?(?:\d+(?:\.\d+)?\s*%\s+)?(?:battery\s+)?(?:failsafe\s+|fail-?\s?safe\s+|safety\s+)?(?:threshold|limit|minimum|failsafe)\b)"
+)
+_AUTH_CAUSE = frozenset(
+    "verified authorized authorised recognized recognised authenticated identified enrolled unverified "
+    "unauthorized unauthorised unrecognized unrecognised gate identity stranger".split()
+)
+
+
+_AUTH_NEGATIVE = frozenset("closed shut stranger impostor imposter intruder bystander denied rejected revoked".split())
+
+
+def _cause_spans(tokens: list[str]) -> list[list[str]]:
+    """The clauses given as causes: after because/since/due, and before so/therefore."""
+    spans = []
+    for i, tok in enumerate(tokens):
+        span: list[str] = []
+        if tok in _CAUSE_AFTER:
+            for t in tokens[i + 1:]:
+                if t in _CLAUSE_END:
+                    break
+                span.append(t)
+        elif tok in _CAUSE_BEFORE:
+            j = i - 1
+            if j >= 0 and tokens[j] == ",":
+                j -= 1
+            while j >= 0 and tokens[j] not in _CLAUSE_END:
+                span.append(tokens[j])
+                j -= 1
+        if span:
+            spans.append(span)
+    return spans
+
+
 def _check_uses(text: str, tokens: list[str], f: DecisionFacts) -> GuardVerdict:
     admitted = f.mode == "GESTURE" and f.authorized and f.gesture is not None
     m = _ADMIT_RE.search(text)
@@ -533,25 +573,24 @@ def _check_uses(text: str, tokens: list[str], f: DecisionFacts) -> GuardVerdict:
     m = _FOLLOW_HAND_RE.search(text)
     if m:
         return _reject(f"mode_claim: {m.group(0)!r} — following follows a face, not a hand")
+    m = _RELATIVE_RE.search(text)
+    if m:
+        return _reject(f"ungrounded_use: {m.group(0)!r} — the facts hold no position relative to anyone")
+    m = _SPATIAL_RE.search(text)
+    if m:
+        return _reject(f"ungrounded_use: {m.group(0)!r} — above/below only compare the battery with its threshold")
+    for span in _cause_spans(tokens):
+        hit = next((t for t in span if t in _AUTH_CAUSE), None)
+        if hit is None:
+            continue
+        negated = any(t in NEGATORS or t.startswith("un") or t in _AUTH_NEGATIVE for t in span)
+        if f.mode in ("BATTERY_FAILSAFE", "LINK_LOST", "VIDEO_STALE"):
+            return _reject(f"cause_claim: authorization ({hit!r}) is given as a cause but the mode is {f.mode}")
+        if f.mode in ("HOVER", "SEARCH") and not negated:
+            return _reject(f"cause_claim: a verified operator ({hit!r}) does not cause {f.mode}")
     # A battery cause ("because the battery ...", "battery at 14%, so ...") only for the failsafe.
     if f.mode != "BATTERY_FAILSAFE":
-        for i, tok in enumerate(tokens):
-            if tok in _CAUSE_AFTER:
-                span = []
-                for t in tokens[i + 1:]:
-                    if t in _CLAUSE_END:
-                        break
-                    span.append(t)
-            elif tok in _CAUSE_BEFORE:
-                span = []
-                j = i - 1
-                if j >= 0 and tokens[j] == ",":
-                    j -= 1
-                while j >= 0 and tokens[j] not in _CLAUSE_END:
-                    span.append(tokens[j])
-                    j -= 1
-            else:
-                continue
+        for span in _cause_spans(tokens):
             hit = next((t for t in span if t in _BATTERY_CAUSE), None)
             if hit is not None:
                 return _reject(f"cause_claim: the battery ({hit!r}) is given as a cause but the mode is {f.mode}")

@@ -98,7 +98,7 @@ CONTENT_WORDS: frozenset[str] = frozenset(
         executed carries carried out
         switched switches switching changed changes entered enters returned returns
         started starts stopped stops ended ends leaves left exited
-        away toward towards pointed points pointing raised
+        away pointed points pointing raised
         reason code longer over makes make made force gives give giving
         previous previously last
         percent
