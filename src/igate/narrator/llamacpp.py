@@ -25,18 +25,23 @@ from typing import Any, Callable
 
 from igate.narrator.backend import Deadline
 from igate.narrator.errors import BackendError, BackendTimeout, ModelUnavailable
+from igate.narrator.phrasing import Phrasebook
 from igate.narrator.smollm import locate_smollm2, verify_model_file
 
 #: Prompt (~150 tokens) + 48 generated tokens fit easily; a model's own default
 #: (32 k for Qwen2.5) would allocate a KV cache hundreds of MB large for nothing.
 DEFAULT_N_CTX = 1024
 SEED = 42
+#: Free text ends at the first sentence end (the guard sees only that sentence anyway).
+FREE_TEXT_STOP = (". ", ".\n", "! ", "? ")
 
 
 class LlamaCppBackend:
     """A GGUF chat model run by xllamacpp; the GGUF's own chat template formats the messages."""
 
     is_model = True
+    #: generate() takes ``constraint=``: a GBNF grammar restricts sampling to its phrasings.
+    supports_constraint = True
 
     def __init__(
         self,
@@ -91,7 +96,15 @@ class LlamaCppBackend:
             raise ModelUnavailable(f"xllamacpp could not load {str(path)!r}: {e}") from None
         self.model_path = Path(path)
 
-    def generate(self, messages: list[dict[str, str]], *, max_tokens: int, deadline: Deadline) -> str:
+    def generate(
+        self,
+        messages: list[dict[str, str]],
+        *,
+        max_tokens: int,
+        deadline: Deadline,
+        constraint: Phrasebook | None = None,
+    ) -> str:
+        """Stream a reply; with ``constraint`` llama.cpp samples only from its grammar."""
         if self._server is None:
             raise BackendError(f"{self.name}: generate() before load()")
         pieces: list[str] = []
@@ -122,6 +135,13 @@ class LlamaCppBackend:
             "stream": True,
             "cache_prompt": True,
         }
+        if constraint is not None:
+            # llama.cpp masks every token that would leave the grammar (server param "grammar").
+            request["grammar"] = constraint.gbnf()
+        else:
+            # Only the first sentence is kept (prompt.clean_reply): stop there instead of
+            # spending the deadline on more.  ". " never matches inside "0.97".
+            request["stop"] = list(FREE_TEXT_STOP)
         with self._lock:
             try:
                 self._server.handle_chat_completions(request, on_chunk)
