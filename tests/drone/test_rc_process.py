@@ -145,7 +145,10 @@ def test_hover_lock_sends_zeros_and_records_what_was_commanded(rig):
     assert wait_until(lambda: (sender.set_setpoint(roll=0, pitch=30, throttle=0, yaw=0, t_setpoint=time.monotonic())
                                or sender.suppressed_sends >= 2), 10.0)
     assert b"rc 0 30 0 0" not in wire.datagrams()
-    assert any(r.commanded == (0, 30, 0, 0) and r.sent == (0, 0, 0, 0) and r.suppressed for r in sender.records)
+    # records come back over a pipe: wait for the suppressed one rather than read them at once
+    assert wait_until(lambda: any(r.commanded == (0, 30, 0, 0) and r.sent == (0, 0, 0, 0) and r.suppressed
+                                  for r in list(sender.records)), 10.0)
+    assert b"rc 0 30 0 0" not in wire.datagrams()
 
 
 def test_pause_stops_the_wire_and_resume_restarts_it(rig):

@@ -124,15 +124,20 @@ def _window_geometry(display: str, timeout_s: float = 30.0) -> tuple[int, int] |
     import subprocess
     import time
 
-    deadline = time.monotonic() + timeout_s  # a real X server and a real child: bounded real-time poll
+    # A real X server and a real child: a bounded real-time poll until the window has shown a
+    # frame (Qt maps it at a small initial size first) and its size is the same on two reads.
+    deadline = time.monotonic() + timeout_s
+    last = None
     while time.monotonic() < deadline:
         out = subprocess.run(["xwininfo", "-name", "IGate"], capture_output=True, text=True,
                              env={**__import__("os").environ, "DISPLAY": display}).stdout
         mw, mh = re.search(r"Width:\s*(\d+)", out), re.search(r"Height:\s*(\d+)", out)
-        if mw and mh:
-            return int(mw.group(1)), int(mh.group(1))
-        time.sleep(0.2)
-    return None
+        geom = (int(mw.group(1)), int(mh.group(1))) if mw and mh else None
+        if geom is not None and geom == last and min(geom) > 100:
+            return geom
+        last = geom
+        time.sleep(0.5)
+    return last
 
 
 _GRAB = r"""
