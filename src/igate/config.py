@@ -121,6 +121,16 @@ class DlibEmbedderConfig:
     # opens and 0/56 misses on stills.  Calibrate on drone video (igate calibrate-gate).
     tau_on: float = _f(0.95, float, "dlib: open the gate at cosine >= tau_on", lo=-1.0, hi=1.0)
     tau_off: float = _f(0.93, float, "dlib: scored crops below tau_off count toward closing", lo=-1.0, hi=1.0)
+    # The same ResNet and weights either on onnxruntime (built from dlib's .dat at first use,
+    # cached per user; ~0.1x dlib-bin's time per face here, same descriptors to ~3e-7) or on
+    # the dlib-bin wheel itself (the reference and the fallback if the ONNX build fails).
+    backend: str = _f("onnx", str, "dlib ResNet implementation: onnxruntime build of the .dat, or dlib itself", choices=("onnx", "dlib"))
+    # One intra-op thread: the embedder process gets one of the 2 cores, the control loop
+    # and MediaPipe the other (2 threads: 1.0-1.1x faster alone, slower beside the loop).
+    onnx_threads: int = _f(1, int, "onnx backend: onnxruntime intra-op threads of the embedder", lo=1, hi=64)
+    cache_dir: str = _f("", str, "onnx backend: where the built .onnx is kept; empty = $XDG_CACHE_HOME/igate or ~/.cache/igate", nullable=True)
+    # dlib-bin at ~100 ms per face: 2 faces per job (the policy before the onnx backend).
+    fallback_max_faces: int = _f(2, int, "dlib backend: faces per embedding job (caps identity.max_faces_embedded)", lo=1, hi=16)
 
 
 @dataclass(frozen=True)
@@ -148,7 +158,9 @@ class IdentityConfig:
     max_crop_age_s: float = _f(0.35, float, "refuse crops whose detection is older than this (Delta_max)", lo=0.0)
     # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
     gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
-    max_faces_embedded: int = _f(2, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    # 8 with dlib's onnx backend (a batch of 8 chips ~5x one chip, bench/embedder.py); the
+    # dlib-bin backend caps it at identity.dlib.fallback_max_faces.
+    max_faces_embedded: int = _f(8, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
     dlib: DlibEmbedderConfig = field(default_factory=DlibEmbedderConfig)
     arcface_onnx: ArcfaceOnnxEmbedderConfig = field(default_factory=ArcfaceOnnxEmbedderConfig)
 

@@ -8,6 +8,12 @@ so nothing downloads at run time: ``shape_predictor_5_face_landmarks.dat`` (9.2 
 Cost on the target 2-core CPU: ~100 ms per descriptor (p10 93, p90 125), holding the
 GIL, batching does not help -> run ``embed_chips`` in the worker process.  The 5-point
 shape and chip take ~0.5 ms each and run in ``prepare`` in the caller's process.
+
+This is the reference implementation (``identity.dlib.backend = "dlib"``) and the fallback
+of the default one, :class:`igate.identity.dlib_onnx.DlibOnnxEmbedder`: the same network
+and weights on onnxruntime, the same descriptors, several times faster than this wheel
+(built without BLAS).  Both report the same ``embedder_id``; ``implementation`` tells them
+apart (and the run manifest records it).
 """
 
 from __future__ import annotations
@@ -36,6 +42,11 @@ def _model_paths() -> tuple[Path, Path]:
         if not p.is_file():
             raise EmbedderModelError(f"dlib embedder: model file {p} is missing from face_recognition_models")
     return sp, rec
+
+
+def dlib_embedder_id(crop: str, padded_margin: float) -> str:
+    """The id of dlib's ResNet v1 with this crop (shared by both implementations)."""
+    return "dlib_resnet_v1/" + ("aligned5" if crop == "aligned" else f"padded{float(padded_margin):g}")
 
 
 class DlibCropper:
@@ -76,6 +87,7 @@ class DlibEmbedder(Embedder):
 
     dim = DLIB_DIM
     chip_size_px = align.DLIB_CHIP_PX
+    implementation = "dlib"
 
     def __init__(self, *, crop: str = "aligned", padded_margin: float = 0.2) -> None:
         import dlib
@@ -90,8 +102,7 @@ class DlibEmbedder(Embedder):
             self._net = dlib.face_recognition_model_v1(str(rec_path))
         except RuntimeError as exc:
             raise EmbedderModelError(f"dlib embedder: cannot load models ({exc})") from exc
-        suffix = "aligned5" if crop == "aligned" else f"padded{self.padded_margin:g}"
-        self.embedder_id = f"dlib_resnet_v1/{suffix}"
+        self.embedder_id = dlib_embedder_id(crop, self.padded_margin)
 
     def prepare(self, image_rgb: np.ndarray, detection: FaceDetection) -> np.ndarray:
         return self._cropper.prepare(image_rgb, detection)

@@ -15,15 +15,19 @@ must run in different places:
 Every embedding leaving an embedder is **L2-normalised float32** (dlib's raw
 descriptor norms are 1.32-1.63), so the cosine is a dot product.
 
-Backends: :class:`igate.identity.dlib_embedder.DlibEmbedder` (default, offline from
-the registry) and :class:`igate.identity.onnx_embedder.ArcFaceOnnxEmbedder` (a
-user-supplied ArcFace ONNX file).  :class:`EmbedderSpec` is the small picklable
+Backends: dlib's ResNet (kind 'dlib', offline from the registry) in two implementations,
+:class:`igate.identity.dlib_onnx.DlibOnnxEmbedder` (default: the .dat rebuilt for
+onnxruntime) and :class:`igate.identity.dlib_embedder.DlibEmbedder` (dlib-bin itself, the
+reference and the fallback), and :class:`igate.identity.onnx_embedder.ArcFaceOnnxEmbedder`
+(a user-supplied ArcFace ONNX file).  :class:`EmbedderSpec` is the small picklable
 description a worker process rebuilds its embedder from.
 """
 
 from __future__ import annotations
 
 import abc
+import dataclasses
+import logging
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -34,6 +38,9 @@ from igate.perception.types import FaceDetection
 
 CROP_MODES = ("aligned", "padded")
 EMBEDDER_KINDS = ("dlib", "arcface_onnx")
+DLIB_BACKENDS = ("onnx", "dlib")
+
+log = logging.getLogger(__name__)
 
 
 class IdentityError(UserError):
@@ -58,7 +65,10 @@ class EmbedderSpec:
 
     kind: 'dlib' | 'arcface_onnx'; crop: 'aligned' | 'padded'; padded_margin: the
     padded crop's margin on each side as a fraction of the box; model_path /
-    model_sha256: the ONNX file and its optional SHA-256 pin (arcface_onnx only).
+    model_sha256: the ONNX file and its optional SHA-256 pin (arcface_onnx; for dlib's
+    onnx backend, set by :meth:`resolved`: the cached build and its hash).
+    dlib_backend: 'onnx' | 'dlib' (kind 'dlib' only); onnx_threads / cache_dir: the onnx
+    backend's intra-op threads and cache directory ('' = the per-user default).
     """
 
     kind: str = "dlib"
@@ -66,6 +76,9 @@ class EmbedderSpec:
     padded_margin: float = 0.2
     model_path: str = ""
     model_sha256: str = ""
+    dlib_backend: str = "onnx"
+    onnx_threads: int = 1
+    cache_dir: str = ""
 
     def __post_init__(self) -> None:
         if self.kind not in EMBEDDER_KINDS:
@@ -74,6 +87,10 @@ class EmbedderSpec:
             raise ValueError(f"EmbedderSpec.crop: expected one of {CROP_MODES}, got {self.crop!r}")
         if not (0.0 <= self.padded_margin <= 2.0):
             raise ValueError(f"EmbedderSpec.padded_margin: expected a fraction in [0, 2], got {self.padded_margin!r}")
+        if self.dlib_backend not in DLIB_BACKENDS:
+            raise ValueError(f"EmbedderSpec.dlib_backend: expected one of {DLIB_BACKENDS}, got {self.dlib_backend!r}")
+        if int(self.onnx_threads) < 1:
+            raise ValueError(f"EmbedderSpec.onnx_threads: expected >= 1, got {self.onnx_threads!r}")
         if self.kind == "arcface_onnx" and not self.model_path:
             raise EmbedderModelError(
                 "arcface_onnx embedder: no model file given (set identity.arcface_onnx.model_path "
@@ -90,13 +107,70 @@ class EmbedderSpec:
             padded_margin=float(ident.padded_crop_margin),
             model_path=str(ident.arcface_onnx.model_path or "") if ident.embedder == "arcface_onnx" else "",
             model_sha256=str(ident.arcface_onnx.model_sha256 or "") if ident.embedder == "arcface_onnx" else "",
+            dlib_backend=str(ident.dlib.backend),
+            onnx_threads=int(ident.dlib.onnx_threads),
+            cache_dir=str(ident.dlib.cache_dir or ""),
         )
+
+    @property
+    def uses_dlib_onnx(self) -> bool:
+        return self.kind == "dlib" and self.dlib_backend == "onnx"
+
+    def resolved(self) -> "EmbedderSpec":
+        """For dlib's onnx backend: build (or verify the cached) ONNX graph now and pin its
+        SHA-256, so a worker process loads exactly this build; if the build fails, the
+        dlib backend, with the reason logged.  Other specs are returned unchanged.
+
+        Resolve once in the parent process (the manifest and the worker then agree on the
+        implementation that scores the run)."""
+        if not self.uses_dlib_onnx or self.model_sha256:
+            return self
+        try:
+            from igate.identity.dlib_onnx import ensure_onnx
+
+            build = ensure_onnx(cache_dir=self.cache_dir or None)
+        except Exception as exc:  # any failure of the fast path falls back to the reference
+            log.warning("dlib ONNX build failed, falling back to dlib-bin (identity.dlib.backend=dlib): %s", exc)
+            return dataclasses.replace(self, dlib_backend="dlib", model_path="", model_sha256="")
+        return dataclasses.replace(self, model_path=build.onnx_path, model_sha256=build.onnx_sha256)
+
+    def manifest_info(self) -> dict[str, Any]:
+        """What the run manifest records about the embedder (never a template): the model
+        file and its SHA-256 and, for dlib, the implementation that scores the run."""
+        from igate.runlog.manifest import sha256_file
+
+        spec = self.resolved()
+        if spec.kind != "dlib":
+            return {"name": spec.kind, "crop": spec.crop, "model_path": spec.model_path or None,
+                    "model_sha256": sha256_file(spec.model_path) if spec.model_path else None}
+        from igate.identity.dlib_onnx import BUILDER_VERSION, dlib_model_path
+
+        dat = dlib_model_path()
+        info: dict[str, Any] = {"name": "dlib", "crop": spec.crop, "model_path": str(dat),
+                                "model_sha256": sha256_file(dat),
+                                "implementation": "onnxruntime" if spec.uses_dlib_onnx else "dlib"}
+        if spec.uses_dlib_onnx:
+            info.update({"onnx_path": spec.model_path or None, "onnx_sha256": spec.model_sha256,
+                         "onnx_builder_version": BUILDER_VERSION, "onnx_threads": spec.onnx_threads})
+        return info
 
     def build(self) -> "Embedder":
         """Load the models and return the embedder (slow: model loads)."""
         if self.kind == "dlib":
             from igate.identity.dlib_embedder import DlibEmbedder
 
+            spec = self.resolved()
+            if spec.uses_dlib_onnx:
+                from igate.identity.dlib_onnx import DlibOnnxEmbedder
+
+                try:
+                    return DlibOnnxEmbedder(crop=spec.crop, padded_margin=spec.padded_margin,
+                                            threads=spec.onnx_threads, cache_dir=spec.cache_dir or None,
+                                            model_sha256=spec.model_sha256)
+                except EmbedderModelError as exc:
+                    if self.model_sha256:  # pinned by a resolving parent: do not switch silently
+                        raise
+                    log.warning("dlib ONNX embedder failed to load, falling back to dlib-bin: %s", exc)
             return DlibEmbedder(crop=self.crop, padded_margin=self.padded_margin)
         from igate.identity.onnx_embedder import ArcFaceOnnxEmbedder
 
@@ -135,7 +209,8 @@ class Embedder(abc.ABC):
     Attributes every backend sets:
       embedder_id -- stable identifier of the model *and* crop mode (cache key part;
                      e.g. ``dlib_resnet_v1/aligned``); two embedders with equal ids give
-                     equal embeddings for equal chips.
+                     equal embeddings for equal chips (dlib's two implementations: equal
+                     to float32 rounding, max |diff| ~3e-7, see ``dlib_onnx``).
       dim         -- embedding length (dlib 128, ArcFace usually 512).
       chip_size_px -- side of the square RGB uint8 chip ``prepare`` returns.
       crop        -- 'aligned' | 'padded'.

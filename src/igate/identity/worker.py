@@ -13,8 +13,15 @@ frames never cross the process boundary.
 Selection policy under load (exactly):
 
 1. Per ``submit`` (one frame's detections): drop faces whose detection is older than
-   ``max_crop_age_s`` now; keep the ``max_faces`` largest by box area (default 2).
-2. At most **one job in flight**.  If the child is busy (or still starting), the
+   ``max_crop_age_s`` now; keep the ``max_faces`` largest by box area
+   (``identity.max_faces_embedded``, 8 with dlib's onnx backend; with the dlib-bin
+   backend at ~100 ms per face, ``identity.dlib.fallback_max_faces`` = 2).  The job is one
+   batched call: with the onnx backend 8 chips cost ~5x one chip, not 8x (bench/embedder.py),
+   so with 8 faces in view every face is scored on every face-detection frame the child
+   is free for (faces run every 4th frame: 7.5 Hz at 30 fps).
+2. At most **one job in flight**, one process with one onnxruntime thread
+   (``identity.dlib.onnx_threads``): it owns one of the 2 cores; a second job or thread
+   would take the core the control loop and MediaPipe need.  If the child is busy (or still starting), the
    submission goes into a single *pending* slot, replacing any older pending one
    (queue depth 1, latest wins; replacements are counted).  Pending submissions keep a
    reference to the frame and are cropped only when dispatched.
@@ -136,7 +143,9 @@ class EmbedderWorker:
             raise ValueError(f"EmbedderWorker start_method: 'spawn' or 'forkserver' (never fork), got {start_method!r}")
         if int(max_faces) < 1:
             raise ValueError(f"EmbedderWorker max_faces must be >= 1, got {max_faces}")
-        self.spec = spec
+        # Resolve here, in the parent: the child then loads exactly this (pinned) build, and
+        # the manifest's implementation (EmbedderSpec.manifest_info) is the one that scores.
+        self.spec = spec.resolved()
         self.max_faces = int(max_faces)
         self.max_crop_age_s = float(max_crop_age_s)
         self.clock = clock
@@ -158,9 +167,14 @@ class EmbedderWorker:
     @classmethod
     def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
         ident = getattr(cfg, "identity", cfg)
+        spec = EmbedderSpec.from_config(ident).resolved()
+        max_faces = int(ident.max_faces_embedded)
+        if spec.kind == "dlib" and not spec.uses_dlib_onnx:
+            # dlib-bin: ~100 ms per face, so fewer faces per job keep the scores fresh.
+            max_faces = min(max_faces, int(ident.dlib.fallback_max_faces))
         return cls(
-            EmbedderSpec.from_config(ident),
-            max_faces=ident.max_faces_embedded,
+            spec,
+            max_faces=max_faces,
             max_crop_age_s=ident.max_crop_age_s,
             clock=clock,
         )

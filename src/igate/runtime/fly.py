@@ -259,14 +259,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         except OSError as e:
             raise FlyError(f"--prereg {opts.prereg!r}: cannot read ({e.strerror})") from None
     spec = EmbedderSpec.from_config(cfg.identity)
-    emb_info = {"name": spec.kind, "crop": spec.crop, "model_path": spec.model_path or None,
-                "model_sha256": (sha256_file(spec.model_path) if spec.model_path else None)}
-    if spec.kind == "dlib":
-        import face_recognition_models as frm
-
-        p = frm.face_recognition_model_location()
-        emb_info["model_path"] = p
-        emb_info["model_sha256"] = sha256_file(p)
+    spec = spec.resolved()  # dlib: the ONNX build (or the dlib fallback) that will score the run
+    emb_info = spec.manifest_info()
 
     recording: dict[str, Any] | None = None
     if opts.record_video:
