@@ -38,6 +38,8 @@ BENCHES: dict[str, tuple[float, float]] = {
     "peer": (400.0, 120.0),
     "e2e": (300.0, 120.0),
     "scaling": (300.0, 150.0),
+    "embedder": (400.0, 150.0),
+    "demo_load": (900.0, 450.0),
 }
 
 

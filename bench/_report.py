@@ -194,8 +194,8 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
               "(compare with the 0-face baseline: what the host alone does to it).", "",
               "| faces | detected | cost/frame mean ms | face detection median ms | c2c median ms | fps | "
               "embed job median ms | gate updates/s | max decision gap ms | RC periods missed | "
-              "RC p99 jitter ms | RC p99 |interval − 100| ms | on time |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "RC p99 jitter ms | RC p99 |interval − 100| ms | on time | fresh scores/s per face (min) |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for r in sc:
             per = r.get("rc_periods") or {}
             L.append(f"| {r['faces_in_view']} | {_f(r['faces_detected_median'], 0)} | {_f(_g(r, 'cost_per_frame.mean_ms'))} | "
@@ -203,9 +203,25 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
                      f"{_f(r['consumed_fps'])} | {_f(_g(r, 'embedding_job.median_ms'))} | {_f(r['gate_updates_per_s'])} | "
                      f"{_f(_g(r, 'decision_gap.max_ms'))} | {per.get('missed', '–')} / {per.get('sends', '–')} | "
                      f"{_f(_g(r, 'rc_jitter.p99_ms'))} | {_f(_g(r, 'rc_interval_abs_error.p99_ms'))} | "
-                     f"{_f(r['loop_on_time'])} |")
-        L += ["", "Embedding policy under test: at most the 2 largest fresh faces per job, one job in flight, a "
-              "depth-1 pending slot (latest wins), so the job cost is bounded by 2 descriptors whatever the face "
-              "count and the loop never waits for a job; whether the loop stayed on time is the last column, "
-              "measured, not assumed (on a machine loaded by other work, the nice +5 embedder process starves first).", ""]
+                     f"{_f(r['loop_on_time'])} | {_f(_g(r, 'fresh_scores.min_per_s'), 2)} |")
+        emb = _g(b.get("scaling"), "embedder") or {}
+        L += ["", f"Embedder: {emb.get('name', '–')} ({emb.get('implementation', '–')}). Embedding policy under test: "
+              "with dlib's onnx backend up to the 8 largest fresh faces per job in one onnxruntime call (1 thread), "
+              "with dlib-bin 2; one job in flight, a depth-1 pending slot (latest wins), so the loop never waits "
+              "for a job; whether the loop stayed on time and every face was re-scored often enough are measured, "
+              "not assumed (on a machine loaded by other work, the nice +5 embedder process starves first).", ""]
+    em = _g(b.get("embedder"), "per_face") or {}
+    if em:
+        e = b["embedder"]
+        L += ["## dlib's descriptor: dlib-bin against its onnxruntime rebuild (bench/embedder.py)", "",
+              f"Interleaved in one process, {e['rounds']} rounds on {e['chips']} real chips; load average "
+              f"{_f(e['loadavg_before'][0], 2)} before, {_f(e['loadavg_after'][0], 2)} after.", "",
+              "| implementation | per face median ms | p95 ms | paired ratio to dlib-bin |", "|---|---|---|---|"]
+        for k, v in em.items():
+            L.append(f"| {k} | {_f(v.get('median_ms'))} | {_f(v.get('p95_ms'))} | "
+                     f"{_f(e['median_paired_ratio_to_dlib_bin'].get(k), 3) if k != 'dlib_bin' else '1'} |")
+        bj = e.get("batch_job") or {}
+        L += ["", "onnx job (one call on a batch): " + ", ".join(f"{k} {_f(v.get('median_ms'))} ms" for k, v in bj.items()),
+              f"Equivalence on these chips: min cosine {e['equivalence']['min_cosine_onnx_vs_dlib']:.8f}, "
+              f"max |diff| {e['equivalence']['max_abs_diff']:.2e}.", ""]
     return "\n".join(L) + "\n"

@@ -16,10 +16,13 @@ older than one period (a period without a decision of its own); the largest gap
 between arbiter decisions is reported beside it, and the baseline row shows what the
 host does to that figure with no face and no embedding at all.
 
-The embedding policy under test (``igate.identity.worker``): at most the 2 largest
-fresh faces per job, one job in flight, a depth-1 pending slot (latest wins): with
-8 faces a job costs ~2 dlib descriptors, so the gate updates at about half the rate,
-while nothing on the loop's thread waits for it.
+The embedding policy under test (``igate.identity.worker``, as configured): with dlib's
+onnx backend up to 8 of the largest fresh faces per job in one batched onnxruntime call
+(1 thread), one job in flight, a depth-1 pending slot (latest wins); with the dlib-bin
+backend (``--set identity.dlib.backend=dlib``) 2 faces per job.  Per face count the
+table also gives **fresh scores per second per face**: the embeds rows applied in the
+window whose detection was at most ``identity.max_crop_age_s`` old when applied, grouped
+by face (box centres within 0.06 of each other), per second; faces never scored count 0.
 
     python -m bench.scaling [--quick] [--json-out PATH]
 """
@@ -58,6 +61,28 @@ def rc_periods_missed(run: Any, t0: float, t1: float) -> dict[str, Any]:
     return {"sends": len(waits), "missed": missed, "missed_frac": round(missed / len(waits), 4) if waits else None}
 
 
+def fresh_scores_per_face(run: Any, t0: float, t1: float, n_faces: int, *, max_age_s: float,
+                          radius: float = 0.06) -> dict[str, Any]:
+    """Fresh scores per second for each of the ``n_faces`` faces (0 for a face never scored)."""
+    rows = [r for r in run.tables.get("embeds", []) if r.get("t_apply") is not None and t0 <= r["t_apply"] < t1
+            and r.get("det_t_rx") is not None and r["t_apply"] - r["det_t_rx"] <= max_age_s]
+    centres: list[list[float]] = []  # [cx, cy, count]
+    for r in rows:
+        for c in centres:
+            if abs(c[0] - r["det_cx"]) <= radius and abs(c[1] - r["det_cy"]) <= radius:
+                c[2] += 1
+                break
+        else:
+            centres.append([r["det_cx"], r["det_cy"], 1])
+    dur = max(1e-9, t1 - t0)
+    rates = sorted((c[2] / dur for c in centres), reverse=True)[: max(n_faces, 0)]
+    rates += [0.0] * (n_faces - len(rates))
+    return {"per_face_per_s": [round(x, 2) for x in rates],
+            "min_per_s": round(min(rates), 2) if rates else None,
+            "median_per_s": round(float(np.median(rates)), 2) if rates else None,
+            "fresh_rows": len(rows)}
+
+
 def cost_per_frame_ms(run: Any, t0: float, t1: float) -> dict[str, Any]:
     """Mean and median host cost of one consumed frame (stages that did not run cost 0)."""
     rows = [f for f in run.tables["frames"] if t0 <= f["t_consume"] < t1]
@@ -72,6 +97,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--window-s", type=float, default=None)
     ap.add_argument("--json-out", default=None)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="configuration override for the session (e.g. identity.dlib.backend=dlib)")
+    ap.add_argument("--min-fresh-per-s", type=float, default=3.0, help="target: fresh scores per second per face")
     args = ap.parse_args(argv)
     window_s = args.window_s or (4.0 if args.quick else 12.0)
     settle_s = 1.5  # after a scene switch: the detector and the gate see the new scene
@@ -88,11 +116,21 @@ def main(argv: list[str] | None = None) -> int:
 
     budget_s = 2.0 + len(FACE_COUNTS) * (window_s + settle_s) + 20.0
     t_start = time.monotonic()
+    from igate.config import parse_override
+
+    overrides: dict[str, Any] = {}
+    for text in args.overrides:
+        keys, value = parse_override(text)
+        node = overrides
+        for k in keys[:-1]:
+            node = node.setdefault(k, {})
+        node[keys[-1]] = value
     run_dir, emu = run_session(scene={"kind": "faces", "n": 1}, controller=controller, max_duration_s=budget_s,
-                               takeoff=False)
+                               takeoff=False, cfg_overrides=overrides)
     wall_s = time.monotonic() - t_start
     run = load(run_dir)
     emu_frames = emu.frame_log()
+    max_age_s = float(run.manifest["config"]["identity"]["max_crop_age_s"])
     per_n = []
     for n, t0, t1 in windows:
         fig = window_figures(run, t0, t1, emu_frames=emu_frames)
@@ -107,6 +145,8 @@ def main(argv: list[str] | None = None) -> int:
             "faces_stage": fig["stages"]["faces"],
             "embedding_job": fig["stages"]["embedding_job"],
             "gate_updates_per_s": fig["gate_updates_per_s"],
+            "fresh_scores": (fresh := fresh_scores_per_face(run, t0, t1, n, max_age_s=max_age_s)),
+            "fresh_target_met": bool(n == 0 or (fresh["min_per_s"] or 0.0) >= args.min_fresh_per_s),
             "authorized_frac": fig["authorized_frac"],
             "rc_jitter": fig["rc_jitter"],
             "rc_interval_abs_error": fig["rc_interval_abs_error"],
@@ -120,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     result = {
         "bench": "scaling", "quick": args.quick, "window_s": window_s, "wall_s": round(wall_s, 1),
         "run_dir": str(run_dir), "summary": run.summary, "host": host_info(),
+        "embedder": run.manifest.get("embedder"), "overrides": args.overrides,
         "loop_on_time_definition": "at most 1 % of RC sends carry a setpoint older than one 100 ms period "
                                    "and p99 |RC interval - 100 ms| <= 10 ms; no_period_missed: not a single one",
         "faces": per_n,
@@ -131,7 +172,8 @@ def main(argv: list[str] | None = None) -> int:
               f"fps {r['consumed_fps']}, gate {r['gate_updates_per_s']}/s, embed job median "
               f"{r['embedding_job'].get('median_ms')} ms, max decision gap {r['decision_gap'].get('max_ms')} ms, "
               f"RC periods missed {r['rc_periods']['missed']}/{r['rc_periods']['sends']}, "
-              f"on time {r['loop_on_time']}")
+              f"on time {r['loop_on_time']}, fresh scores/s per face min {r['fresh_scores']['min_per_s']} "
+              f"median {r['fresh_scores']['median_per_s']}")
     return 0
 
 

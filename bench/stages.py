@@ -122,8 +122,9 @@ def main(argv: list[str] | None = None) -> int:
     rule_ms = per_call_ms(rule_step, present or [None], repeats=repeats)
     svm_ms = per_call_ms(lambda r: svm.update(r, t_s=0.0), present or [None], repeats=repeats)
 
-    # dlib embedding in the worker process
-    worker = EmbedderWorker(EmbedderSpec(), max_faces=2, max_crop_age_s=1e9)
+    # dlib embedding in the worker process (dlib-bin itself: python -m bench.embedder sets
+    # it beside the onnx backend)
+    worker = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=2, max_crop_age_s=1e9)
     embed_face_ms, round_trip_ms = [], []
     worker.start(wait=True)
     try:

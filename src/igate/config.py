@@ -129,8 +129,6 @@ class DlibEmbedderConfig:
     # and MediaPipe the other (2 threads: 1.0-1.1x faster alone, slower beside the loop).
     onnx_threads: int = _f(1, int, "onnx backend: onnxruntime intra-op threads of the embedder", lo=1, hi=64)
     cache_dir: str = _f("", str, "onnx backend: where the built .onnx is kept; empty = $XDG_CACHE_HOME/igate or ~/.cache/igate", nullable=True)
-    # dlib-bin at ~100 ms per face: 2 faces per job (the policy before the onnx backend).
-    fallback_max_faces: int = _f(2, int, "dlib backend: faces per embedding job (caps identity.max_faces_embedded)", lo=1, hi=16)
 
 
 @dataclass(frozen=True)
@@ -158,9 +156,12 @@ class IdentityConfig:
     max_crop_age_s: float = _f(0.35, float, "refuse crops whose detection is older than this (Delta_max)", lo=0.0)
     # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
     gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
-    # 8 with dlib's onnx backend (a batch of 8 chips ~5x one chip, bench/embedder.py); the
-    # dlib-bin backend caps it at identity.dlib.fallback_max_faces.
-    max_faces_embedded: int = _f(8, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    # 8: with dlib's onnx backend a job of 8 faces fits the job budget on an idle 2-core host.
+    max_faces_embedded: int = _f(8, int, "embed at most this many of the fresh faces per detection", lo=1, hi=16)
+    # A score counts only if its detection is <= max_crop_age_s (0.35 s) old when applied; a
+    # detection may wait one job (pending) and then take one: 2 x 150 ms + ~30 ms detection
+    # fits.  The worker sizes each job to this budget from the measured per-face cost.
+    embed_job_budget_ms: float = _f(150.0, float, "embedder: faces per job = budget / measured cost per face (0 = always max_faces_embedded)", lo=0.0)
     dlib: DlibEmbedderConfig = field(default_factory=DlibEmbedderConfig)
     arcface_onnx: ArcfaceOnnxEmbedderConfig = field(default_factory=ArcfaceOnnxEmbedderConfig)
 

@@ -254,15 +254,58 @@ def test_spec_backend_selection_and_manifest(onnx_cache, tmp_path, monkeypatch, 
         EmbedderSpec(cache_dir=str(onnx_cache), model_sha256="0" * 64).build()
 
 
-def test_worker_policy_follows_the_backend(onnx_cache):
-    from igate.config import Config, load_config
+def test_worker_resolves_the_backend_in_the_parent(onnx_cache):
+    from igate.config import load_config
     from igate.identity.worker import EmbedderWorker
 
-    cfg = Config()
     fast = EmbedderWorker.from_config(load_config(overrides=[f"identity.dlib.cache_dir={onnx_cache}"]))
-    assert fast.spec.uses_dlib_onnx and fast.spec.model_sha256 and fast.max_faces == cfg.identity.max_faces_embedded == 8
-    slow = EmbedderWorker.from_config(load_config(overrides=["identity.dlib.backend=dlib"]))
-    assert not slow.spec.uses_dlib_onnx and slow.max_faces == cfg.identity.dlib.fallback_max_faces == 2
+    assert fast.spec.uses_dlib_onnx and fast.spec.model_sha256 == dlib_onnx.ensure_onnx(cache_dir=onnx_cache).onnx_sha256
+    assert fast.max_faces == 8 and fast.job_budget_ms == 150.0
+    slow = EmbedderWorker.from_config(load_config(overrides=["identity.dlib.backend=dlib"]), size_jobs=False)
+    assert not slow.spec.uses_dlib_onnx and slow.job_budget_ms == 0.0 and slow.faces_per_job() == 8
+
+
+def _faces(n: int, *, t: float):
+    from igate.perception.types import FaceDetection
+
+    kp = np.full((6, 2), 0.5)
+    # n faces in a row, the first the largest
+    return [FaceDetection((0.05 + 0.11 * i, 0.4, 0.1 - 0.005 * i, 0.1 - 0.005 * i), kp, 0.9, 1, t, 640, 480)
+            for i in range(n)]
+
+
+def test_job_size_follows_the_measured_cost_per_face():
+    from igate.clock import FakeClock
+    from igate.identity.worker import EmbedderWorker
+
+    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=FakeClock())
+    assert w.faces_per_job() == 1  # nothing measured yet: one face first
+    for cost, n in ((12.0, 8), (18.75, 8), (40.0, 3), (100.0, 1), (400.0, 1)):
+        w.face_cost_ms = cost
+        assert w.faces_per_job() == n, cost
+    assert len(w.select_faces(_faces(8, t=1.0), now=1.1)) == 1 and w.stats.faces_beyond_max == 7
+    unsized = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=0.0, clock=FakeClock())
+    unsized.face_cost_ms = 400.0
+    assert unsized.faces_per_job() == 8
+
+
+def test_faces_take_turns_least_recently_embedded_first():
+    """8 faces, 3 per job: every face is embedded within 3 jobs, the largest first."""
+    from igate.clock import FakeClock
+    from igate.identity.worker import EmbedderWorker
+
+    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=FakeClock())
+    w.face_cost_ms = 50.0  # -> 3 faces per job
+    seen: list[list[int]] = []
+    for k in range(3):
+        now = 1.0 + 0.2 * k
+        faces = _faces(8, t=now - 0.03)
+        chosen = w.select_faces(faces, now=now)
+        seen.append(sorted(faces.index(c) for c in chosen))
+        w._note_embedded(chosen, now=now)  # what a dispatch records
+    assert seen[0] == [0, 1, 2]  # no history: the largest
+    assert seen[1] == [3, 4, 5] and seen[2] == [0, 6, 7]  # then the others, then round again
+    assert sorted(set(sum(seen, []))) == list(range(8))
 
 
 def test_env_cache_dir(monkeypatch, tmp_path):

@@ -13,12 +13,20 @@ frames never cross the process boundary.
 Selection policy under load (exactly):
 
 1. Per ``submit`` (one frame's detections): drop faces whose detection is older than
-   ``max_crop_age_s`` now; keep the ``max_faces`` largest by box area
-   (``identity.max_faces_embedded``, 8 with dlib's onnx backend; with the dlib-bin
-   backend at ~100 ms per face, ``identity.dlib.fallback_max_faces`` = 2).  The job is one
-   batched call: with the onnx backend 8 chips cost ~5x one chip, not 8x (bench/embedder.py),
-   so with 8 faces in view every face is scored on every face-detection frame the child
-   is free for (faces run every 4th frame: 7.5 Hz at 30 fps).
+   ``max_crop_age_s`` now; of the fresh ones keep ``faces_per_job()``, **least recently
+   embedded first** (faces matched across frames by box centre within 0.06 of the frame),
+   then largest by box area (so with no history: the largest, as before).  The job size
+   is ``floor(job_budget_ms / per-face cost)`` clipped to [1, ``max_faces``], the per-face
+   cost being the child's own measured time per face (an EMA over jobs): a score reaches
+   the gate only if its detection is <= 0.35 s old when applied, and a detection can wait
+   one job in the pending slot and then take one job, so the budget (150 ms,
+   ``identity.embed_job_budget_ms``) keeps 2 jobs + the detector's ~30 ms inside 0.35 s.
+   With dlib's onnx backend (~15 ms per face alone, less in a batch) that is all 8 faces
+   (``identity.max_faces_embedded``) in one batched call on every face-detection frame
+   the child is free for (faces run every 4th frame: 7.5 Hz at 30 fps); on a loaded
+   machine fewer per job, taking turns; with dlib-bin (~100 ms per face) one per job.
+   ``job_budget_ms=0`` turns sizing off (always ``max_faces``; deterministic replays,
+   where the wall-clock cost must not change which faces are scored).
 2. At most **one job in flight**, one process with one onnxruntime thread
    (``identity.dlib.onnx_threads``): it owns one of the 2 cores; a second job or thread
    would take the core the control loop and MediaPipe need.  If the child is busy (or still starting), the
@@ -49,6 +57,14 @@ import numpy as np
 from igate.clock import SYSTEM_CLOCK, Clock
 from igate.identity.embedder import CropError, EmbedderSpec, EmbedderWorkerError
 from igate.perception.types import FaceDetection
+
+
+#: Two detections are the same face if their box centres are this close (fraction of the frame).
+_SAME_FACE_NORM = 0.06
+#: Faces not embedded for this long are forgotten (then they count as never embedded).
+_FACE_MEMORY_S = 5.0
+#: Weight of the newest job in the per-face cost estimate (about the last 3 jobs count).
+_COST_EMA_ALPHA = 0.3
 
 
 @dataclass(frozen=True)
@@ -136,6 +152,7 @@ class EmbedderWorker:
         *,
         max_faces: int = 2,
         max_crop_age_s: float = 0.35,
+        job_budget_ms: float = 0.0,
         clock: Clock = SYSTEM_CLOCK,
         start_method: str = "spawn",
     ) -> None:
@@ -148,6 +165,11 @@ class EmbedderWorker:
         self.spec = spec.resolved()
         self.max_faces = int(max_faces)
         self.max_crop_age_s = float(max_crop_age_s)
+        if not (float(job_budget_ms) >= 0.0):
+            raise ValueError(f"EmbedderWorker job_budget_ms must be >= 0 (0 = no sizing), got {job_budget_ms}")
+        self.job_budget_ms = float(job_budget_ms)
+        self.face_cost_ms: float | None = None  # EMA of the child's time per face
+        self._last_embedded: list[list[float]] = []  # [cx, cy, t] of faces recently dispatched
         self.clock = clock
         self._ctx = mp.get_context(start_method)
         self._cropper = spec.build_cropper()
@@ -165,17 +187,14 @@ class EmbedderWorker:
         self._job_id = 0
 
     @classmethod
-    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
+    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK, size_jobs: bool = True) -> "EmbedderWorker":
+        """``size_jobs=False`` (deterministic replays): always ``max_faces_embedded`` per job."""
         ident = getattr(cfg, "identity", cfg)
-        spec = EmbedderSpec.from_config(ident).resolved()
-        max_faces = int(ident.max_faces_embedded)
-        if spec.kind == "dlib" and not spec.uses_dlib_onnx:
-            # dlib-bin: ~100 ms per face, so fewer faces per job keep the scores fresh.
-            max_faces = min(max_faces, int(ident.dlib.fallback_max_faces))
         return cls(
-            spec,
-            max_faces=max_faces,
+            EmbedderSpec.from_config(ident),
+            max_faces=ident.max_faces_embedded,
             max_crop_age_s=ident.max_crop_age_s,
+            job_budget_ms=float(ident.embed_job_budget_ms) if size_jobs else 0.0,
             clock=clock,
         )
 
@@ -259,13 +278,40 @@ class EmbedderWorker:
 
     # ------------------------------------------------------------------ hot path
 
+    def faces_per_job(self) -> int:
+        """How many faces the next job takes (see the module docstring, rule 1)."""
+        if self.job_budget_ms <= 0.0 or self.face_cost_ms is None:
+            return self.max_faces if self.job_budget_ms <= 0.0 else 1  # unmeasured: one face first
+        return max(1, min(self.max_faces, int(self.job_budget_ms // max(self.face_cost_ms, 1e-3))))
+
+    def _last_embedded_t(self, d: FaceDetection) -> float:
+        cx, cy = d.centre_norm
+        for e in self._last_embedded:
+            if abs(e[0] - cx) <= _SAME_FACE_NORM and abs(e[1] - cy) <= _SAME_FACE_NORM:
+                return e[2]
+        return -float("inf")
+
     def select_faces(self, detections: Sequence[FaceDetection], *, now: float) -> tuple[FaceDetection, ...]:
-        """Fresh faces (age <= max_crop_age_s), largest box area first, at most max_faces."""
+        """Fresh faces (age <= max_crop_age_s), least recently embedded first, then the
+        largest box area, at most ``faces_per_job()``."""
         fresh = [d for d in detections if 0.0 <= now - d.t_rx <= self.max_crop_age_s]
         self.stats.faces_stale += len(detections) - len(fresh)
-        fresh.sort(key=lambda d: d.area_frac, reverse=True)
-        self.stats.faces_beyond_max += max(0, len(fresh) - self.max_faces)
-        return tuple(fresh[: self.max_faces])
+        fresh.sort(key=lambda d: (self._last_embedded_t(d), -d.area_frac))
+        n = self.faces_per_job()
+        self.stats.faces_beyond_max += max(0, len(fresh) - n)
+        return tuple(fresh[:n])
+
+    def _note_embedded(self, dets: Sequence[FaceDetection], *, now: float) -> None:
+        keep = [e for e in self._last_embedded if now - e[2] <= _FACE_MEMORY_S]
+        for d in dets:
+            cx, cy = d.centre_norm
+            for e in keep:
+                if abs(e[0] - cx) <= _SAME_FACE_NORM and abs(e[1] - cy) <= _SAME_FACE_NORM:
+                    e[0], e[1], e[2] = cx, cy, now
+                    break
+            else:
+                keep.append([cx, cy, now])
+        self._last_embedded = keep
 
     def submit(self, image_rgb: np.ndarray, detections: Sequence[FaceDetection]) -> str:
         """Offer one frame's faces.  Never blocks.  Returns what happened:
@@ -323,6 +369,7 @@ class EmbedderWorker:
             return False
         self._in_flight = (self._job_id, _Pending(sub.image_rgb, tuple(dets), sub.seq, sub.t_rx), now)
         self.stats.dispatched += 1
+        self._note_embedded(dets, now=now)
         return True
 
     def _drain(self) -> list[EmbedResult]:
@@ -350,6 +397,9 @@ class EmbedderWorker:
                         self.stats.job_errors += 1
                         continue
                     embs, compute_ms = msg[2], float(msg[3])
+                    per_face = compute_ms / max(1, len(sub.detections))
+                    self.face_cost_ms = per_face if self.face_cost_ms is None else (
+                        _COST_EMA_ALPHA * per_face + (1.0 - _COST_EMA_ALPHA) * self.face_cost_ms)
                     self.stats.results += 1
                     self.stats.compute_ms.append(compute_ms)
                     out.append(

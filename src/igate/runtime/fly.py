@@ -321,7 +321,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
         # 4. embedder process and enrolment
         say("starting the embedder process")
-        worker = EmbedderWorker.from_config(cfg, clock=clock)
+        worker = EmbedderWorker.from_config(cfg, clock=clock, size_jobs=not deterministic)
         worker.start(wait=True)
         say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
         face_detector = FaceDetector.from_config(cfg.perception)

@@ -65,6 +65,7 @@ REEMBED_KEYS = (
     "identity.embedder", "identity.crop", "identity.padded_crop_margin", "identity.enrol_n",
     "identity.enrol_min_face_px", "identity.enrol_min_score", "identity.enrol_min_sharpness",
     "identity.max_faces_embedded", "identity.arcface_onnx.model_path", "identity.arcface_onnx.model_sha256",
+    "identity.dlib.backend",
 )
 #: Decision columns that must agree for "reproduces the recorded decisions exactly".
 DECISION_KEYS = (
@@ -371,7 +372,7 @@ def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_sta
         raise ReplayError(f"re-embedding needs a re-enrolment from the recording, which failed: {e}") from None
     finally:
         detector.close()
-    worker = EmbedderWorker.from_config(cfg, clock=clock)
+    worker = EmbedderWorker.from_config(cfg, clock=clock, size_jobs=False)  # sync: deterministic job sizes
     worker.start(wait=True)
     return IdentityStep(worker, template, gate, clock=clock, sync=True,
                         sink=lambda row: out.write("embeds", row)), worker
