@@ -113,6 +113,23 @@ def test_cache_is_reused_verified_and_rebuilt_when_tampered(tmp_path, caplog):
     assert dlib_onnx.sha256_bytes(Path(first.onnx_path).read_bytes()) == first.onnx_sha256
 
 
+def test_build_is_deterministic_and_pinned(onnx_cache, tmp_path):
+    """The installed .dat builds to the pinned graph; a cached file whose sidecar was
+    rewritten to match a substituted graph is still refused (the pin, not the sidecar)."""
+    build = dlib_onnx.ensure_onnx(cache_dir=onnx_cache)
+    assert dlib_onnx.KNOWN_BUILDS.get(build.source_sha256) == build.onnx_sha256
+    first = dlib_onnx.ensure_onnx(cache_dir=tmp_path)
+    onnx_path = Path(first.onnx_path)
+    meta_path = onnx_path.with_suffix(".json")
+    fake = b"not the graph"
+    onnx_path.write_bytes(fake)
+    meta = json.loads(meta_path.read_text())
+    meta["onnx_sha256"] = dlib_onnx.sha256_bytes(fake)
+    meta_path.write_text(json.dumps(meta))
+    again = dlib_onnx.ensure_onnx(cache_dir=tmp_path)
+    assert again.built_now and again.onnx_sha256 == build.onnx_sha256
+
+
 def test_unwritable_cache_builds_in_memory(tmp_path):
     blocker = tmp_path / "not_a_dir"
     blocker.write_text("a file where the cache directory should be")
