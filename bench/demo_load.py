@@ -5,9 +5,11 @@ claim of the shipped ``demo`` claims passes); the hog is ``python -c "while True
 started before the demo and killed after it (this process's own child, by pid).  Records
 per condition: exit status, wall time, the claims passed / total (from the audit's
 output), the embedder the manifest names, its job times from the run log, and the load
-average before and after.  ``--backend dlib`` runs the same conditions on dlib-bin.
+average before and after.  ``--backend dlib`` runs the same conditions on dlib-bin;
+``--backend onnx,dlib`` runs each condition on both, alternating (``--repeat N`` times).
 
-    python -m bench.demo_load [--quick] [--conditions speed2,hog,...] [--backend onnx|dlib] [--json-out PATH]
+    python -m bench.demo_load [--quick] [--conditions speed2,hog,...] [--backend onnx|dlib|onnx,dlib]
+                              [--repeat N] [--runs-dir DIR] [--json-out PATH]
 
 Conditions: ``speed2`` (``--speed 2``), ``hog`` (speed 1 beside one hog), ``plain``
 (speed 1, nothing added).  ``--quick`` runs ``speed2`` only.
@@ -31,13 +33,13 @@ import numpy as np
 from bench._common import host_info, write_json
 
 CONDITIONS = {"speed2": (["--speed", "2"], False), "hog": ([], True), "plain": ([], False)}
-_CLAIM = re.compile(r"^\s*(PASS|FAIL)\b", re.M)
+_CLAIM = re.compile(r"^\s*(PASS|FAIL) ([A-Za-z0-9_.-]+):", re.M)  # the audit's claim lines (not "PASS: igate check")
 
 
 def _claims(text: str) -> dict[str, Any]:
     marks = _CLAIM.findall(text)
-    failed = [ln.strip() for ln in text.splitlines() if re.match(r"^\s*FAIL\b", ln)]
-    return {"passed": marks.count("PASS"), "total": len(marks), "failed": failed[:12]}
+    return {"passed": sum(1 for m in marks if m[0] == "PASS"), "total": len(marks),
+            "failed": [m[1] for m in marks if m[0] == "FAIL"]}
 
 
 def _embed_figures(run_dir: Path | None) -> dict[str, Any]:
@@ -90,8 +92,10 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.demo_load")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--conditions", default=None, help=f"comma-separated, of {', '.join(CONDITIONS)}")
-    ap.add_argument("--backend", default="onnx", choices=("onnx", "dlib"))
+    ap.add_argument("--backend", default="onnx", help="onnx, dlib, or onnx,dlib: each condition on each, alternating")
+    ap.add_argument("--repeat", type=int, default=1, help="run the whole sequence this many times")
     ap.add_argument("--timeout-s", type=float, default=600.0)
+    ap.add_argument("--runs-dir", default=None, help="where the demo runs go (default: a new temporary directory, kept)")
     ap.add_argument("--json-out", default=None)
     args = ap.parse_args(argv)
     names = (args.conditions.split(",") if args.conditions else (["speed2"] if args.quick else ["speed2", "hog"]))
@@ -99,14 +103,25 @@ def main(argv: list[str] | None = None) -> int:
     if bad:
         print(f"--conditions: unknown {', '.join(bad)}; expected some of {', '.join(CONDITIONS)}", file=sys.stderr)
         return 2
-    with tempfile.TemporaryDirectory(prefix="igate-bench-demo-") as td:
-        rows = [run_condition(n, backend=args.backend, out_root=Path(td), timeout_s=args.timeout_s) for n in names]
-    result = {"bench": "demo_load", "backend": args.backend, "host": host_info(), "conditions": rows,
-              "targets": {f"{r['condition']}_audit_passes": r["exit"] == 0 for r in rows}}
+    # Kept (printed), so a failed audit can be looked into: run logs, no video, no template.
+    root = Path(args.runs_dir) if args.runs_dir else Path(tempfile.mkdtemp(prefix="igate-bench-demo-"))
+    backends = args.backend.split(",")
+    if any(b not in ("onnx", "dlib") for b in backends):
+        print(f"--backend: expected onnx, dlib or onnx,dlib, got {args.backend!r}", file=sys.stderr)
+        return 2
+    rows = []
+    for k in range(max(1, args.repeat)):
+        for n in names:
+            for b in (backends if k % 2 == 0 else backends[::-1]):
+                rows.append({**run_condition(n, backend=b, out_root=root / f"{k}-{b}", timeout_s=args.timeout_s),
+                             "backend": b, "repeat": k})
+    result = {"bench": "demo_load", "backends": backends, "host": host_info(), "runs_dir": str(root),
+              "conditions": rows,
+              "targets": {f"{r['condition']}_{r['backend']}_{r['repeat']}_audit_passes": r["exit"] == 0 for r in rows}}
     write_json(args.json_out, result)
     for r in rows:
         c = r["claims"]
-        print(f"{r['condition']:7s} exit {r['exit']} in {r['wall_s']} s, claims {c['passed']}/{c['total']}, "
+        print(f"{r['condition']:7s} {r['backend']:4s} exit {r['exit']} in {r['wall_s']} s, claims {c['passed']}/{c['total']}, run {r['run_dir']}, "
               f"embed job median {r.get('job_ms_median')} ms, load {r['loadavg_before'][0]:.1f}->{r['loadavg_after'][0]:.1f}"
               + (f"; failed: {c['failed']}" if c["failed"] else ""))
     return 0

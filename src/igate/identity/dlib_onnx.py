@@ -778,6 +778,9 @@ class DlibOnnxEmbedder(Embedder):
             )
         self._session = onnx_session(self.build.model_bytes, threads=self.threads)
         self.embedder_id = dlib_embedder_id(crop, self.padded_margin)
+        # One warm-up run: onnxruntime's first call allocates (~2x a steady call), which
+        # would otherwise count as the per-face cost the worker sizes its jobs by.
+        self.raw_descriptors(np.zeros((1, CHIP_PX, CHIP_PX, 3), dtype=np.uint8))
 
     def prepare(self, image_rgb: np.ndarray, detection: Any) -> np.ndarray:
         return self._cropper.prepare(image_rgb, detection)
