@@ -104,6 +104,104 @@ def real_chips(limit: int) -> list[np.ndarray]:
     return chips[:limit]
 
 
+def eight_face_frame(n: int = 8, *, tile_px: int = 240) -> tuple[np.ndarray, list[Any]]:
+    """A frame of ``n`` real faces (the shared photos' faces, each re-cropped into a tile)
+    and their detections mapped into it (no detector run on the composite)."""
+    import cv2
+
+    from igate.perception.faces import FaceDetector
+    from igate.perception.types import FaceDetection
+
+    det = FaceDetector(model_selection=1, min_detection_confidence=0.5)
+    found = []
+    try:
+        for p in sorted((DATA / "images").rglob("*")):
+            if p.suffix.lower() not in (".jpg", ".jpeg", ".png"):
+                continue
+            bgr = cv2.imread(str(p))
+            for d in det.detect_image(bgr):
+                if d.box_px[2] >= 40:
+                    found.append((cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), d))
+            if len(found) >= n:
+                break
+    finally:
+        det.close()
+    cols = (n + 1) // 2
+    W, H = cols * tile_px, 2 * tile_px
+    frame = np.zeros((H, W, 3), np.uint8)
+    dets = []
+    for i, (rgb, d) in enumerate(found[:n]):
+        x, y, w, h = d.box_px
+        side = 2.2 * max(w, h)
+        cx, cy = x + w / 2, y + h / 2
+        x0, y0 = cx - side / 2, cy - side / 2
+        pad = int(side)
+        big = cv2.copyMakeBorder(rgb, pad, pad, pad, pad, cv2.BORDER_CONSTANT)
+        crop = big[int(y0) + pad:int(y0 + side) + pad, int(x0) + pad:int(x0 + side) + pad]
+        sc = tile_px / crop.shape[0]
+        ox, oy = (i % cols) * tile_px, (i // cols) * tile_px
+        frame[oy:oy + tile_px, ox:ox + tile_px] = cv2.resize(crop, (tile_px, tile_px))
+        bx, by = (x - int(x0)) * sc + ox, (y - int(y0)) * sc + oy
+        kp = (d.keypoints_px - [int(x0), int(y0)]) * sc + [ox, oy]
+        dets.append(FaceDetection((bx / W, by / H, w * sc / W, h * sc / H), kp / [W, H], d.score, 0, 0.0, W, H))
+    return np.ascontiguousarray(frame), dets
+
+
+def policy_rates(backends: list[str], *, window_s: float, rounds: int, detect_hz: float = 7.5) -> dict[str, Any]:
+    """The worker as configured (sized jobs), fed 8 fresh faces at the face-detection rate
+    (faces every 4th frame at 30 fps = 7.5 Hz), backends alternating per window: fresh
+    scores per second per face (result within max_crop_age_s of the detection)."""
+    import dataclasses
+
+    from igate.config import load_config
+    from igate.identity.worker import EmbedderWorker
+
+    frame, dets = eight_face_frame()
+    out: dict[str, Any] = {b: {"windows": []} for b in backends}
+    for r in range(rounds):
+        for b in (backends if r % 2 == 0 else backends[::-1]):
+            cfg = load_config(overrides=[f"identity.dlib.backend={b}"])
+            w = EmbedderWorker.from_config(cfg)
+            w.start(wait=True)
+            counts = [0] * len(dets)
+            index = {d.box_norm: i for i, d in enumerate(dets)}
+            sizes, jobs_ms = [], []
+            try:
+                t_warm = time.monotonic() + 2.0
+                t_end = t_warm + window_s
+                nxt = time.monotonic()
+                seq = 0
+                while True:
+                    now = time.monotonic()
+                    if now >= t_end:
+                        break
+                    if now >= nxt:
+                        seq += 1
+                        w.submit(frame, [dataclasses.replace(d, t_rx=now, seq=seq) for d in dets])
+                        nxt += 1.0 / detect_hz
+                    for res in w.poll():
+                        t = time.monotonic()
+                        if t < t_warm:
+                            continue
+                        sizes.append(len(res.detections))
+                        jobs_ms.append(res.compute_ms)
+                        for d in res.detections:
+                            if t - d.t_rx <= cfg.identity.max_crop_age_s:
+                                counts[index[d.box_norm]] += 1
+                    time.sleep(0.002)
+            finally:
+                w.close()
+            rates = [c / window_s for c in counts]
+            out[b]["windows"].append({"fresh_per_face_per_s": [round(x, 2) for x in rates],
+                                      "min_per_s": round(min(rates), 2), "median_per_s": round(float(np.median(rates)), 2),
+                                      "jobs": len(sizes), "faces_per_job_mean": round(float(np.mean(sizes)), 2) if sizes else None,
+                                      "job_ms": stats_ms(jobs_ms), "loadavg": list(os.getloadavg())})
+    for b in backends:
+        ws = out[b]["windows"]
+        out[b]["min_per_s_median_over_windows"] = float(np.median([x["min_per_s"] for x in ws]))
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     ap = argparse.ArgumentParser(prog="python -m bench.embedder")
@@ -111,8 +209,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rounds", type=int, default=None, help="interleaved rounds (one call per implementation each)")
     ap.add_argument("--blas-python", default=None, help="a Python interpreter whose dlib is BLAS-linked")
     ap.add_argument("--json-out", default=None)
+    ap.add_argument("--policy-only", action="store_true", help="only the 8-face policy windows")
     args = ap.parse_args(argv)
     rounds = args.rounds or (20 if args.quick else 60)
+    if args.policy_only:
+        pol = policy_rates(["onnx", "dlib"], window_s=5.0 if args.quick else 10.0, rounds=2 if args.quick else 4)
+        write_json(args.json_out, {"bench": "embedder_policy", "host": host_info(), "policy_8_faces": pol})
+        for b, v in pol.items():
+            for x in v["windows"]:
+                print(f"policy {b:4s}: fresh scores/s per face min {x['min_per_s']} median {x['median_per_s']}, "
+                      f"{x['jobs']} jobs of {x['faces_per_job_mean']} faces, job median {x['job_ms'].get('median_ms')} ms, "
+                      f"load {x['loadavg'][0]:.1f}")
+        return 0
     t_start = time.monotonic()
     load_before = list(os.getloadavg())
 
