@@ -39,6 +39,7 @@ BENCHES: dict[str, tuple[float, float]] = {
     "e2e": (300.0, 120.0),
     "scaling": (300.0, 150.0),
     "embedder": (400.0, 150.0),
+    "embedder_policy": (300.0, 120.0),
     "demo_load": (900.0, 450.0),
 }
 
@@ -47,6 +48,7 @@ BENCHES: dict[str, tuple[float, float]] = {
 VARIANTS: dict[str, tuple[str, list[str]]] = {
     "stream_latency_hands": ("stream_latency", ["--load", "hands"]),
     "stream_latency_python": ("stream_latency", ["--load", "python"]),
+    "embedder_policy": ("embedder", ["--policy-only"]),
 }
 
 

@@ -224,4 +224,10 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
         L += ["", "onnx job (one call on a batch): " + ", ".join(f"{k} {_f(v.get('median_ms'))} ms" for k, v in bj.items()),
               f"Equivalence on these chips: min cosine {e['equivalence']['min_cosine_onnx_vs_dlib']:.8f}, "
               f"max |diff| {e['equivalence']['max_abs_diff']:.2e}.", ""]
+    pol = _g(b.get("embedder_policy"), "policy_8_faces") or {}
+    if pol:
+        L += ["Embedding policy with 8 fresh faces offered at 7.5 Hz (bench/embedder.py --policy-only; the worker "
+              "as configured, backends alternating per window): fresh scores per second per face (min over faces), "
+              "per window: " + "; ".join(f"{k} " + ", ".join(_f(w['min_per_s'], 2) for w in v['windows'])
+                                         for k, v in pol.items()), ""]
     return "\n".join(L) + "\n"

@@ -8,8 +8,9 @@ min 0.99999994; raw descriptors differ by at most ~3e-7), so the calibrated tau_
 tau_off 0.93 carry over unchanged.
 
 Cost: the ONNX graph is built once per session into a temporary cache (~1 s); the photo
-equivalence test pays dlib-bin's ~100 ms per face (250+ ms at load 10) for 31 faces (~5 s
-idle, ~15 s loaded); the video one is marked slow (~15-25 s); the rest is < 2 s each.
+equivalence test pays dlib-bin's ~100 ms per face (600 ms at load 23) for 31 faces (~5 s
+idle, 13 s at load 10, 24 s at load 23); the video one is marked slow (13 s at load 10); the
+onnx checker test ~4-7 s (it parses the 22 MB graph); the rest is < 4 s each.
 """
 
 from __future__ import annotations
