@@ -18,7 +18,6 @@ Conditions: ``speed2`` (``--speed 2``), ``hog`` (speed 1 beside one hog), ``plai
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import subprocess

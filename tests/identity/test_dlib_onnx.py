@@ -323,7 +323,7 @@ def test_faces_take_turns_least_recently_embedded_first():
         w._note_embedded(chosen, now=now)  # what a dispatch records
     assert seen[0] == [0, 1, 2]  # no history: the largest
     assert seen[1] == [3, 4, 5] and seen[2] == [0, 6, 7]  # then the others, then round again
-    assert sorted(set(sum(seen, []))) == list(range(8))
+    assert sorted({i for job in seen for i in job}) == list(range(8))
 
 
 def test_env_cache_dir(monkeypatch, tmp_path):

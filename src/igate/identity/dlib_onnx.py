@@ -496,6 +496,15 @@ class _Graph:
         return out
 
 
+def _pad_to(g: _Graph, name: str, shape: tuple[int, ...], target: tuple[int, ...]) -> str:
+    """dlib's add of different shapes: missing entries are zero, aligned at index 0 (a zero
+    Pad at the end of channels, rows and columns)."""
+    if tuple(shape) == tuple(target):
+        return name
+    pads = np.asarray([0, 0, 0, 0, 0] + [t - s_ for t, s_ in zip(target, shape)], dtype=np.int64)
+    return g.op("Pad", [name, g.const("pads", pads)])  # mode: constant 0 (the default)
+
+
 def build_onnx_bytes(net: DlibResnet, *, doc: str = "") -> bytes:
     """The ONNX ModelProto (serialized) computing dlib's raw 128-D descriptor.
 
@@ -563,15 +572,7 @@ def build_onnx_bytes(net: DlibResnet, *, doc: str = "") -> bytes:
         elif L.kind == "add":
             other, oshape = tags[L.tag]
             target = tuple(max(a, b_) for a, b_ in zip(shape, oshape))
-
-            def padded(name: str, shp: tuple[int, int, int]) -> str:
-                if shp == target:
-                    return name
-                # dlib's add of different shapes: missing entries are zero, aligned at index 0.
-                pads = np.asarray([0, 0, 0, 0, 0] + [t - s_ for t, s_ in zip(target, shp)], dtype=np.int64)
-                return g.op("Pad", [name, g.const("pads", pads)])  # mode: constant 0 (the default)
-
-            x = g.op("Add", [padded(x, shape), padded(other, oshape)])
+            x = g.op("Add", [_pad_to(g, x, shape, target), _pad_to(g, other, oshape, target)])
             shape = target
         elif L.kind == "fc":
             assert L.weights is not None
