@@ -122,11 +122,11 @@ class DlibEmbedderConfig:
     tau_on: float = _f(0.95, float, "dlib: open the gate at cosine >= tau_on", lo=-1.0, hi=1.0)
     tau_off: float = _f(0.93, float, "dlib: scored crops below tau_off count toward closing", lo=-1.0, hi=1.0)
     # The same ResNet and weights either on onnxruntime (built from dlib's .dat at first use,
-    # cached per user; ~0.1x dlib-bin's time per face here, same descriptors to ~3e-7) or on
+    # cached per user; 0.07x dlib-bin's time per face here, same descriptors to ~3e-7) or on
     # the dlib-bin wheel itself (the reference and the fallback if the ONNX build fails).
     backend: str = _f("onnx", str, "dlib ResNet implementation: onnxruntime build of the .dat, or dlib itself", choices=("onnx", "dlib"))
     # One intra-op thread: the embedder process gets one of the 2 cores, the control loop
-    # and MediaPipe the other (2 threads: 1.0-1.1x faster alone, slower beside the loop).
+    # and MediaPipe the other (2 threads were no faster per face here: 38.5 vs 34.7 ms at load 17).
     onnx_threads: int = _f(1, int, "onnx backend: onnxruntime intra-op threads of the embedder", lo=1, hi=64)
     cache_dir: str = _f("", str, "onnx backend: where the built .onnx is kept; empty = $XDG_CACHE_HOME/igate or ~/.cache/igate", nullable=True)
 
