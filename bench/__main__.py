@@ -38,6 +38,9 @@ BENCHES: dict[str, tuple[float, float]] = {
     "peer": (400.0, 120.0),
     "e2e": (300.0, 120.0),
     "scaling": (300.0, 150.0),
+    "embedder": (400.0, 150.0),
+    "embedder_policy": (300.0, 120.0),
+    "demo_load": (900.0, 450.0),
 }
 
 
@@ -45,6 +48,7 @@ BENCHES: dict[str, tuple[float, float]] = {
 VARIANTS: dict[str, tuple[str, list[str]]] = {
     "stream_latency_hands": ("stream_latency", ["--load", "hands"]),
     "stream_latency_python": ("stream_latency", ["--load", "python"]),
+    "embedder_policy": ("embedder", ["--policy-only"]),
 }
 
 

@@ -145,6 +145,14 @@ class DlibEmbedderConfig:
     # opens and 0/56 misses on stills.  Calibrate on drone video (igate calibrate-gate).
     tau_on: float = _f(0.95, float, "dlib: open the gate at cosine >= tau_on", lo=-1.0, hi=1.0)
     tau_off: float = _f(0.93, float, "dlib: scored crops below tau_off count toward closing", lo=-1.0, hi=1.0)
+    # The same ResNet and weights either on onnxruntime (built from dlib's .dat at first use,
+    # cached per user; 0.07x dlib-bin's time per face here, same descriptors to ~3e-7) or on
+    # the dlib-bin wheel itself (the reference and the fallback if the ONNX build fails).
+    backend: str = _f("onnx", str, "dlib ResNet implementation: onnxruntime build of the .dat, or dlib itself", choices=("onnx", "dlib"))
+    # One intra-op thread: the embedder process gets one of the 2 cores, the control loop
+    # and MediaPipe the other (2 threads were no faster per face here: 38.5 vs 34.7 ms at load 17).
+    onnx_threads: int = _f(1, int, "onnx backend: onnxruntime intra-op threads of the embedder", lo=1, hi=64)
+    cache_dir: str = _f("", str, "onnx backend: where the built .onnx is kept; empty = $XDG_CACHE_HOME/igate or ~/.cache/igate", nullable=True)
 
 
 @dataclass(frozen=True)
@@ -172,7 +180,12 @@ class IdentityConfig:
     max_crop_age_s: float = _f(0.35, float, "refuse crops whose detection is older than this (Delta_max)", lo=0.0)
     # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
     gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
-    max_faces_embedded: int = _f(2, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    # 8: with dlib's onnx backend a job of 8 faces fits the job budget on an idle 2-core host.
+    max_faces_embedded: int = _f(8, int, "embed at most this many of the fresh faces per detection", lo=1, hi=16)
+    # A score counts only if its detection is <= max_crop_age_s (0.35 s) old when applied; a
+    # detection may wait one job (pending) and then take one: 2 x 150 ms + ~30 ms detection
+    # fits.  The worker sizes each job to this budget from the measured per-face cost.
+    embed_job_budget_ms: float = _f(150.0, float, "embedder: faces per job = budget / measured cost per face (0 = always max_faces_embedded)", lo=0.0)
     # Issue 18 item 3: a dead embedder process is restarted (a dlib child loads in ~3 s);
     # a child that dies this many times in a row without producing a result is given up
     # on, and the run and the overlay say identity is lost (the gate stays closed).

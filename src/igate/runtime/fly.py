@@ -259,14 +259,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         except OSError as e:
             raise FlyError(f"--prereg {opts.prereg!r}: cannot read ({e.strerror})") from None
     spec = EmbedderSpec.from_config(cfg.identity)
-    emb_info = {"name": spec.kind, "crop": spec.crop, "model_path": spec.model_path or None,
-                "model_sha256": (sha256_file(spec.model_path) if spec.model_path else None)}
-    if spec.kind == "dlib":
-        import face_recognition_models as frm
-
-        p = frm.face_recognition_model_location()
-        emb_info["model_path"] = p
-        emb_info["model_sha256"] = sha256_file(p)
+    spec = spec.resolved()  # dlib: the ONNX build (or the dlib fallback) that will score the run
+    emb_info = spec.manifest_info()
 
     recording: dict[str, Any] | None = None
     if opts.record_video:
@@ -327,7 +321,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
         # 4. embedder process and enrolment
         say("starting the embedder process")
-        worker = EmbedderWorker.from_config(cfg, clock=clock)
+        worker = EmbedderWorker.from_config(cfg, clock=clock, size_jobs=not deterministic)
         # issue 18 item 3: a dead / restarted / lost embedder is an event and a console line, never silent
         def _embedder_event(kind: str, detail: str) -> None:
             run.write("events", {"t": clock.now(), "kind": kind, "detail": detail})
