@@ -156,7 +156,7 @@ def test_onnx_descriptor_equals_dlib_on_synthetic_chips(onnx_embedder, dlib_embe
 
 def _photo_faces(face_detector, shared_data):
     """(label, rgb image, detection) for every face MediaPipe finds in images/* (29 faces)."""
-    from identity_helpers import load_bgr
+    from face_helpers import load_bgr
 
     out = []
     for p in sorted((shared_data / "images").rglob("*")):
