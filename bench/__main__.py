@@ -41,6 +41,7 @@ BENCHES: dict[str, tuple[float, float]] = {
     "embedder": (400.0, 150.0),
     "embedder_policy": (300.0, 120.0),
     "demo_load": (900.0, 450.0),
+    "binding": (600.0, 200.0),
 }
 
 
