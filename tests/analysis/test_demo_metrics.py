@@ -24,7 +24,8 @@ def _dec(t, mode, auth, gesture="none", lr=0, fb=0, ud=0, yaw=0, battery=80.0):
 
 
 def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = None,
-             unauth_at: float | None = None, area_scale: float = 1.0, fly_up_after_failsafe: bool = False) -> Path:
+             unauth_at: float | None = None, area_scale: float = 1.0, fly_up_after_failsafe: bool = False,
+             transient_down: bool = False) -> Path:
     w = RunWriter.create(tmp / "runs", name="demo-mini")
     w.write_manifest(build_manifest(config={"control": {"follow_target_area_frac": 0.075}}))
     # Decisions: 1.0-1.2 s GESTURE LEFT authorized (roll -65), 1.3 s GESTURE LEFT with a_t
@@ -37,6 +38,9 @@ def make_run(tmp: Path, *, pose_shift_m: float = 0.0, wire_extra: list | None = 
     decs += [_dec(2.5, "HOVER", True), _dec(3.0, "BATTERY_FAILSAFE", False, battery=15.0)]
     if unauth_at is not None:  # a GESTURE decision with a non-zero command while a_t is false
         decs.append(_dec(unauth_at, "GESTURE", False, "LEFT", lr=-65))
+    if transient_down:  # a 20 ms DOWN read between the sends at 2.51 and 2.61 s, then HOVER
+        decs += [_dec(t, "GESTURE", True, "DOWN", ud=-65) for t in (2.52, 2.54)]
+        decs.append(_dec(2.56, "HOVER", True))
     decs.sort(key=lambda d: d["t"])
     for d in decs:
         w.write("decisions", d)
@@ -132,3 +136,36 @@ def test_missing_emulator_log_is_a_clear_error(tmp_path: Path) -> None:
     (run / "emulator" / "rc.jsonl").unlink()
     with pytest.raises(MetricError, match="emulator/rc.jsonl: missing"):
         fig(run, "wire_nonzero_rc", "count")
+
+
+def test_an_episode_that_never_reached_the_wire_is_not_counted(tmp_path: Path) -> None:
+    """The demo flake: a 20 ms DOWN read (decisions 2.52, 2.54 s, HOVER at 2.56) falls between
+    the sends at 2.51 (carries HOVER 2.5) and 2.61 (carries HOVER 2.56), so no transmission
+    has t_setpoint 2.52 or 2.54.  Counted, it would give DOWN's displacement from the pose at
+    2.6 s (z 1.04) to 3.04 + 0.5 -> pose at 3.1 (z 1.08): -0.04 m, failing the min >= 0 claim."""
+    run = make_run(tmp_path, transient_down=True)
+    view = RunView(load_run(run))
+    sent = {r["t_setpoint"] for r in view.rows("commands")}
+    assert not sent & {2.52, 2.54}  # the transient really never reached the wire
+    assert fig(run, "gesture_displacement_m", "count")[0] == 2
+    assert fig(run, "gesture_displacement_m", "min")[0] == pytest.approx(0.28, abs=1e-6)
+    # the same read held until the 2.61 send carries it -> an episode, measured
+    longer = make_run(tmp_path / "held", transient_down=True)
+    _retarget_send(longer, t_sent=2.61, t_setpoint=2.54)
+    assert fig(longer, "gesture_displacement_m", "count")[0] == 3
+    assert fig(longer, "gesture_displacement_m", "min")[0] == pytest.approx(-0.04, abs=1e-6)
+
+
+def _retarget_send(run: Path, *, t_sent: float, t_setpoint: float) -> None:
+    import csv
+
+    path = run / "commands.csv"
+    with open(path, newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        if r["t_sent"] and abs(float(r["t_sent"]) - t_sent) < 1e-6:
+            r["t_setpoint"] = repr(t_setpoint)
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)

@@ -851,7 +851,7 @@ def _wire_nonzero_rc(view: RunView, rows: list[dict[str, Any]], params: Mapping[
 
 
 def _gesture_displacement(view: RunView, rows: list[dict[str, Any]], params: Mapping[str, Any]) -> list[Any]:
-    """Per GESTURE episode with a non-zero command: the aircraft's true displacement
+    """Per GESTURE episode with a non-zero command that was transmitted: the aircraft's true displacement
     (emulator pose) along the commanded direction, in the body frame at the
     episode's start, from the episode's first decision to 0.5 s after its last
     (the velocity time constant).  Positive = toward where the finger pointed."""
@@ -876,10 +876,26 @@ def _gesture_displacement(view: RunView, rows: list[dict[str, Any]], params: Map
             cur = [d] if (d.get("mode") == "GESTURE" and _nonzero_cmd(d)) else []
     if cur:
         episodes.append(cur)
+    # Only episodes that reached the wire: at least one RC transmission carries a setpoint
+    # computed by one of the episode's decisions (commands.t_setpoint == decisions.t, the
+    # join _wire_unauth_gesture uses).  A 20 ms transient read (2 decisions between two
+    # 100 ms sends) never moved the aircraft and is not an episode.
+    sent = sorted(float(r["t_setpoint"]) for r in view.rows("commands")
+                  if _is_rc(r) and _num(r.get("t_sent")) and _num(r.get("t_setpoint")))
+
+    def transmitted(ep: list[dict[str, Any]]) -> bool:
+        for d in ep:
+            i = bisect.bisect_left(sent, float(d["t"]) - 1e-9)
+            if i < len(sent) and sent[i] <= float(d["t"]) + 1e-9:
+                return True
+        return False
+
     want = params.get("gesture")
     out = []
     for ep in episodes:
         if chosen and id(ep[0]) not in chosen:
+            continue
+        if not transmitted(ep):
             continue
         g = ep[0].get("gesture")
         if want not in (None, "any") and g != want:
