@@ -175,8 +175,8 @@ def _check_schema(run_dir: Path, manifest: Mapping[str, Any], rep: CheckReport) 
                 header = fh.readline().rstrip("\n").split(",")
                 fh.seek(0)
                 data = fh.read()
-        except OSError:
-            continue  # load_run reports a missing table with its own error
+        except (OSError, UnicodeDecodeError):
+            continue  # load_run reports a missing or non-UTF-8 table with its own error
         extra = [c for c in header if c not in columns(t)]
         if extra:
             rep.failures.append(Failure("schema", f"{t}.csv header", f"column(s) {extra} are not in the schema"))
@@ -410,6 +410,11 @@ def check_run(run_dir: str | Path, *, prereg: str | Path | None = None) -> Check
         return rep
     run = load_run(p)
     rep.notes.extend(run.warnings)
+    rep.checks_run.append("rows")
+    for t in ("frames", "decisions"):
+        if not run.tables.get(t):
+            # every check below is vacuous on an empty table: a run with no rows is no pass
+            rep.failures.append(Failure("rows", f"{t}.csv", "no rows; a run records every frame and decision"))
     seen: set[Any] = set()
     frames = []
     for f in run.tables.get("frames", []):

@@ -598,7 +598,7 @@ def load_hold_records(path: str | Path) -> HoldRecords:
     """
     p = Path(path)
     try:
-        with p.open(newline="") as fh:
+        with p.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
             need = ("hold_id", "cue", "prediction", "hand_detected")
             missing = [c for c in need if c not in (reader.fieldnames or [])]
@@ -607,6 +607,9 @@ def load_hold_records(path: str | Path) -> HoldRecords:
             rows = list(reader)
     except OSError as e:
         raise GestureEvalError(f"cannot read hold records {str(p)!r}: {e.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise GestureEvalError(f"hold records {str(p)!r}: not a UTF-8 CSV ({e}); expected a header with "
+                               "hold_id, cue, prediction, hand_detected") from None
     det = []
     for k, r in enumerate(rows, start=2):
         v = (r["hand_detected"] or "").strip().lower()

@@ -46,6 +46,18 @@ def _open(path: Path):  # -> av.container.InputContainer
     return container
 
 
+def check_video_file(path: str | Path) -> None:
+    """Raise :class:`VideoFileError` unless ``path`` opens and decodes at least one frame
+    (one frame's cost: callers check before they create anything, e.g. a run directory)."""
+    frames = iter_video_frames(path)
+    try:
+        next(frames)
+    except StopIteration:  # pragma: no cover - iter_video_frames raises on zero frames
+        raise VideoFileError(f"video file {str(path)!r} contains no decodable video frame") from None
+    finally:
+        frames.close()
+
+
 def iter_video_frames(path: str | Path) -> Iterator[tuple[float, np.ndarray]]:
     """(presentation time in s from the start, BGR image) for every decodable frame.
 

@@ -6,7 +6,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from igate.cli.common import ConfigOpt, SetOpt, resolve
+from igate.cli.common import ConfigOpt, SetOpt, check_number, check_out_dir, check_out_file, resolve, writing
 from igate.cli.main import app
 
 
@@ -45,6 +45,8 @@ def fly(
     from igate.runtime.fly import FlyOptions, run_fly
 
     cfg = resolve(config, set_)
+    check_number("--duration", duration, lo=0.0, lo_open=True, what="seconds")
+    check_number("--rearm-step", rearm_step, lo=0.0, hi=100.0, lo_open=True, what="a percentage")
     opts = FlyOptions(drone=drone, camera=camera, classifier=classifier, model_path=model,
                       model_sha256=model_sha256, no_takeoff=no_takeoff, hover_lock=hover_lock,
                       headless=headless, realtime=realtime, prereg=prereg, enrol_from=enrol_from,
@@ -98,6 +100,7 @@ def eval_gesture(
     from igate.analysis.gesture_eval import run_gesture_eval
 
     cfg = resolve(config, set_)
+    check_out_dir("--out", out)
     run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
                      gesture_cfg=cfg.gesture)
     typer.echo(f"{out}/gesture_eval.md")
@@ -137,6 +140,25 @@ def audit(
     raise typer.Exit(main_audit(claims, runs))
 
 
+class _says_what_the_cache_holds:
+    """After the command (also when it fails): one line saying what --cache-dir now holds."""
+
+    def __init__(self, cache_dir: Optional[str]) -> None:
+        self.cache_dir = cache_dir
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> bool:
+        if self.cache_dir is not None:
+            from igate.identity.cache import describe_cache
+
+            line = describe_cache(self.cache_dir)
+            if line is not None:
+                typer.echo(f"igate: {line}", err=True)
+        return False
+
+
 @eval_app.command("faces")
 def eval_faces(
     positives: Annotated[list[str], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")],
@@ -147,7 +169,7 @@ def eval_faces(
     run: Annotated[Optional[list[str]], typer.Option("--run", help="a recorded run directory with the operator present (repeatable): per-frame vs gate FRR")] = None,
     subjects: Annotated[bool, typer.Option("--subjects/--no-subjects", help="folder names label subjects: bootstrap over subjects")] = False,
     out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, DET plot, histogram, sweep plot)")] = "eval-faces",
-    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="embedding cache (by image hash and embedder)")] = ".igate-cache",
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="keep an embedding cache (by image hash and embedder) in DIR, mode 0600; biometric data, so off unless named")] = None,
     workers: Annotated[Optional[int], typer.Option(help="embedding worker processes (default: up to 2)")] = None,
     frame_step: Annotated[int, typer.Option("--frame-step", help="use every Nth frame of videos")] = 1,
     config: ConfigOpt = None,
@@ -158,9 +180,13 @@ def eval_faces(
     from igate.identity.evaluate import evaluate_faces
 
     cfg = resolve(config, set_)
-    rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
-                         workers=workers, frame_step=frame_step, background=background or None,
-                         sweep=sweep, runs=run or (), subjects=subjects)
+    check_number("--workers", workers, lo=1, what="a number of worker processes")
+    check_number("--frame-step", frame_step, lo=1, what="a frame step")
+    check_out_dir("--out", out)
+    with _says_what_the_cache_holds(cache_dir):
+        rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
+                             workers=workers, frame_step=frame_step, background=background or None,
+                             sweep=sweep, runs=run or (), subjects=subjects)
     paths = rep.write(out)
     for line in rep.summary_lines():
         typer.echo(line)
@@ -175,7 +201,7 @@ def calibrate_gate_cmd(
     target_fmr: Annotated[float, typer.Option("--target-fmr", help="false-match rate to choose tau_on for")] = 1e-3,
     sweep: Annotated[Optional[str], typer.Option("--sweep", help="a cued distance sweep (see 'eval faces --sweep'): also report the envelope and the standoff rho* corresponds to")] = None,
     background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames for the background population (with --sweep)")] = None,
-    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir")] = ".igate-cache",
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="keep an embedding cache in DIR, mode 0600 (biometric data: off unless named)")] = None,
     frame_step: Annotated[int, typer.Option("--frame-step")] = 1,
     config: ConfigOpt = None,
     set_: SetOpt = None,
@@ -187,8 +213,11 @@ def calibrate_gate_cmd(
     from igate.identity.calibrate import calibrate_gate
 
     cfg = resolve(config, set_)
-    cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
-                              frame_step=frame_step, sweep=sweep, background=background or None)
+    check_number("--target-fmr", target_fmr, lo=0.0, hi=1.0, lo_open=True, what="a false-match rate")
+    check_number("--frame-step", frame_step, lo=1, what="a frame step")
+    with _says_what_the_cache_holds(cache_dir):
+        cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
+                                  frame_step=frame_step, sweep=sweep, background=background or None)
     typer.echo(json.dumps(cal.to_dict(), indent=2))
     typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
     if rep.sweep is not None:
@@ -250,8 +279,10 @@ def dataset_import(
     from igate.gesture.dataset import save_session
     from igate.gesture.importers import import_kinivi_csv
 
+    check_out_file("--out", out)
     sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id)
-    path = save_session(out, sess)
+    with writing("--out", out):
+        path = save_session(out, sess)
     typer.echo(f"{path}: {len(sess.labels)} samples")
 
 
@@ -266,6 +297,7 @@ def train(
     from igate.gesture.train import load_sessions, train_from_config
 
     cfg = resolve(config, set_)
+    check_out_file("--out", out)
     loaded = load_sessions(sessions)
     variant = cfg.gesture.feature_variant
     if loaded and not any(s.has_depth for s in loaded) and variant != "kinivi2d":
@@ -273,7 +305,8 @@ def train(
         from dataclasses import replace
 
         cfg = replace(cfg, gesture=replace(cfg.gesture, feature_variant="kinivi2d"))
-    res = train_from_config(loaded, out, cfg.gesture)
+    with writing("--out", out):
+        res = train_from_config(loaded, out, cfg.gesture)
     typer.echo(f"{res.path}  sha256 {res.sha256}")
     typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
                f"variant {res.feature_variant})")
@@ -298,6 +331,8 @@ def capture(
     from igate.runtime.fly import _parse_camera
 
     cfg = resolve(config, set_)
+    check_number("--per-class", per_class, lo=1, what="a number of frames per class")
+    check_out_file("--out", out)
     kind, cam = _parse_camera(source)
     link = None
     if kind == "drone":

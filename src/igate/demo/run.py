@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,6 +57,13 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
     from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
 
     say = progress or (lambda m: log.info(m))
+    # Every option is checked before anything starts (the emulator, a training run, a directory).
+    if opts.classifier not in ("rule", "svm"):
+        raise DemoError(f"--classifier {opts.classifier!r}: expected 'rule' or 'svm'")
+    runs_dir = Path(opts.out) if opts.out else Path(cfg.run.runs_dir)
+    what = "--out" if opts.out else "run.runs_dir"
+    if runs_dir.exists() and not runs_dir.is_dir():
+        raise DemoError(f"{what} {str(runs_dir)!r}: exists and is not a directory; expected a runs directory")
     if not opts.headless:
         from igate.runtime.overlay_window import check_display
 
@@ -70,8 +78,13 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
         say(f"--speed {opts.speed:g}: the emulator and the host share one clock running {opts.speed:g}x real time "
             "(latencies in the record are in scenario time; stage costs stay in real ms)"
             + ("; above 1 this host may fall behind, and the audit decides" if opts.speed > 1 else ""))
-    runs_dir = Path(opts.out) if opts.out else Path(cfg.run.runs_dir)
-    runs_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        runs_dir.mkdir(parents=True, exist_ok=True)
+        probe = runs_dir / f".igate-write-probe-{os.getpid()}"
+        probe.touch()  # root ignores directory modes: a real write is the only sure test
+        probe.unlink()
+    except OSError as e:
+        raise DemoError(f"{what} {str(runs_dir)!r}: cannot write ({e.strerror}); expected a writable directory") from None
     from dataclasses import replace
 
     cfg = replace(cfg, run=replace(cfg.run, runs_dir=str(runs_dir), seed=opts.seed))

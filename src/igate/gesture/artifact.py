@@ -48,6 +48,11 @@ from igate.gesture.svm import SvmError, SvmModel, SvmParams
 ARTIFACT_SCHEMA = "igate.svm/1"
 _PARAM_KEYS = ("scaler_mean", "scaler_scale", "support_vectors", "dual_coef", "intercept", "gamma", "classes", "n_support")
 _HEX64 = re.compile(r"^[0-9a-f]{64}$")
+# Bound on what loading may allocate: the arrays' uncompressed sizes as the archive declares
+# them (zipfile never inflates a member past its declared size).  64 MiB is ~100x the largest
+# model we train (2,000 support vectors x 63 features x 8 B = 1 MB); a 1.5 MB file once
+# declared a 1.5 GB array.
+MAX_ARTIFACT_ARRAY_BYTES = 64 << 20
 
 
 class ArtifactError(UserError, ValueError):
@@ -183,6 +188,20 @@ def load_artifact(
     if data[:4] != b"PK\x03\x04":
         raise ArtifactError(f"SVM artifact {name!r} is not an .npz archive (bad magic {data[:4]!r})")
     try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            members = {i.filename: i.file_size for i in z.infolist()}
+    except (zipfile.BadZipFile, OSError, EOFError) as e:
+        raise ArtifactError(f"SVM artifact {name!r} is corrupt: {e}") from None
+    wanted = {f"{k}.npy" for k in (*_PARAM_KEYS, "metadata_json")}
+    extra = sorted(set(members) - wanted)
+    if extra:
+        raise ArtifactError(f"SVM artifact {name!r}: unexpected member(s) {extra[:5]}; an {ARTIFACT_SCHEMA} file holds "
+                            f"only {', '.join(sorted(wanted))}")
+    total = sum(members.values())
+    if total > MAX_ARTIFACT_ARRAY_BYTES:
+        raise ArtifactError(f"SVM artifact {name!r}: its arrays declare {total} bytes uncompressed; "
+                            f"refusing more than {MAX_ARTIFACT_ARRAY_BYTES}")
+    try:
         with np.load(io.BytesIO(data), allow_pickle=False) as npz:
             arrays = {k: npz[k] for k in npz.files}
     except ValueError as e:  # object arrays (pickled content) land here with allow_pickle=False
@@ -200,8 +219,12 @@ def load_artifact(
         got = meta.get("schema") if isinstance(meta, dict) else type(meta).__name__
         raise ArtifactError(f"SVM artifact {name!r}: schema {got!r}, expected {ARTIFACT_SCHEMA!r}")
     variant = meta.get("feature_variant")
-    if variant not in FEATURE_DIMS:
-        raise ArtifactError(f"SVM artifact {name!r}: unknown feature variant {variant!r}")
+    if not isinstance(variant, str) or variant not in FEATURE_DIMS:
+        raise ArtifactError(f"SVM artifact {name!r}: unknown feature variant {variant!r}; "
+                            f"expected one of {sorted(FEATURE_DIMS)}")
+    if not isinstance(meta.get("mirror_left", False), bool):  # "false" is a true string
+        raise ArtifactError(f"SVM artifact {name!r}: metadata mirror_left {meta.get('mirror_left')!r}; "
+                            "expected true or false (a JSON boolean)")
     if expected_variant is not None and variant != expected_variant:
         raise ArtifactError(
             f"SVM artifact {name!r} was trained on feature variant {variant!r}, but {expected_variant!r} was expected"

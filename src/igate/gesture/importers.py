@@ -50,6 +50,8 @@ def read_label_names(path: str | os.PathLike[str]) -> list[str]:
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise DatasetError(f"label file {str(p)!r}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise DatasetError(f"label file {str(p)!r}: not UTF-8 text (byte {e.start}); expected one class name per line") from None
     names = [row[0].strip() for row in csv.reader(text.splitlines()) if row and row[0].strip()]
     if not names:
         raise DatasetError(f"label file {str(p)!r} is empty")
@@ -80,6 +82,8 @@ def import_kinivi_csv(
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise DatasetError(f"kinivi CSV {str(p)!r}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise DatasetError(f"kinivi CSV {str(p)!r}: not UTF-8 text (byte {e.start}); expected a keypoint.csv") from None
     values: list[list[float]] = []
     labels: list[str] = []
     rows_idx: list[int] = []

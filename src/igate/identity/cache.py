@@ -11,18 +11,26 @@ unit embedding (float32), box (px), detection score and chip sharpness.
 (nor anywhere): :class:`igate.identity.enrol.Template` refuses to be serialised, and
 this module only accepts plain per-image arrays.  One SQLite file
 (``face_embeddings.sqlite``) under the cache dir; only the parent process writes.
+
+Still, the cached embeddings of the operator's images are biometric data (their mean
+is close to the template), so the cache exists only when the user names a directory
+(``--cache-dir``; there is no default), the directory is created 0700 and the file
+(and SQLite's journal, which inherits the file's mode) 0600.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import os
 import sqlite3
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable
 
 import numpy as np
+
+from igate.errors import UserError
 
 CACHE_FILE = "face_embeddings.sqlite"
 SCHEMA_VERSION = 1
@@ -51,11 +59,42 @@ def file_sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
+class CacheError(UserError):
+    """The --cache-dir cannot be created or written."""
+
+
+def describe_cache(cache_dir: str | Path) -> str | None:
+    """One line saying what the cache under ``cache_dir`` holds, or None if nothing was written."""
+    path = Path(cache_dir) / CACHE_FILE
+    if not path.is_file():
+        return None
+    try:
+        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+            n = int(db.execute("SELECT COUNT(*) FROM faces").fetchone()[0])
+    except sqlite3.Error:
+        n = -1
+    mode = oct(path.stat().st_mode & 0o777)[2:]
+    what = f"{n} image(s)" if n >= 0 else "unreadable"
+    return (f"embedding cache written: {path} ({what}, mode {mode}); it holds face embeddings of the "
+            "images given (biometric data): delete it when done")
+
+
 class EmbeddingCache:
     def __init__(self, cache_dir: str | Path) -> None:
+        try:
+            self._open(cache_dir)
+        except (OSError, sqlite3.Error) as e:
+            raise CacheError(f"--cache-dir {str(cache_dir)!r}: cannot create the embedding cache "
+                             f"({getattr(e, 'strerror', None) or e}); expected a writable directory") from None
+
+    def _open(self, cache_dir: str | Path) -> None:
         self.dir = Path(cache_dir)
-        self.dir.mkdir(parents=True, exist_ok=True)
+        self.dir.mkdir(mode=0o700, parents=True, exist_ok=True)
         self.path = self.dir / CACHE_FILE
+        # Create the file owner-only before SQLite opens it (SQLite keeps an existing
+        # file's mode and gives its journal the same mode); tighten a pre-existing one.
+        os.close(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600))
+        os.chmod(self.path, 0o600)
         self._db = sqlite3.connect(str(self.path))
         self._db.execute(
             "CREATE TABLE IF NOT EXISTS faces (image_key TEXT, embedder_id TEXT, crop TEXT, detector_id TEXT,"

@@ -44,9 +44,26 @@ class Run:
         return [r.get(name) for r in self.tables.get(table, [])]
 
 
+# Columns whose values are a closed set (the arbiter's modes); anything else is a corrupt
+# or foreign run, refused rather than counted as a mode of its own.
+_MODE_COLUMNS = {"decisions": ("mode", "prev_mode", "candidate_mode")}
+
+
+def _mode_names() -> frozenset[str]:
+    from igate.control.modes import Mode
+
+    return frozenset(m.value for m in Mode)
+
+
 def read_table(path: Path, table: str, warnings: list[str] | None = None) -> list[dict[str, Any]]:
-    """Parse one table; a truncated last line (no newline) is dropped with a warning."""
+    """Parse one table; a truncated last line (no newline) is dropped with a warning.
+
+    A time column (float, unit s) must be finite: a row at t=inf cannot be placed on the
+    run's time line, and dropping it silently would change every figure."""
     cols = {c.name: c.type for c in TABLES[table]}
+    times = {c.name for c in TABLES[table] if c.type == "float" and c.unit == "s"}
+    mode_cols = _MODE_COLUMNS.get(table, ())
+    modes = _mode_names() if mode_cols else frozenset()
     try:
         raw = path.read_bytes()
     except OSError as e:
@@ -89,6 +106,13 @@ def read_table(path: Path, table: str, warnings: list[str] | None = None) -> lis
                 raise RunLogError(
                     f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} is not {t}"
                 ) from None
+            v = row[name]
+            if name in times and v is not None and not math.isfinite(v):
+                raise RunLogError(f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} "
+                                  "is not a finite time in seconds")
+            if name in mode_cols and v is not None and v not in modes:
+                raise RunLogError(f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} "
+                                  f"is not a mode; expected one of {', '.join(sorted(modes))}")
         out.append(row)
     return out
 
@@ -123,7 +147,7 @@ def load_run(path: str | Path) -> Run:
     if sp.exists():
         try:
             summary = json.loads(sp.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise RunLogError(f"{sp}: not valid JSON ({e})") from None
     else:
         warnings.append("summary.json missing: the run did not shut down cleanly")

@@ -60,8 +60,11 @@ class TableWriter:
         buf = io.StringIO()
         csv.writer(buf, lineterminator="\n").writerow(cells)
         assert self._fh is not None
-        self._fh.write(buf.getvalue())
-        self._fh.flush()
+        try:
+            self._fh.write(buf.getvalue())
+            self._fh.flush()
+        except OSError as e:  # a full disk (ENOSPC), a removed medium: one line naming the file
+            raise RunLogError(f"{self.path}: cannot write the run record ({e.strerror or e})") from None
 
     def write(self, row: Mapping[str, Any]) -> None:
         unknown = set(row) - self._colset
@@ -78,7 +81,10 @@ class TableWriter:
     def close(self) -> None:
         with self._lock:
             if self._fh is not None:
-                self._fh.close()
+                try:
+                    self._fh.close()
+                except OSError:  # the buffered remainder of a line that already failed (and was reported)
+                    pass
                 self._fh = None
 
 
@@ -159,12 +165,21 @@ class RunWriter:
 
 def _atomic_write_json(path: Path, data: Mapping[str, Any]) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
-    with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(data, fh, indent=2, sort_keys=True, default=_json_default)
-        fh.write("\n")
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w", encoding="utf-8") as fh:
+            json.dump(data, fh, indent=2, sort_keys=True, default=_json_default)
+            fh.write("\n")
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException as e:
+        try:  # never leave a half-written <name>.tmp behind
+            tmp.unlink()
+        except OSError:
+            pass
+        if isinstance(e, OSError):
+            raise RunLogError(f"{path}: cannot write ({e.strerror or e})") from None
+        raise
 
 
 def _json_default(o: Any) -> Any:

@@ -35,6 +35,7 @@ from typing import Any, Callable, Iterator
 from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
 from igate.config import Config
 from igate.errors import UserError
+from igate.runlog.writer import RunLogError
 
 log = logging.getLogger(__name__)
 
@@ -275,6 +276,12 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         recording = (file_recording_info(cam) if kind == "file"
                      else {"kind": "drone", "file": VIDEO_FILE, "index": "video_index.csv"})
 
+    if kind == "file":  # a video that cannot be decoded: one line, before a run directory exists
+        from igate.camera.file import check_video_file
+
+        for v in {cam, opts.enrol_from or cam}:
+            check_video_file(v)
+
     # 2. run directory + manifest, before arming
     run = RunWriter.create(cfg.run.runs_dir)
     perception = None
@@ -409,6 +416,10 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         except KeyboardInterrupt:
             say("interrupted (Ctrl-C / SIGTERM): landing")
             run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
+        except RunLogError as e:  # the record cannot be written (a full disk): land, say so once
+            say(f"cannot write the run record: landing ({e})")
+            _best_effort_write(run, "events", {"t": clock.now(), "kind": "error", "detail": f"run record: {e}"})
+            raise
         return run.path
     finally:
         if holds is not None:
@@ -578,6 +589,14 @@ def _airborne(link: Any) -> bool:
     return st is not None and st.state.h > 10
 
 
+def _best_effort_write(run: Any, table: str, row: dict[str, Any]) -> None:
+    """Shutdown bookkeeping must not raise over the error that got us here (e.g. a full disk)."""
+    try:
+        run.write(table, row)
+    except RunLogError as e:
+        log.warning("shutdown: %s", e)
+
+
 def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, perception: Any,
               narrator: Any, source: Any, clock: Clock) -> None:
     summary: dict[str, Any] = {"t_end": clock.now()}
@@ -588,12 +607,15 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
                     session.landing_done(timeout_s=25.0)
                 elif _airborne(link):
                     link.land()
-                    run.write("events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
+                    _best_effort_write(run, "events", {"t": clock.now(), "kind": "land", "detail": "shutdown"})
             except Exception as e:
                 log.error("land at shutdown failed: %s", e)
-                run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
+                _best_effort_write(run, "events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
             if session is not None:
-                session._log_link(clock.now())
+                try:
+                    session._log_link(clock.now())
+                except RunLogError as e:
+                    log.warning("shutdown: %s", e)
     finally:
         for obj, how in ((narrator, "close"), (worker, "close"), (perception, "close"), (source, "close"),
                          (link, "close")):
@@ -621,5 +643,8 @@ def _shutdown(run: Any, *, session: Any, link: Any, emulator: Any, worker: Any, 
             summary["embedder"] = {"submissions": st.submissions, "results": st.results,
                                    "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
                                    "pending_replaced": st.pending_replaced}
-        run.write_summary(summary)
+        try:
+            run.write_summary(summary)
+        except RunLogError as e:
+            log.warning("shutdown: %s", e)
         run.close()

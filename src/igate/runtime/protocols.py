@@ -154,6 +154,8 @@ def load_trial_script(path: str | Path) -> list[ScriptedTrial]:
         data = yaml.safe_load(p.read_text(encoding="utf-8"))
     except OSError as e:
         raise ProtocolError(f"--trials {str(p)!r}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ProtocolError(f"--trials {str(p)!r}: not UTF-8 text (byte {e.start}); expected a YAML trial script") from None
     except yaml.YAMLError as e:
         raise ProtocolError(f"--trials {str(p)!r}: not valid YAML ({e})") from None
     if isinstance(data, dict) and "trials" in data:

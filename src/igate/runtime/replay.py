@@ -269,6 +269,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                                              model_sha256=clf_info.get("model_sha256"))
 
     out = RunWriter.create(cfg.run.runs_dir)
+    failed = False
     worker = None
     perception = None
     try:
@@ -339,6 +340,11 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                            "replay_of": src.path.name, "identity": mode,
                            "mode_counts": session.counters.mode_counts})
         return ReplayResult(out.path, mode, changed, len(decisions), n_frames)
+    except BaseException:
+        # a failed replay leaves no half-written run directory behind (it is derived data:
+        # rerunning the command recreates it)
+        failed = True
+        raise
     finally:
         for obj in (perception, worker):
             if obj is not None:
@@ -347,6 +353,10 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                 except Exception as e:
                     log.warning("replay shutdown: %s", e)
         out.close()
+        if failed:
+            import shutil
+
+            shutil.rmtree(out.path, ignore_errors=True)
 
 
 def _set(clock: FakeClock, t: float) -> None:
