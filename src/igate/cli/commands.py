@@ -99,7 +99,12 @@ def eval_gesture(
     """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
     from igate.analysis.gesture_eval import run_gesture_eval
 
+    from igate.gesture.features import FEATURE_VARIANTS
+
     cfg = resolve(config, set_)
+    if variant not in (*FEATURE_VARIANTS, "compare"):
+        raise typer.BadParameter(f"{variant!r}: expected compare or one of {', '.join(FEATURE_VARIANTS)}",
+                                 param_hint="'--variant'")
     check_out_dir("--out", out)
     run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
                      gesture_cfg=cfg.gesture)

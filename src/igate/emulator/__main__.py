@@ -37,6 +37,15 @@ def _port(text: str) -> int:
     return v
 
 
+def _ip(text: str) -> str:
+    import ipaddress
+
+    try:
+        return str(ipaddress.ip_address(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected an IP address to bind, e.g. 127.0.0.2") from None
+
+
 def _real(lo: float, hi: float, *, lo_open: bool = False, what: str = "a number"):
     def parse(text: str) -> float:
         try:
@@ -51,9 +60,9 @@ def _real(lo: float, hi: float, *, lo_open: bool = False, what: str = "a number"
     return parse
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = _Parser(prog="igate emulator", description=__doc__.splitlines()[0])
-    p.add_argument("--ip", default="192.168.10.1", help="address to bind and send from")
+    p.add_argument("--ip", type=_ip, default="192.168.10.1", help="address to bind and send from")
     p.add_argument("--command-port", type=_port, default=8889)
     p.add_argument("--state-port", type=_port, default=8890, help="client port for state")
     p.add_argument("--video-port", type=_port, default=11111, help="client port for video")
@@ -67,6 +76,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reply-loss", type=_real(0.0, 1.0, what="a probability"), default=0.0)
     p.add_argument("--state-loss", type=_real(0.0, 1.0, what="a probability"), default=0.0)
     p.add_argument("--video-burst", type=_real(0.0, 1.0, what="a probability"), default=0.0)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = build_parser()
     try:
         a = p.parse_args(argv)
     except _ArgError as exc:  # one line naming the option (argparse's message does: "argument --fps: ...")

@@ -72,18 +72,23 @@ def import_kinivi_csv(
     default: ``keypoint_classifier_label.csv`` next to ``path``.
     """
     p = Path(path)
-    if label_names is None:
-        label_names = p.with_name("keypoint_classifier_label.csv")
-    names = read_label_names(label_names) if isinstance(label_names, (str, os.PathLike)) else list(label_names)
-    bad_targets = sorted({v for v in label_map.values() if v not in GESTURES})
-    if bad_targets:
-        raise DatasetError(f"label_map targets {bad_targets} are not gestures; expected {', '.join(GESTURES)}")
     try:
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise DatasetError(f"kinivi CSV {str(p)!r}: cannot read ({e.strerror})") from None
     except UnicodeDecodeError as e:
         raise DatasetError(f"kinivi CSV {str(p)!r}: not UTF-8 text (byte {e.start}); expected a keypoint.csv") from None
+    if label_names is None:
+        default = p.with_name("keypoint_classifier_label.csv")
+        try:
+            names = read_label_names(default)
+        except DatasetError as e:
+            raise DatasetError(f"{e} (the default label file beside kinivi CSV {str(p)!r}; name another with --labels)") from None
+    else:
+        names = read_label_names(label_names) if isinstance(label_names, (str, os.PathLike)) else list(label_names)
+    bad_targets = sorted({v for v in label_map.values() if v not in GESTURES})
+    if bad_targets:
+        raise DatasetError(f"label_map targets {bad_targets} are not gestures; expected {', '.join(GESTURES)}")
     values: list[list[float]] = []
     labels: list[str] = []
     rows_idx: list[int] = []

@@ -627,7 +627,9 @@ def evaluate_faces(
             except RunLogError as exc:
                 raise RunEvaluationError(f"--run {r}: {exc}") from None
     if not pos_items or not neg_items:
-        raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives")
+        empty, what = (positives, "positives") if not pos_items else (negatives, "negatives")
+        raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives; {what} "
+                              f"{', '.join(map(str, empty))}: expected images, a folder of images or a video")
     groups = [enr_items, pos_items, neg_items, bg_items, sweep_items]
     all_probes, counters = embed_items([it for g in groups for it in g], spec, **common)
     split, at = [], 0
