@@ -64,9 +64,11 @@ def _golden_copy(tmp_path: Path, name: str = "run") -> Path:
 
 
 def test_non_utf8_csv_to_dataset_import_and_train(capsys, cwd, kinivi) -> None:
+    good = kinivi.read_bytes()
     kinivi.write_bytes(NOT_UTF8)
     refused(capsys, "dataset", "import", str(kinivi), "--out", str(cwd / "s.npz"), names="keypoint.csv", expect="UTF-8")
     refused(capsys, "train", str(kinivi), "--out", str(cwd / "m.npz"), names="keypoint.csv", expect="UTF-8")
+    kinivi.write_bytes(good)
     labels = kinivi.with_name("keypoint_classifier_label.csv")
     labels.write_bytes(NOT_UTF8)
     refused(capsys, "dataset", "import", str(kinivi), "--out", str(cwd / "s.npz"), names="label", expect="UTF-8")
