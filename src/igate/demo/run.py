@@ -50,12 +50,6 @@ def _train_svm_from_bundled(out_dir: Path, say: Callable[[str], None]) -> Path:
 
 
 def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] | None = None) -> int:
-    from igate.analysis.audit import main_audit
-    from igate.analysis.check import main_check
-    from igate.analysis.report import main_report
-    from igate.demo.scene import build_scene
-    from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
-
     say = progress or (lambda m: log.info(m))
     # Every option is checked before anything starts (the emulator, a training run, a directory).
     if opts.classifier not in ("rule", "svm"):
@@ -86,6 +80,12 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
     except OSError as e:
         raise DemoError(f"{what} {str(runs_dir)!r}: cannot write ({e.strerror}); expected a writable directory") from None
     from dataclasses import replace
+
+    from igate.analysis.audit import main_audit
+    from igate.analysis.check import main_check
+    from igate.analysis.report import main_report
+    from igate.demo.scene import build_scene
+    from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
 
     cfg = replace(cfg, run=replace(cfg.run, runs_dir=str(runs_dir), seed=opts.seed))
     model_path = None
