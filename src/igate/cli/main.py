@@ -77,8 +77,11 @@ def main(argv: list[str] | None = None) -> int:
         if type(e).__name__ == "Abort":
             typer.echo("igate: aborted", err=True)
             return 130
-        if hasattr(e, "show") and hasattr(e, "exit_code"):
-            e.show()
+        if hasattr(e, "format_message") and hasattr(e, "exit_code"):
+            # one line (click's usage block would make three): the message names the option
+            ctx = getattr(e, "ctx", None)
+            where = f" (see '{ctx.command_path} --help')" if ctx is not None else ""
+            typer.echo(f"igate: error: {e.format_message()}{where}", err=True)
             return int(e.exit_code)
         raise
     return 0
