@@ -93,15 +93,17 @@ class SessionRig:
     """
 
     def __init__(self, tmp_path: Any, *, faults: FaultConfig | None = None, overrides: tuple[str, ...] = (),
-                 max_duration_s: float = 120.0, **emu_kw: Any) -> None:
+                 max_duration_s: float = 120.0, clock: Any = None, **emu_kw: Any) -> None:
         from igate.clock import SYSTEM_CLOCK
         from igate.config import load_config
         from igate.demo.scene import build_scene
         from igate.runtime.fly import start_local_emulator
 
-        self.scene, self.script = build_scene(clock=SYSTEM_CLOCK)
+        # one clock for the emulator, the scene and the host (a ScaledClock slows them together)
+        self.clock = clock if clock is not None else SYSTEM_CLOCK
+        self.scene, self.script = build_scene(clock=self.clock)
         self.script.done = True  # no demo choreography: the test moves the cast
-        self.emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=self.scene, faults=faults, **emu_kw)
+        self.emu = start_local_emulator(clock=self.clock, scene=self.scene, faults=faults, **emu_kw)
         self.script.emulator = self.emu
         self.cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path)!r}", *overrides])
         self.max_duration_s = max_duration_s
@@ -135,7 +137,8 @@ class SessionRig:
         try:
             self.run_dir = run_fly(self.cfg, FlyOptions(
                 drone="emulator", camera="drone", emulator=self.emu, headless=True,
-                max_duration_s=self.max_duration_s, command_line=["pytest", "faults"]),
+                max_duration_s=self.max_duration_s, command_line=["pytest", "faults"],
+                clock=self.clock),
                 progress=self.progress.append, session_hook=self._hook)
         except BaseException as e:  # reported by finish()
             self.error = e
@@ -150,8 +153,12 @@ class SessionRig:
         return self
 
     # -- the cast
+    def real_s(self, scenario_s: float) -> float:
+        """Real seconds for a scenario duration on this rig's clock (a bound for waits)."""
+        return scenario_s / float(getattr(self.clock, "speed", 1.0))
+
     def wait_airborne(self, timeout_s: float = 30.0) -> float:
-        assert wait_until(lambda: self.emu.pose().z_m > 0.5, timeout_s), "no takeoff"
+        assert wait_until(lambda: self.emu.pose().z_m > 0.5, self.real_s(timeout_s)), "no takeoff"
         return self.emu.clock.now()
 
     def stand_operator(self) -> None:
@@ -171,7 +178,7 @@ class SessionRig:
         """Stop the loop, wait for run_fly's shutdown (it lands), stop the emulator."""
         if self.session is not None:
             self.session.stop()
-        self._thread.join(timeout=timeout_s)
+        self._thread.join(timeout=self.real_s(timeout_s))
         alive = self._thread.is_alive()
         self.emu.stop()
         assert not alive, "run_fly did not return (hang)"

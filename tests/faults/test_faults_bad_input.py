@@ -204,3 +204,63 @@ def test_report_check_audit_on_broken_run_dirs(tmp_path: Path, variant: str) -> 
                  ("audit", "golden", str(run))):
         r = igate(*args, cwd=tmp_path)
         assert_clean_failure(r, run.name)
+
+
+# --------------------------------------------------------------------------- a full disk in flight
+
+
+@pytest.mark.slow
+def test_a_full_disk_in_flight_lands_with_one_error(tmp_path: Path, monkeypatch) -> None:
+    """Issue 18 item 8: ENOSPC on frames.csv (and on summary.json's temporary file) once the
+    aircraft is airborne over the emulator.  run_fly must land it, record an ``error`` event,
+    raise one RunLogError naming the file (the CLI prints it as one line: tests/cli/
+    test_bad_input.py) and leave no summary.json.tmp.  Enrolment (20 dlib crops within
+    identity.enrol_timeout_s) runs first, so a contended machine gets the reduced time scale
+    of tests/load_scale.py; cost ~40 s idle (connect, enrol, takeoff, land), x1/speed."""
+    import errno
+
+    import igate.runlog.writer as writer
+    from faults_rig import SessionRig, executions, grounded_at_end
+
+    from igate.runlog.writer import RunLogError
+
+    full = {"on": False}
+    real_open = open
+
+    def disk_open(path, mode="r", *a, **kw):
+        fh = real_open(path, mode, *a, **kw)
+        name, real_write = Path(path).name, fh.write
+
+        def write(data):
+            if full["on"] and name in ("frames.csv", "summary.json.tmp"):
+                raise OSError(errno.ENOSPC, "No space left on device")
+            return real_write(data)
+
+        fh.write = write
+        return fh
+
+    from load_scale import load_time_scale
+
+    from igate.clock import SYSTEM_CLOCK, ScaledClock
+
+    monkeypatch.setattr(writer, "open", disk_open, raising=False)
+    speed = load_time_scale()
+    rig = SessionRig(tmp_path / "runs", max_duration_s=120.0,
+                     clock=SYSTEM_CLOCK if speed == 1.0 else ScaledClock(speed)).start(timeout_s=120.0 / speed)
+    try:
+        rig.wait_airborne()
+        full["on"] = True
+        rig._thread.join(timeout=rig.real_s(60.0))
+    finally:
+        try:
+            rig.finish()
+        except AssertionError:
+            pass  # run_fly raised (expected): judged below
+    assert isinstance(rig.error, RunLogError), repr(rig.error)
+    assert "frames.csv" in str(rig.error) and "No space left on device" in str(rig.error)
+    assert "\n" not in str(rig.error)
+    assert executions(rig.emu, "land") == 1 and grounded_at_end(rig.emu, wait_s=rig.real_s(3.0))
+    (run,) = [p for p in (tmp_path / "runs").iterdir() if p.is_dir()]
+    assert not (run / "summary.json.tmp").exists()
+    events = (run / "events.csv").read_text(encoding="utf-8")
+    assert ",error," in events and "frames.csv" in events
