@@ -5,6 +5,10 @@ real MediaPipe, the dlib embedder process, the gate, the arbiter, the RC loop.
 One run (~2.5 min) is shared by every test here; success of the demo itself is
 decided by its own audit (exit status 0), the other tests re-measure specific
 behaviours from the run directory and the emulator's own logs.
+
+On a contended machine the run goes at a reduced time scale (``--speed``, see
+tests/load_scale.py): everything asserted here is in scenario seconds, so only the
+wall time changes (x1 idle; x2, x4 or x10 as the load average per CPU grows).
 """
 
 from __future__ import annotations
@@ -23,9 +27,13 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
+    from load_scale import load_time_scale
+
     out = tmp_path_factory.mktemp("demo")
-    proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out)],
-                          capture_output=True, text=True, timeout=600)
+    speed = load_time_scale()
+    proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out),
+                           "--speed", str(speed)],
+                          capture_output=True, text=True, timeout=600 / speed)
     runs = [p for p in out.iterdir() if p.is_dir()]
     assert len(runs) == 1, (proc.stdout[-2000:], proc.stderr[-4000:])
     return proc, runs[0]

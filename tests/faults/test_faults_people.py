@@ -16,11 +16,15 @@ embedder process, the gate, the arbiter) walks through:
 Every invariant is checked on the emulator's logs: non-zero rc only under an
 authorized decision (or the SEARCH sweep), each seq consumed once, telemetry
 complete, no motion executed twice.
+
+The timeline is judged in scenario seconds (the absence timer, the LINK_LOST limit), so on
+a contended machine the whole session runs on one ScaledClock below real time (see
+tests/load_scale.py): the test's own pauses are scenario seconds on that clock, and the
+embedder gets 1/speed real seconds per scenario second instead of starving (issue 18).
+Cost: ~1.5 min at speed 1; x2, x4 or x10 under load.
 """
 
 from __future__ import annotations
-
-import time
 
 import pytest
 
@@ -36,48 +40,56 @@ def _window(rows, t0, t1, key="t"):
 
 @pytest.fixture(scope="module")
 def people(tmp_path_factory):
-    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=150.0).start()
+    from load_scale import load_time_scale
+
+    from igate.clock import SYSTEM_CLOCK, ScaledClock
+
+    speed = load_time_scale()
+    clock = SYSTEM_CLOCK if speed == 1.0 else ScaledClock(speed)
+    rig = SessionRig(tmp_path_factory.mktemp("people"), max_duration_s=150.0, clock=clock).start(
+        timeout_s=120.0 / speed)
     marks: dict[str, float] = {}
     s = rig.script
     now = rig.emu.clock.now
+    sleep = clock.sleep  # scenario seconds
     try:
         rig.wait_airborne()
         rig.stand_operator()
-        assert wait_until(rig.authorized, 20.0), "the operator's gate never opened"
+        assert wait_until(rig.authorized, rig.real_s(20.0)), "the operator's gate never opened"
         marks["operator_open"] = now()
-        time.sleep(2.0)
+        sleep(2.0)
         # 2. the operator walks away (nobody in view) ...
         s.operator.visible = False
         marks["away"] = now()
-        time.sleep(3.5)
+        sleep(3.5)
         # ... a hand appears with no face (the impostor's, reaching in)
         s._place_hand("UP")
         marks["hand_alone"] = now()
-        time.sleep(3.0)
+        sleep(3.0)
         # ... then the impostor's face joins the hand: an impostor alone
         s.bystander.visible = True
         marks["impostor"] = now()
-        time.sleep(5.0)
+        sleep(5.0)
         # 3. operator and impostor together (impostor 0.45 m to the operator's right)
         s.hand.visible = False
         x, y, z = s.bystander.center_m
         s.bystander.center_m = (x + 0.45, y, z)
         s.operator.visible = True
         marks["together"] = now()
-        time.sleep(8.0)
+        sleep(8.0)
         # 4. the operator's face with the impostor's hand (the impostor stands out of view);
         # short: UP climbs 0.65 m/s and the faces leave the picture after ~1.5 s
         s.bystander.visible = False
         s._place_hand("UP")
         marks["op_face_impostor_hand"] = now()
-        time.sleep(3.0)
+        sleep(3.0)
         s.hand.visible = False
         marks["telemetry_loss"] = now()
         rig.emu.set_faults(state_loss=1.0)
-        assert wait_until(lambda: rig.emu.log.commands(name="land"), 12.0), "no land after telemetry loss"
-        time.sleep(1.0)
+        assert wait_until(lambda: rig.emu.log.commands(name="land"), rig.real_s(12.0)), "no land after telemetry loss"
+        sleep(1.0)
         rig.emu.set_faults(state_loss=0.0)  # the radio comes back: nothing may take off again
-        time.sleep(3.0)
+        sleep(3.0)
         marks["end"] = now()
     finally:
         run_dir = rig.finish()
