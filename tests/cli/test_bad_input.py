@@ -174,6 +174,7 @@ def test_mirror_left_given_as_a_string_is_refused(capsys, cwd, svm_artifact, sha
     _fly_model(capsys, cwd, bad, shared_data, names="mirror.npz", expect="mirror_left 'false'")
 
 
+@pytest.mark.filterwarnings("ignore:Duplicate name")  # the oversized member repeats a real one
 def test_model_arrays_are_bounded(capsys, cwd, svm_artifact, shared_data) -> None:
     from igate.gesture.artifact import MAX_ARTIFACT_ARRAY_BYTES
 

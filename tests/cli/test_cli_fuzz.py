@@ -15,9 +15,9 @@ output).  Every input given is bad, so the command must refuse before it starts 
 - within a per-example deadline (``SIGALRM``; long-running commands -- ``fly``, ``demo``,
   ``emulator``, ``capture`` -- must refuse before connecting, binding or starting).
 
-Cost (2-core VM under the other helpers' load): ~0.1-0.2 s per example once the imports are
-warm; the quick suite's ``QUICK_EXAMPLES`` (fixed by ``derandomize``) take ~15-25 s, the
-slow-marked ``FULL_EXAMPLES`` (new examples every run) ~2-3 min.
+Cost (2-core VM, measured): ~0.03 s per example at load average 5, ~0.3 s at load 20; the
+quick suite's ``QUICK_EXAMPLES`` (fixed by ``derandomize``) took 2.2 s at load 6 and 22 s at
+load 20; the slow-marked ``FULL_EXAMPLES`` (new examples every run) 32 s at load 5.
 """
 
 from __future__ import annotations
