@@ -666,7 +666,9 @@ def evaluate_faces(
             except RunLogError as exc:
                 raise RunEvaluationError(f"--run {r}: {exc}") from None
     if not pos_items or not neg_items:
-        raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives")
+        empty, what = (positives, "positives") if not pos_items else (negatives, "negatives")
+        raise EvaluationError(f"no probes: {len(pos_items)} positives, {len(neg_items)} negatives; {what} "
+                              f"{', '.join(map(str, empty))}: expected images, a folder of images or a video")
     if enrol_source is None and len(pos_items) <= ident.enrol_n:
         # checked before the (long: ~0.1 s per face) embedding, not after it
         raise EvaluationError(
