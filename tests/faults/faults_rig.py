@@ -97,7 +97,7 @@ class SessionRig:
         from igate.clock import SYSTEM_CLOCK
         from igate.config import load_config
         from igate.demo.scene import build_scene
-        from igate.runtime.fly import start_local_emulator
+        from igate.emulator.local import start_local_emulator
 
         # one clock for the emulator, the scene and the host (a ScaledClock slows them together)
         self.clock = clock if clock is not None else SYSTEM_CLOCK

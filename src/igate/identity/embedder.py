@@ -29,7 +29,10 @@ import abc
 import dataclasses
 import logging
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 import numpy as np
 
@@ -98,9 +101,7 @@ class EmbedderSpec:
             )
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "EmbedderSpec":
-        """From an :class:`igate.config.IdentityConfig` (or a full Config with ``.identity``)."""
-        ident = getattr(cfg, "identity", cfg)
+    def from_config(cls, ident: IdentityConfig) -> "EmbedderSpec":
         return cls(
             kind=ident.embedder,
             crop=ident.crop,
@@ -137,7 +138,7 @@ class EmbedderSpec:
     def manifest_info(self) -> dict[str, Any]:
         """What the run manifest records about the embedder (never a template): the model
         file and its SHA-256 and, for dlib, the implementation that scores the run."""
-        from igate.runlog.manifest import sha256_file
+        from igate.identity.onnx_embedder import sha256_file
 
         spec = self.resolved()
         if spec.kind != "dlib":

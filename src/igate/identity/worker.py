@@ -66,7 +66,10 @@ import os
 import time
 from dataclasses import dataclass, field
 from multiprocessing import shared_memory
-from typing import Any, Sequence
+from typing import TYPE_CHECKING, Any, Sequence
+
+if TYPE_CHECKING:
+    from igate.config import IdentityConfig
 
 import numpy as np
 
@@ -217,16 +220,15 @@ class EmbedderWorker:
         self.on_event: Any = None
 
     @classmethod
-    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK, size_jobs: bool = True) -> "EmbedderWorker":
+    def from_config(cls, ident: IdentityConfig, *, clock: Clock = SYSTEM_CLOCK, size_jobs: bool = True) -> "EmbedderWorker":
         """``size_jobs=False`` (deterministic replays): always ``max_faces_embedded`` per job."""
-        ident = getattr(cfg, "identity", cfg)
         return cls(
             EmbedderSpec.from_config(ident),
             max_faces=ident.max_faces_embedded,
             max_crop_age_s=ident.max_crop_age_s,
             job_budget_ms=float(ident.embed_job_budget_ms) if size_jobs else 0.0,
             clock=clock,
-            max_restarts=getattr(ident, "embedder_max_restarts", 3),
+            max_restarts=ident.embedder_max_restarts,
         )
 
     # ------------------------------------------------------------------ lifecycle
@@ -273,6 +275,11 @@ class EmbedderWorker:
     @property
     def busy(self) -> bool:
         return self._in_flight is not None
+
+    @property
+    def waiting(self) -> bool:
+        """A job in flight or one queued behind it (a synchronous caller waits for both)."""
+        return self._in_flight is not None or self._pending is not None
 
     @property
     def healthy(self) -> bool:

@@ -53,9 +53,9 @@ _MODE_COLUMNS = {"decisions": ("mode", "prev_mode", "candidate_mode")}
 
 
 def _mode_names() -> frozenset[str]:
-    from igate.control.modes import Mode
+    from igate.vocab import MODES
 
-    return frozenset(m.value for m in Mode)
+    return frozenset(MODES)
 
 
 def read_table(path: Path, table: str, warnings: list[str] | None = None, *,
