@@ -14,6 +14,27 @@ def _progress(msg: str) -> None:
     typer.echo(f"igate: {msg}", err=True)
 
 
+def _check_view(rerun: str | None, view_port: int, view_host: str) -> str | None:
+    """--rerun / --view options checked before anything starts (one line each)."""
+    import ipaddress
+    from pathlib import Path
+
+    if rerun is not None:
+        p = Path(rerun)
+        if p.suffix != ".rrd" or p.is_dir():
+            raise typer.BadParameter(f"{rerun!r}: expected a PATH.rrd file", param_hint="'--rerun'")
+        if not p.parent.is_dir():
+            raise typer.BadParameter(f"{rerun!r}: the folder {str(p.parent)!r} does not exist", param_hint="'--rerun'")
+    if not 1 <= view_port <= 65534:
+        raise typer.BadParameter(f"{view_port}: expected a port in 1..65534", param_hint="'--view-port'")
+    try:
+        ipaddress.ip_address(view_host)
+    except ValueError:
+        raise typer.BadParameter(f"{view_host!r}: expected an IP address (127.0.0.1 by default)",
+                                 param_hint="'--view-host'") from None
+    return rerun
+
+
 @app.command("fly")
 def fly(
     drone: Annotated[str, typer.Option(help="tello (a real Tello at link.drone_ip), emulator (starts one), or none")] = "tello",
@@ -30,6 +51,10 @@ def fly(
     duration: Annotated[Optional[float], typer.Option(help="stop after this many seconds")] = None,
     drone_ip: Annotated[Optional[str], typer.Option("--drone-ip", help="override link.drone_ip")] = None,
     record_video: Annotated[bool, typer.Option("--record-video", help="keep the raw H.264 + seq/t_rx index for igate replay (biometric data: faces)")] = False,
+    rerun: Annotated[Optional[str], typer.Option("--rerun", help="also record the flight for Rerun into PATH.rrd (biometric data: face video, scores; the viewer extra)")] = None,
+    view: Annotated[bool, typer.Option("--view", help="serve the flight live to Rerun's web viewer (viewing only; the viewer extra)")] = False,
+    view_port: Annotated[int, typer.Option("--view-port", help="the web viewer's port (its gRPC server uses the next one)")] = 9090,
+    view_host: Annotated[str, typer.Option("--view-host", help="bind the live view to this address (default loopback only; another address shows the flight's faces to the network)")] = "127.0.0.1",
     protocol: Annotated[Optional[str], typer.Option(help="cued-holds: the cued-hold protocol (42 holds; in flight with --hover-lock)")] = None,
     trials: Annotated[Optional[str], typer.Option(help="YAML trial script: [{id, kind, cue, start_s, end_s, expected}], times from arming")] = None,
     rearm_step: Annotated[float, typer.Option("--rearm-step", help="the re-arm key lowers the battery failsafe threshold by this many %")] = 1.0,
@@ -51,7 +76,9 @@ def fly(
                       model_sha256=model_sha256, no_takeoff=no_takeoff, hover_lock=hover_lock,
                       headless=headless, realtime=realtime, prereg=prereg, enrol_from=enrol_from,
                       max_duration_s=duration, drone_ip=drone_ip, record_video=record_video,
-                      protocol=protocol, trials=trials, rearm_step_pct=rearm_step)
+                      protocol=protocol, trials=trials, rearm_step_pct=rearm_step,
+                      rerun_path=_check_view(rerun, view_port, view_host), view=view, view_port=view_port,
+                      view_host=view_host)
     if drone == "emulator":  # the CLI injects the emulator and its scene (runtime imports neither)
         from igate.demo.scene import start_fly_emulator
 
@@ -175,7 +202,7 @@ class _says_what_the_cache_holds:
 
     def __exit__(self, *exc: object) -> bool:
         if self.cache_dir is not None:
-            from igate.identity.cache import describe_cache
+            from igate.analysis.faces.cache import describe_cache
 
             line = describe_cache(self.cache_dir)
             if line is not None:
@@ -470,6 +497,8 @@ def demo(
                                               "(for a slow host), 2 = twice as fast; 0.1 to 4")] = 1.0,
     out: Annotated[Optional[str], typer.Option(help="runs directory (default run.runs_dir)")] = None,
     classifier: Annotated[str, typer.Option(help="rule, or svm (trained first on the bundled hand photos)")] = "rule",
+    rerun: Annotated[Optional[str], typer.Option("--rerun", help="also record the demo flight for Rerun into PATH.rrd (biometric data: face video, scores)")] = None,
+    view: Annotated[bool, typer.Option("--view", help="serve the demo flight live to Rerun's web viewer on 127.0.0.1")] = False,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -478,7 +507,8 @@ def demo(
     from igate.demo.run import DemoOptions, run_demo
 
     cfg = resolve(config, set_)
-    rc = run_demo(cfg, DemoOptions(headless=headless, seed=seed, speed=speed, out=out, classifier=classifier),
+    rc = run_demo(cfg, DemoOptions(headless=headless, seed=seed, speed=speed, out=out, classifier=classifier,
+                                   rerun_path=_check_view(rerun, 9090, "127.0.0.1"), view=view),
                   progress=_progress)
     raise typer.Exit(rc)
 

@@ -38,6 +38,8 @@ class DemoOptions:
     out: str | None = None
     classifier: str = "rule"
     max_duration_s: float = 300.0
+    rerun_path: str | None = None  # --rerun PATH.rrd
+    view: bool = False  # --view
 
 
 def _train_svm_from_bundled(out_dir: Path, say: Callable[[str], None]) -> Path:
@@ -123,7 +125,7 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
             cfg,
             FlyOptions(drone="emulator", camera="drone", classifier=opts.classifier, model_path=model_path,
                        headless=opts.headless, emulator=emu, max_duration_s=opts.max_duration_s, clock=clock,
-                       command_line=["igate", "demo"]),
+                       rerun_path=opts.rerun_path, view=opts.view, command_line=["igate", "demo"]),
             progress=say, session_hook=hook,
         )
     finally:

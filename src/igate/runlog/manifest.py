@@ -84,6 +84,7 @@ def build_manifest(
     embedder: Mapping[str, Any] | None = None,
     prereg_sha256: str | None = None,
     biometric_video: bool = False,
+    biometric_recording: str | None = None,
     extra: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Assemble the manifest dict.
@@ -108,7 +109,9 @@ def build_manifest(
         "embedder": dict(embedder or {}),
         "prereg_sha256": prereg_sha256,
         # --record-video keeps raw H.264 of faces: biometric data, flagged for handling.
-        "biometric_data": {"raw_video": bool(biometric_video)},
+        "biometric_data": {"raw_video": bool(biometric_video),
+                           # --rerun / --view: face video and similarity scores in a Rerun recording
+                           "rerun_recording": biometric_recording},
     }
     if extra:
         m.update(extra)

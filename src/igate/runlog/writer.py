@@ -107,6 +107,9 @@ class RunWriter:
         self._tables: dict[str, TableWriter] = {}
         self._lock = threading.Lock()
         self.manifest_written = False
+        # Called with (table, row) after every row is written (a live viewer's sink); an
+        # observer that raises is dropped, never the row or the flight.
+        self.observers: list[Any] = []
 
     @classmethod
     def create(cls, runs_dir: str | Path, *, name: str | None = None) -> "RunWriter":
@@ -141,6 +144,11 @@ class RunWriter:
 
     def write(self, table: str, row: Mapping[str, Any]) -> None:
         self.table(table).write(row)
+        for obs in list(self.observers):
+            try:
+                obs(table, row)
+            except Exception:  # the run record matters more than its viewer
+                self.observers.remove(obs)
 
     def write_manifest(self, manifest: Mapping[str, Any]) -> None:
         if self.manifest_written:

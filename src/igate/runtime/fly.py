@@ -83,6 +83,11 @@ class FlyOptions:
     # ScaledClock it shares with its emulator (``igate demo --speed``).
     clock: Clock | None = None
     command_line: list[str] = field(default_factory=lambda: list(sys.argv))
+    # issue 19: the flight as a Rerun recording (biometric data: faces, scores; opt-in by name)
+    rerun_path: str | None = None  # --rerun PATH.rrd
+    view: bool = False  # --view: serve it to Rerun's web viewer
+    view_host: str = "127.0.0.1"  # --view-host: another address only when named
+    view_port: int = 9090  # --view-port: the web viewer; its gRPC server listens on port + 1
 
 
 def _parse_camera(camera: str) -> tuple[str, Any]:
@@ -364,6 +369,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 seeds={"run": cfg.run.seed, "split": cfg.gesture.split_seed},
                 classifier=pf.clf_info, embedder=pf.emb_info, prereg_sha256=pf.prereg_sha,
                 biometric_video=opts.record_video,
+                biometric_recording=("served" if opts.view else None) if opts.rerun_path is None else opts.rerun_path,
                 extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
                                "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
                                # seconds of run time per real second (1.0 unless `igate demo --speed`)
@@ -381,6 +387,11 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
                 recorder = VideoRecorder(run)
                 _closing(stack, "video recorder", recorder.close)
+            viewer = _viewer_sink(cfg, opts, run, say)
+            if viewer is not None:
+                _closing(stack, "rerun recording", viewer.close)
+                run.observers.append(viewer.write)
+            video_tap = _chain_taps(recorder, viewer.access_unit if viewer is not None else None)
             if opts.drone in ("tello", "emulator"):
                 factory = opts.emulator_factory
                 if opts.drone == "emulator" and opts.emulator is None and factory is not None:
@@ -388,7 +399,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                     _closing(stack, "emulator", parts.emulator.stop)
                 emu = opts.emulator or parts.emulator
                 parts.link = _connect(cfg, opts, clock=clock, say=say, emulator=emu, state_tap=telemetry,
-                                      video_tap=recorder, command_tap=CommandLogger(run))
+                                      video_tap=video_tap, command_tap=CommandLogger(run))
                 _closing(stack, "link", parts.link.close)
                 # Land before the link closes, in every phase from here on (issue 18.1).
                 stack.callback(_land_at_shutdown, run, parts, cfg, clock)
@@ -474,7 +485,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
                 protocols.append(ScriptedTrials(pf.script))
             ui = _OperatorUi(view=view, window=window, protocols=protocols, holds=holds,
-                             rearm_step_pct=opts.rearm_step_pct)
+                             rearm_step_pct=opts.rearm_step_pct, viewer=viewer)
             parts.session = session = FlightSession(
                 cfg, clock=clock, source=source, perception=perception, classifier=pf.classifier,
                 classifier_name=pf.classifier_name, run=run, identity=identity, rc=rc, drive_rc=link is None,
@@ -526,6 +537,37 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
     return run.path
 
 
+def _viewer_sink(cfg: Config, opts: FlyOptions, run: Any, say: Callable[[str], None]) -> Any:
+    """``--rerun PATH`` / ``--view``: the flight's Rerun recording (igate.viewer), or None."""
+    if opts.rerun_path is None and not opts.view:
+        return None
+    from igate.viewer.sink import RerunSink
+
+    say("recording for Rerun: it holds face video and similarity scores (biometric data, kept because you asked)")
+    tau_on, tau_off = cfg.identity.thresholds()
+    sink = RerunSink(recording_id=run.path.name, tau_on=tau_on, tau_off=tau_off, rrd_path=opts.rerun_path,
+                     serve=opts.view, web_port=opts.view_port, grpc_port=opts.view_port + 1,
+                     bind_host=opts.view_host)
+    if sink.url is not None:
+        say(f"live view: {sink.url} (viewing only; no control from the page)")
+    return sink
+
+
+def _chain_taps(*taps: Any) -> Any:
+    """One video tap calling each given tap (the recorder, the Rerun sink) in order."""
+    live = [t for t in taps if t is not None]
+    if not live:
+        return None
+    if len(live) == 1:
+        return live[0]
+
+    def tap(au: Any, seqs: Any, decoder_open: int) -> None:
+        for t in live:
+            t(au, seqs, decoder_open)
+
+    return tap
+
+
 def _vocabulary(classifier: Any, default: tuple[str, ...]) -> tuple[str, ...]:
     """The classes a classifier decodes (each is cued on its own vocabulary), else all seven."""
     for obj in (classifier, getattr(classifier, "model", None)):
@@ -544,17 +586,29 @@ def _keys_help() -> str:
 class _OperatorUi:
     """The session's per-frame and per-step callbacks: overlay, keys, protocols."""
 
-    def __init__(self, *, view: Any, window: Any, protocols: list[Any], holds: Any, rearm_step_pct: float) -> None:
+    def __init__(self, *, view: Any, window: Any, protocols: list[Any], holds: Any, rearm_step_pct: float,
+                 viewer: Any = None) -> None:
         self.view = view
         self.window = window
         self.protocols = protocols
         self.holds = holds
         self.rearm_step_pct = rearm_step_pct
         self._shown_seq: int | None = None
+        self.viewer = viewer
 
     def on_frame(self, recs: Any) -> None:
         read, pr = recs.read, recs.perception
         self.view.update(read, pr, recs.gate, recs.decision)
+        if self.viewer is not None:  # landmarks and boxes for Rerun: one queue put, off the loop
+            from igate.viewer.rerun_log import scored_face_labels
+
+            img = read.frame.image_bgr
+            faces = pr.face_list if pr.faces.ran else None
+            self.viewer.perception(
+                seq=read.frame.seq, t_s=read.frame.t_rx, hands=pr.hands.hands if pr.hands.ran else None,
+                faces=faces, width_px=int(img.shape[1]), height_px=int(img.shape[0]),
+                face_labels=None if faces is None else scored_face_labels(
+                    faces, similarity=recs.gate.score, authorized=recs.gate.authorized))
         if self.holds is not None:
             pred = recs.prediction.label if recs.prediction is not None else None
             self.holds.on_frame(seq=read.frame.seq, t_rx=read.frame.t_rx, hands_ran=pr.hands.ran,

@@ -20,7 +20,7 @@ import numpy as np
 
 from igate.errors import UserError
 from igate.viewer import import_rerun
-from igate.viewer.rerun_log import RerunLog
+from igate.viewer.rerun_log import RerunLog, scored_face_labels
 
 
 class ViewError(UserError):
@@ -149,14 +149,9 @@ def export_run(run_dir: str | Path, out: str | Path, *, perception: bool = False
 
 
 def _face_labels(faces: Any, row: Mapping[str, Any] | None) -> list[str]:
-    """The scored face (the largest, as the single-face gate scores it) carries S_t and a_t."""
-    labels = ["face"] * len(faces)
-    if faces and row is not None:
-        big = max(range(len(faces)), key=lambda i: faces[i].area_frac)
-        s = row.get("similarity")
-        auth = "authorized" if row.get("authorized") else "not authorized"
-        labels[big] = f"S={s:.3f} {auth}" if isinstance(s, float) else auth
-    return labels
+    if row is None:
+        return ["face"] * len(faces)
+    return scored_face_labels(faces, similarity=row.get("similarity"), authorized=bool(row.get("authorized")))
 
 
 def _log_perception(run: Any, recording: Mapping[str, Any], frames_by_seq: Mapping[int, Mapping[str, Any]],

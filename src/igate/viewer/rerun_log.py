@@ -59,6 +59,17 @@ NOT_AUTHORIZED_RGB = (255, 128, 0)
 HAND_RGB = (0, 160, 255)
 
 
+def scored_face_labels(faces: Sequence[Any], *, similarity: float | None, authorized: bool | None) -> list[str]:
+    """Labels for a frame's faces under the single-face gate: the scored face (the largest)
+    carries S_t and a_t, every other face is just a face (never shown as authorized)."""
+    labels = ["face"] * len(faces)
+    if faces and authorized is not None:
+        big = max(range(len(faces)), key=lambda i: faces[i].area_frac)
+        auth = "authorized" if authorized else "not authorized"
+        labels[big] = f"S={similarity:.3f} {auth}" if isinstance(similarity, float) else auth
+    return labels
+
+
 def blueprint() -> Any:
     """The default layout: the camera (video, hands, faces in one 2-D view) beside the decision
     log, the RC setpoint, identity (S_t against tau_on/tau_off) and telemetry."""
