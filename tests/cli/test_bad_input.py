@@ -90,9 +90,9 @@ def test_out_on_an_unwritable_path(capsys, cwd, kinivi, cmd) -> None:
 
 def test_demo_out_naming_an_existing_file(capsys, cwd, monkeypatch) -> None:
     started = []
-    import igate.runtime.fly as fly
+    import igate.emulator.local as local
 
-    monkeypatch.setattr(fly, "start_local_emulator", lambda **kw: started.append(kw))
+    monkeypatch.setattr(local, "start_local_emulator", lambda **kw: started.append(kw))
     f = cwd / "runs.txt"
     f.write_text("keep me")
     refused(capsys, "demo", "--out", str(f), names="runs.txt", expect="not a directory")
@@ -101,9 +101,9 @@ def test_demo_out_naming_an_existing_file(capsys, cwd, monkeypatch) -> None:
 
 def test_demo_classifier_cnn_is_refused_before_the_emulator_starts(capsys, cwd, monkeypatch) -> None:
     started = []
-    import igate.runtime.fly as fly
+    import igate.emulator.local as local
 
-    monkeypatch.setattr(fly, "start_local_emulator", lambda **kw: started.append(kw))
+    monkeypatch.setattr(local, "start_local_emulator", lambda **kw: started.append(kw))
     refused(capsys, "demo", "--classifier", "cnn", "--out", str(cwd / "runs"), names="--classifier 'cnn'",
             expect="'rule' or 'svm'")
     assert not started and not (cwd / "runs").exists()

@@ -41,9 +41,11 @@ EXPECTED = {
     "gesture-RIGHT": (1, 1, "RIGHT"),
     "gesture-DOWN": (1, 1, "DOWN"),
     "side-rest": (2, 0, None),
-    "side-bystander": (2, 1, "UP"),
+    # The bystander raises an open hand (HaGRID "four"): the paper's rule read it as UP (a
+    # direction from any hand); with command intent (issue 17) an open palm is CENTER.
+    "side-bystander": (2, 1, "CENTER"),
     "side-operator": (2, 1, "RIGHT"),
-    "bystander": (1, 1, "UP"),
+    "bystander": (1, 1, "CENTER"),
     "search": (0, 0, None),
 }
 #: Pose wrist to hand wrist (Hands landmark 0), in widths of the owner's face box:
@@ -73,7 +75,14 @@ def detections(frames):
             for i, (name, img) in enumerate(frames.items()):
                 faces = fd.detect(_frame(img, i))
                 hands = hd.detect(_frame(img, i))
-                labels = [RuleClassifier.from_config(cfg.gesture).update(h, t_s=0.0).label for h in hands]
+                # the pointing pose enters after gesture.pose_enter_readings consecutive readings
+                # (issue 17: one transitional frame never commands), as hands run at 15 Hz
+                labels = []
+                for h in hands:
+                    rule = RuleClassifier.from_config(cfg.gesture)
+                    for k in range(cfg.gesture.pose_enter_readings):
+                        label = rule.update(h, t_s=k / 15.0).label
+                    labels.append(label)
                 out[name] = (faces, hands, labels)
         finally:
             hd.close()

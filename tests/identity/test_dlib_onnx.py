@@ -240,7 +240,7 @@ def test_spec_backend_selection_and_manifest(onnx_cache, tmp_path, monkeypatch, 
     from igate.config import Config, load_config
 
     cfg = load_config(overrides=[f"identity.dlib.cache_dir={onnx_cache}"])
-    spec = EmbedderSpec.from_config(cfg)
+    spec = EmbedderSpec.from_config(cfg.identity)
     assert spec.dlib_backend == "onnx" and Config().identity.dlib.backend == "onnx"
     assert spec == EmbedderSpec(cache_dir=str(onnx_cache))
     res = spec.resolved()
@@ -276,10 +276,10 @@ def test_worker_resolves_the_backend_in_the_parent(onnx_cache):
     from igate.config import load_config
     from igate.identity.worker import EmbedderWorker
 
-    fast = EmbedderWorker.from_config(load_config(overrides=[f"identity.dlib.cache_dir={onnx_cache}"]))
+    fast = EmbedderWorker.from_config(load_config(overrides=[f"identity.dlib.cache_dir={onnx_cache}"]).identity)
     assert fast.spec.uses_dlib_onnx and fast.spec.model_sha256 == dlib_onnx.ensure_onnx(cache_dir=onnx_cache).onnx_sha256
     assert fast.max_faces == 8 and fast.job_budget_ms == 150.0
-    slow = EmbedderWorker.from_config(load_config(overrides=["identity.dlib.backend=dlib"]), size_jobs=False)
+    slow = EmbedderWorker.from_config(load_config(overrides=["identity.dlib.backend=dlib"]).identity, size_jobs=False)
     assert not slow.spec.uses_dlib_onnx and slow.job_budget_ms == 0.0 and slow.faces_per_job() == 8
 
 

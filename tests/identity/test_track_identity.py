@@ -40,7 +40,7 @@ def test_the_operators_track_is_authorized_and_nothing_carries_over_after_it_end
         authorized.append(st_i.authorized)
     assert authorized == [False] * 12  # the frame gate: 12 of 12 (issue 16)
     # the frame gate on the same stream, for contrast: it stays open (the measured leak)
-    g = SchmittGate.from_config(Config())
+    g = SchmittGate.from_config(Config().identity)
     g.update([(OP, 0.0)], now=0.05)
     assert all(g.update([(s, 0.3 + 0.1 * i)], now=0.35 + 0.1 * i).authorized for i, s in enumerate(IMPOSTOR_BAND))
 

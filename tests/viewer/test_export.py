@@ -84,7 +84,8 @@ def test_emulator_flight_video_is_the_tellos_own_h264(tmp_path: Path) -> None:
     from igate.clock import SYSTEM_CLOCK
     from igate.config import load_config
     from igate.demo.scene import build_scene
-    from igate.runtime.fly import FlyOptions, run_fly, start_local_emulator
+    from igate.emulator.local import start_local_emulator
+    from igate.runtime.fly import FlyOptions, run_fly
 
     scene, script = build_scene(clock=SYSTEM_CLOCK)
     emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=scene)
@@ -120,3 +121,36 @@ def test_live_sink_records_what_the_export_records(tmp_path: Path) -> None:
                                                       ("frames", "decisions", "commands", "telemetry", "trials", "events"))
     offline = export_run(GOLDEN, tmp_path / "off.rrd")
     assert entity_rows(tmp_path / "live.rrd") == entity_rows(offline.path)
+
+
+@pytest.mark.slow
+def test_fly_rerun_records_the_flight_live(tmp_path: Path) -> None:
+    """`igate fly --rerun PATH` on the emulator: the Tello's own H.264, the face boxes and every
+    decision reach the recording through the sink (off the control loop); the manifest marks it."""
+    import json
+
+    from igate.clock import SYSTEM_CLOCK
+    from igate.config import load_config
+    from igate.demo.scene import build_scene
+    from igate.emulator.local import start_local_emulator
+    from igate.runtime.fly import FlyOptions, run_fly
+
+    scene, script = build_scene(clock=SYSTEM_CLOCK)
+    emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=scene)
+    script.emulator = emu
+    rrd = tmp_path / "live.rrd"
+    cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path / 'runs')!r}"])
+    try:
+        run_dir = run_fly(cfg, FlyOptions(drone="emulator", camera="drone", emulator=emu, hover_lock=True,
+                                          headless=True, max_duration_s=6.0, rerun_path=str(rrd),
+                                          command_line=["t"]))
+    finally:
+        emu.stop()
+    run = load_run(run_dir)
+    rows = entity_rows(rrd)
+    assert rows["/decision"] == len(run.tables["decisions"]) > 20
+    assert rows["/camera/video"] >= 100  # one sample per access unit that decoded to a frame
+    assert rows.get("/camera/faces", 0) >= sum(1 for f in run.tables["frames"] if f["faces_ran"]) > 5
+    assert rows["/telemetry/battery_pct"] == len(run.tables["telemetry"])
+    m = json.loads((run_dir / "manifest.json").read_text())
+    assert m["biometric_data"]["rerun_recording"] == str(rrd)

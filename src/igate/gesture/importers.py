@@ -107,6 +107,9 @@ def parse_label_map(spec: "str | os.PathLike[str] | Mapping[str, str] | LabelMap
                     f"label map {text!r}: not a preset ({', '.join(LABEL_MAPS)}), not NAME=GESTURE,... and "
                     f"not a readable file ({e.strerror})"
                 ) from None
+            except UnicodeDecodeError as e:
+                raise DatasetError(f"--label-map {text!r}: not UTF-8 text (byte {e.start}); expected a map file "
+                                   "of NAME,GESTURE lines") from None
             names = {}
             for n, row in enumerate(csv.reader(lines), start=1):
                 if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
@@ -119,7 +122,7 @@ def parse_label_map(spec: "str | os.PathLike[str] | Mapping[str, str] | LabelMap
     if bad:
         raise DatasetError(f"label map targets {bad} are not IGate labels; expected one of {', '.join(MAP_TARGETS)}")
     if not lm.names:
-        raise DatasetError("label map is empty; expected NAME=GESTURE,...")
+        raise DatasetError("--label-map: the label map is empty; expected a preset name, NAME=GESTURE,... or a map file")
     return lm
 
 

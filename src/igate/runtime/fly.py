@@ -391,6 +391,8 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             if viewer is not None:
                 _closing(stack, "rerun recording", viewer.close)
                 run.observers.append(viewer.write)
+                if kind == "file":
+                    viewer.video_file(str(cam))
             video_tap = _chain_taps(recorder, viewer.access_unit if viewer is not None else None)
             if opts.drone in ("tello", "emulator"):
                 factory = opts.emulator_factory

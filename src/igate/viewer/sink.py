@@ -116,6 +116,7 @@ class RerunSink:
         self.log = RerunLog(self.rec, tau_on=tau_on, tau_off=tau_off)
         self.dropped = 0
         self.logged = 0
+        self._asset_ts: list[int] | None = None
         self._q: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
         self._thread = threading.Thread(target=self._run, name="igate-rerun-sink", daemon=True)
         self._thread.start()
@@ -134,6 +135,10 @@ class RerunSink:
     def access_unit(self, au: Any, seqs: Sequence[int], decoder_open: int = 0) -> None:
         if seqs:
             self._put(("au", int(seqs[0]), float(au.t_rx), bytes(au.data), bool(au.is_idr)))
+
+    def video_file(self, path: str) -> None:
+        """A file camera's video (by asset); each frame's perception item then references its frame."""
+        self._put(("asset", str(path)))
 
     def perception(self, *, seq: int, t_s: float, hands: Sequence[Any] | None, faces: Sequence[Any] | None,
                    width_px: int, height_px: int, face_labels: Sequence[str] | None = None) -> None:
@@ -160,8 +165,13 @@ class RerunSink:
                 elif kind == "au":
                     _, seq, t, data, idr = item
                     self.log.access_unit(seq=seq, t_s=t, data=data, is_idr=idr)
+                elif kind == "asset":
+                    self._asset_ts = self.log.video_asset(item[1])
                 elif kind == "perception":
                     _, seq, t, hands, faces, w, h, labels = item
+                    ts = self._asset_ts
+                    if ts is not None and 1 <= seq <= len(ts):  # file camera: seq n is the file's frame n - 1
+                        self.log.video_frame(seq=seq, t_s=t, video_ts_ns=ts[seq - 1])
                     if hands is not None:
                         self.log.hands(seq=seq, t_s=t, hands=hands, width_px=w, height_px=h)
                     if faces is not None:
