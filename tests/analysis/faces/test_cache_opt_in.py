@@ -29,6 +29,10 @@ def sandbox(tmp_path, monkeypatch):
     home, cwd = tmp_path / "home", tmp_path / "cwd"
     home.mkdir()
     cwd.mkdir()
+    # The per-user cache keeps its usual place outside the sandboxed HOME: it holds dlib's
+    # network *weights* as an ONNX graph (igate.identity.dlib_onnx, CC0, not biometric) and
+    # onnxruntime's own folder; what must not appear anywhere here is biometric.
+    monkeypatch.setenv("XDG_CACHE_HOME", os.environ.get("XDG_CACHE_HOME") or os.path.expanduser("~/.cache"))
     monkeypatch.setenv("HOME", str(home))
     # matplotlib's font cache (not IGate's, not biometric) would land in a fresh HOME
     monkeypatch.setenv("MPLCONFIGDIR", str(tmp_path / "mpl"))
