@@ -42,6 +42,7 @@ BENCHES: dict[str, tuple[float, float]] = {
     "embedder_policy": (300.0, 120.0),
     "demo_load": (900.0, 450.0),
     "binding": (600.0, 200.0),
+    "rerun_cost": (300.0, 120.0),
 }
 
 

@@ -166,7 +166,7 @@ class EmulatorProcess:
 
 def run_session(*, scene: dict[str, Any], controller: Callable[[Any, EmulatorProcess], None],
                 max_duration_s: float, cfg_overrides: dict[str, Any] | None = None,
-                takeoff: bool = True) -> tuple[Path, EmulatorProcess]:
+                takeoff: bool = True, rerun_path: str | None = None) -> tuple[Path, EmulatorProcess]:
     """One ``run_fly(drone=emulator, camera=drone)`` session with the emulator in a child.
 
     ``controller(session, emu)`` runs on its own thread once the loop consumes frames
@@ -202,6 +202,7 @@ def run_session(*, scene: dict[str, Any], controller: Callable[[Any, EmulatorPro
     try:
         run_dir = run_fly(cfg, FlyOptions(drone="emulator", camera="drone", headless=True, emulator=emu,
                                           no_takeoff=not takeoff, max_duration_s=max_duration_s,
+                                          rerun_path=rerun_path,
                                           command_line=["python", "-m", "bench"]),
                           progress=lambda m: print(f"  [fly] {m}", flush=True), session_hook=hook)
     finally:

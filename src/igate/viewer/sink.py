@@ -117,6 +117,7 @@ class RerunSink:
         self.dropped = 0
         self.logged = 0
         self._asset_ts: list[int] | None = None
+        self.paused = False
         self._q: queue.Queue[Any] = queue.Queue(maxsize=max_queue)
         self._thread = threading.Thread(target=self._run, name="igate-rerun-sink", daemon=True)
         self._thread.start()
@@ -124,6 +125,8 @@ class RerunSink:
     # ------------------------------------------------------------------ producers (any thread)
 
     def _put(self, item: Any) -> None:
+        if self.paused:  # the bench's off condition: the producers return at once
+            return
         try:
             self._q.put_nowait(item)
         except queue.Full:
