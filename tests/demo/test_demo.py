@@ -72,12 +72,19 @@ def test_face_following_converges_within_20_s(demo_run) -> None:
 
 def test_search_sweep_from_emulator_yaw(demo_run) -> None:
     _, run = demo_run
-    d = pd.read_csv(run / "decisions.csv")
-    search = d[d["mode"] == "SEARCH"]
-    assert len(search)
-    t_a = search.t.min()
-    after = d[d.t > search.t.max()]
-    t_b = after.t.min()
+    d = pd.read_csv(run / "decisions.csv").sort_values("t").reset_index(drop=True)
+    trials = pd.read_csv(run / "trials.csv")
+    step = trials[trials.trial_id == "search"].iloc[0]
+    # The sweep of the search step: the SEARCH episode entered inside its window (an earlier,
+    # unrelated SEARCH -- the aircraft losing the operator for > 10 s under load -- is not it).
+    in_search = d["mode"] == "SEARCH"
+    starts = d.index[in_search & ~in_search.shift(fill_value=False)]
+    starts = [i for i in starts if step.t_start <= d.t[i] <= step.t_end]
+    assert starts, "no SEARCH entered in the search step"
+    i0 = starts[0]
+    rest = d.iloc[i0:]
+    after = rest[rest["mode"] != "SEARCH"]
+    t_a, t_b = d.t[i0], after.t.min()
     assert t_b - t_a == pytest.approx(28.0, abs=0.5)
     assert after.iloc[0]["mode"] == "HOVER"
     poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]

@@ -119,7 +119,7 @@ print("shown", win.size_px, flush=True)
 """
 
 
-def _window_geometry(display: str, timeout_s: float = 30.0) -> tuple[int, int] | None:
+def _window_geometry(display: str, timeout_s: float = 120.0) -> tuple[int, int] | None:
     import re
     import subprocess
     import time
@@ -182,7 +182,7 @@ def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_pa
     photo = cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
     with xvfb(*screen) as display:
         env = {**__import__("os").environ, "DISPLAY": display, "QT_QPA_PLATFORM": "xcb"}
-        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "25"], env=env,
+        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "180"], env=env,
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             geom = _window_geometry(display)

@@ -934,7 +934,8 @@ def run_gesture_eval(
     from igate.analysis import gesture_eval_report as report
 
     if not session_paths and not hold_records:
-        raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files")
+        raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files"
+                               + (f" (--blocks {blocks} and --nonvocab need session files)" if blocks or nonvocab else ""))
     result: dict[str, Any] = {"schema": SCHEMA, "seed": int(seed)}
     if blocks is not None and len(session_paths) != 1:
         raise GestureEvalError(f"--blocks splits ONE session file into contiguous blocks; got {len(session_paths)} files")

@@ -138,6 +138,7 @@ def eval_gesture(
     if variant not in (*FEATURE_VARIANTS, "compare"):
         raise typer.BadParameter(f"{variant!r}: expected compare or one of {', '.join(FEATURE_VARIANTS)}",
                                  param_hint="'--variant'")
+    check_number("--blocks", blocks, lo=2, what="a number of blocks (at least 2)")
     check_out_dir("--out", out)
     res = run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
                            gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [])
@@ -238,7 +239,13 @@ def eval_faces(
     if leave_one_out is not None and (positives or negatives or enrol_from):
         raise typer.BadParameter("--leave-one-out replaces --positives, --negatives and --enrol-from; give one or the other")
     if leave_one_out is None and (not positives or not negatives):
-        raise typer.BadParameter("give --positives and --negatives (or --leave-one-out DIR)")
+        given = ", ".join(f"{o} {v!r}" for o, v in (
+            ("--positives", positives), ("--negatives", negatives), ("--enrol-from", enrol_from),
+            ("--background", background), ("--sweep", sweep), ("--run", run), ("--cache-dir", cache_dir),
+            ("--workers", workers), ("--out", out if out != "eval-faces" else None),
+            ("--frame-step", frame_step if frame_step != 1 else None)) if v)
+        raise typer.BadParameter((f"{given}: " if given else "")
+                                 + "give both --positives and --negatives (or --leave-one-out DIR)")
     with _says_what_the_cache_holds(cache_dir):
         if leave_one_out is not None:
             from igate.analysis.faces.loo import leave_one_out as run_loo
