@@ -32,9 +32,9 @@ def demo_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
     out = tmp_path_factory.mktemp("demo")
     speed = load_time_scale()
     proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out),
-                           "--speed", str(speed)],
+                           "--speed", str(speed), "--rerun", str(out / "demo.rrd")],
                           capture_output=True, text=True, timeout=600 / speed)
-    runs = [p for p in out.iterdir() if p.is_dir()]
+    runs = [p for p in out.iterdir() if p.is_dir()]  # (demo.rrd is a file beside the run)
     assert len(runs) == 1, (proc.stdout[-2000:], proc.stderr[-4000:])
     return proc, runs[0]
 
@@ -119,3 +119,21 @@ def test_low_battery_lands_and_stays_down(demo_run) -> None:
     assert len(takeoffs) == 1 and takeoffs[0]["t"] < fs.t.min()
     poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]
     assert all(p["z_m"] < 0.01 for p in poses if p["t"] > fs.t.min() + 4.0)
+
+
+def test_the_demo_recording_reads_back_with_rerun(demo_run) -> None:
+    """`igate demo --rerun`: the .rrd holds the flight as Rerun reads it (issue 19)."""
+    import rerun.chunk as rc
+
+    _, run = demo_run
+    rows: dict[str, int] = {}
+    for ch in rc.RrdReader(str(run.parent / "demo.rrd")).store().stream():
+        if not ch.is_static:
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    dec = pd.read_csv(run / "decisions.csv")
+    frames = pd.read_csv(run / "frames.csv")
+    assert rows["/decision"] == len(dec)
+    assert rows["/camera/video"] >= 0.9 * len(frames)  # one sample per access unit with a frame
+    assert rows["/camera/faces"] >= int(frames["faces_ran"].sum())
+    assert rows["/camera/hands/0"] >= int(((frames["hands_ran"] == 1) & (frames["n_hands"] > 0)).sum()) > 20
+    assert rows["/telemetry/battery_pct"] == len(pd.read_csv(run / "telemetry.csv"))
