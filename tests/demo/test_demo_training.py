@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from collections import Counter
 
 import numpy as np
@@ -9,6 +11,7 @@ import numpy as np
 from igate.demo.training import demo_training_session, train_demo_svm
 
 
+@pytest.mark.slow  # ~26 s on an idle 2-core host: trains the demo SVM on MediaPipe landmarks
 def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     sess = demo_training_session()
     counts = Counter(sess.labels.tolist())

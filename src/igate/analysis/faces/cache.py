@@ -69,7 +69,7 @@ def describe_cache(cache_dir: str | Path) -> str | None:
     if not path.is_file():
         return None
     try:
-        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:
+        with sqlite3.connect(f"file:{path}?mode=ro", uri=True) as db:  # persist-ok: read-only look at a cache the user named
             n = int(db.execute("SELECT COUNT(*) FROM faces").fetchone()[0])
     except sqlite3.Error:
         n = -1
@@ -95,7 +95,7 @@ class EmbeddingCache:
         # file's mode and gives its journal the same mode); tighten a pre-existing one.
         os.close(os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600))
         os.chmod(self.path, 0o600)
-        self._db = sqlite3.connect(str(self.path))
+        self._db = sqlite3.connect(str(self.path))  # persist-ok: only with --cache-dir DIR (opt-in by name, 0600)
         self._db.execute(
             "CREATE TABLE IF NOT EXISTS faces (image_key TEXT, embedder_id TEXT, crop TEXT, detector_id TEXT,"
             " n_detected INTEGER, dim INTEGER, n INTEGER, emb BLOB, meta TEXT,"
