@@ -79,8 +79,8 @@ def test_file_camera_run_with_perception_logs_video_landmarks_and_faces(tmp_path
     assert rows["/camera/hands/0"] >= hand_frames
 
 
-@pytest.mark.slow
-def test_emulator_flight_video_is_the_tellos_own_h264(tmp_path: Path) -> None:
+def _emulator_flight(tmp_path: Path, **fly_kw) -> Path:
+    """A short hover-locked flight of the demo scene on the real emulator over UDP."""
     from igate.clock import SYSTEM_CLOCK
     from igate.config import load_config
     from igate.demo.scene import build_scene
@@ -90,13 +90,17 @@ def test_emulator_flight_video_is_the_tellos_own_h264(tmp_path: Path) -> None:
     scene, script = build_scene(clock=SYSTEM_CLOCK)
     emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=scene)
     script.emulator = emu
-    cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path)!r}"])
+    cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path / 'runs')!r}"])
     try:
-        run_dir = run_fly(cfg, FlyOptions(drone="emulator", camera="drone", emulator=emu, hover_lock=True,
-                                          headless=True, max_duration_s=5.0, record_video=True,
-                                          command_line=["t"]))
+        return run_fly(cfg, FlyOptions(drone="emulator", camera="drone", emulator=emu, hover_lock=True,
+                                       headless=True, command_line=["t"], **fly_kw))
     finally:
         emu.stop()
+
+
+@pytest.mark.slow
+def test_emulator_flight_video_is_the_tellos_own_h264(tmp_path: Path) -> None:
+    run_dir = _emulator_flight(tmp_path, max_duration_s=5.0, record_video=True)
     index = load_run(run_dir).tables["video_index"]
     with_frames = [r for r in index if str(r.get("seqs") or "").strip()]
     res = export_run(run_dir, tmp_path / "e.rrd")
@@ -129,23 +133,8 @@ def test_fly_rerun_records_the_flight_live(tmp_path: Path) -> None:
     decision reach the recording through the sink (off the control loop); the manifest marks it."""
     import json
 
-    from igate.clock import SYSTEM_CLOCK
-    from igate.config import load_config
-    from igate.demo.scene import build_scene
-    from igate.emulator.local import start_local_emulator
-    from igate.runtime.fly import FlyOptions, run_fly
-
-    scene, script = build_scene(clock=SYSTEM_CLOCK)
-    emu = start_local_emulator(clock=SYSTEM_CLOCK, scene=scene)
-    script.emulator = emu
     rrd = tmp_path / "live.rrd"
-    cfg = load_config(overrides=[f"run.runs_dir={str(tmp_path / 'runs')!r}"])
-    try:
-        run_dir = run_fly(cfg, FlyOptions(drone="emulator", camera="drone", emulator=emu, hover_lock=True,
-                                          headless=True, max_duration_s=6.0, rerun_path=str(rrd),
-                                          command_line=["t"]))
-    finally:
-        emu.stop()
+    run_dir = _emulator_flight(tmp_path, max_duration_s=6.0, rerun_path=str(rrd))
     run = load_run(run_dir)
     rows = entity_rows(rrd)
     assert rows["/decision"] == len(run.tables["decisions"]) > 20

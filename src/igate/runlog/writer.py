@@ -144,6 +144,8 @@ class RunWriter:
 
     def write(self, table: str, row: Mapping[str, Any]) -> None:
         self.table(table).write(row)
+        if not self.observers:  # the per-row path of every flight: nothing to do without a viewer
+            return
         for obs in list(self.observers):
             try:
                 obs(table, row)
