@@ -146,6 +146,14 @@ class DlibEmbedderConfig:
     # opens and 0/56 misses on stills.  Calibrate on drone video (igate calibrate-gate).
     tau_on: float = _f(0.95, float, "dlib: open the gate at cosine >= tau_on", lo=-1.0, hi=1.0)
     tau_off: float = _f(0.93, float, "dlib: scored crops below tau_off count toward closing", lo=-1.0, hi=1.0)
+    # The same ResNet and weights either on onnxruntime (built from dlib's .dat at first use,
+    # cached per user; 0.07x dlib-bin's time per face here, same descriptors to ~3e-7) or on
+    # the dlib-bin wheel itself (the reference and the fallback if the ONNX build fails).
+    backend: str = _f("onnx", str, "dlib ResNet implementation: onnxruntime build of the .dat, or dlib itself", choices=("onnx", "dlib"))
+    # One intra-op thread: the embedder process gets one of the 2 cores, the control loop
+    # and MediaPipe the other (2 threads were no faster per face here: 38.5 vs 34.7 ms at load 17).
+    onnx_threads: int = _f(1, int, "onnx backend: onnxruntime intra-op threads of the embedder", lo=1, hi=64)
+    cache_dir: str = _f("", str, "onnx backend: where the built .onnx is kept; empty = $XDG_CACHE_HOME/igate or ~/.cache/igate", nullable=True)
 
 
 @dataclass(frozen=True)
@@ -173,7 +181,16 @@ class IdentityConfig:
     max_crop_age_s: float = _f(0.35, float, "refuse crops whose detection is older than this (Delta_max)", lo=0.0)
     # IGate addition: without it an operator who walks away leaves the gate open for anyone's hand.
     gate_absence_close_s: float = _f(2.0, float, "close the gate when no crop has been scored for this long", lo=0.0, lo_open=True)
-    max_faces_embedded: int = _f(2, int, "embed at most this many of the largest fresh faces per detection", lo=1, hi=16)
+    # 8: with dlib's onnx backend a job of 8 faces fits the job budget on an idle 2-core host.
+    max_faces_embedded: int = _f(8, int, "embed at most this many of the fresh faces per detection", lo=1, hi=16)
+    # A score counts only if its detection is <= max_crop_age_s (0.35 s) old when applied; a
+    # detection may wait one job (pending) and then take one: 2 x 150 ms + ~30 ms detection
+    # fits.  The worker sizes each job to this budget from the measured per-face cost.
+    embed_job_budget_ms: float = _f(150.0, float, "embedder: faces per job = budget / measured cost per face (0 = always max_faces_embedded)", lo=0.0)
+    # Issue 18 item 3: a dead embedder process is restarted (a dlib child loads in ~3 s);
+    # a child that dies this many times in a row without producing a result is given up
+    # on, and the run and the overlay say identity is lost (the gate stays closed).
+    embedder_max_restarts: int = _f(3, int, "restarts of a dead embedder process before identity is declared lost", lo=0, hi=100)
     dlib: DlibEmbedderConfig = field(default_factory=DlibEmbedderConfig)
     arcface_onnx: ArcfaceOnnxEmbedderConfig = field(default_factory=ArcfaceOnnxEmbedderConfig)
 
@@ -261,6 +278,20 @@ class LinkConfig:
     # a FakeClock keeps the thread.
     rc_sender: str = _f("process", str, "where the 10 Hz RC sender runs (process | thread)",
                         choices=("process", "thread"))
+    # Issue 18 item 2: a hung host (SIGSTOP, deadlock) must not keep the aircraft hovering
+    # on rc zeros forever.  The control loop sets a setpoint on every decision (>= 10 Hz),
+    # each one a heartbeat; past this bound the sender goes silent and the Tello's own
+    # auto-land (15 s after the last command) lands it.  1 s = 10 missed decisions, > 3x
+    # rc_ttl_s; a shorter false trip costs nothing (a silence under 15 s is invisible to
+    # the Tello and sending resumes at the next heartbeat), a longer bound only delays
+    # the landing (bound + 15 s).  See igate/drone/rc.py for why silence and not `land`.
+    # Issue 18 ("also measured"): 3 attempts refused to arm in 3 of 5 sessions under 50 %
+    # reply loss.  8 attempts of read_timeout_s: 0.5^8 = 0.4 % per command at 50 % loss,
+    # <= 8 s; telemetry / video completes command, battery? and streamon earlier (link.py).
+    connect_attempts: int = _f(8, int, "attempts for the set-up commands command, battery? and streamon (completed early by telemetry / video)",
+                               lo=1, hi=50)
+    rc_heartbeat_timeout_s: float = _f(1.0, float, "RC sender stops transmitting (the Tello auto-lands 15 s later) once the pipeline's last heartbeat is older than this",
+                                       lo=0.0, lo_open=True)
     # Landing on an interrupt / at shutdown (igate.drone.landing, issue 18.1): a takeoff in
     # progress (~2.7 s on the emulator, up to ~6 s on a Tello) refuses 'land', so it is
     # retried; 30 s covers a full takeoff plus a 0.8 m descent at 0.5 m/s with room for loss.
@@ -282,6 +313,8 @@ class NarratorConfig:
     n_threads: int = _f(1, int, "embedded/gguf: llama.cpp CPU threads", lo=1, hi=64)
     model_sha256: str = _f("", str, "gguf:PATH: pin the model's SHA-256 (hex); empty = no pin", nullable=True)
     openai_model: str = _f("", str, "openai:URL: the request's model name (e.g. an Ollama tag)", nullable=True)
+    # The model only chooses among true phrasings (GBNF grammar / JSON-schema enums; docs/narrator.md).
+    constrained: bool = _f(True, bool, "model backends: restrict output to phrasings built from the facts")
 
 
 @dataclass(frozen=True)

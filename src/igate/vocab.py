@@ -6,9 +6,10 @@ gesture half; ``igate.control.modes.Mode`` is the enum whose values are
 :data:`MODES`; the RC check here is the one range check of an RC axis
 (``RcCommand`` and the sender's ``RcSetpoint`` both call it).
 
-Gestures: seven commands (paper §IV) plus two answers that are not commands: ``OTHER``
-("not a gesture", issue 17; see ``igate.gesture.labels``) and ``NONE`` for "no hand was
-read".  ``NONE`` is never a training class; neither ever commands motion.  Direction convention (the Tello
+Gestures: seven commands (paper §IV), plus two answers that are not commands: ``OTHER``
+("a hand, but not a gesture of the vocabulary", issue 17; a possible SVM training class) and
+``NONE`` ("no hand was read"; never a training class). Neither ever commands motion: the
+arbiter treats both as no reading (:data:`NOT_A_COMMAND`).  Direction convention (the Tello
 camera is **not** mirrored): a label names where the index finger points *in the
 camera's own image*; ``UP``/``DOWN`` are image up/down; ``FORWARD``/``BACK`` are depth.
 """

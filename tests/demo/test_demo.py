@@ -5,6 +5,10 @@ real MediaPipe, the dlib embedder process, the gate, the arbiter, the RC loop.
 One run (~2.5 min) is shared by every test here; success of the demo itself is
 decided by its own audit (exit status 0), the other tests re-measure specific
 behaviours from the run directory and the emulator's own logs.
+
+On a contended machine the run goes at a reduced time scale (``--speed``, see
+tests/load_scale.py): everything asserted here is in scenario seconds, so only the
+wall time changes (x1 idle; x2, x4 or x10 as the load average per CPU grows).
 """
 
 from __future__ import annotations
@@ -23,10 +27,14 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def demo_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
+    from load_scale import load_time_scale
+
     out = tmp_path_factory.mktemp("demo")
-    proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out)],
-                          capture_output=True, text=True, timeout=600)
-    runs = [p for p in out.iterdir() if p.is_dir()]
+    speed = load_time_scale()
+    proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out),
+                           "--speed", str(speed), "--rerun", str(out / "demo.rrd")],
+                          capture_output=True, text=True, timeout=600 / speed)
+    runs = [p for p in out.iterdir() if p.is_dir()]  # (demo.rrd is a file beside the run)
     assert len(runs) == 1, (proc.stdout[-2000:], proc.stderr[-4000:])
     return proc, runs[0]
 
@@ -64,12 +72,19 @@ def test_face_following_converges_within_20_s(demo_run) -> None:
 
 def test_search_sweep_from_emulator_yaw(demo_run) -> None:
     _, run = demo_run
-    d = pd.read_csv(run / "decisions.csv")
-    search = d[d["mode"] == "SEARCH"]
-    assert len(search)
-    t_a = search.t.min()
-    after = d[d.t > search.t.max()]
-    t_b = after.t.min()
+    d = pd.read_csv(run / "decisions.csv").sort_values("t").reset_index(drop=True)
+    trials = pd.read_csv(run / "trials.csv")
+    step = trials[trials.trial_id == "search"].iloc[0]
+    # The sweep of the search step: the SEARCH episode entered inside its window (an earlier,
+    # unrelated SEARCH -- the aircraft losing the operator for > 10 s under load -- is not it).
+    in_search = d["mode"] == "SEARCH"
+    starts = d.index[in_search & ~in_search.shift(fill_value=False)]
+    starts = [i for i in starts if step.t_start <= d.t[i] <= step.t_end]
+    assert starts, "no SEARCH entered in the search step"
+    i0 = starts[0]
+    rest = d.iloc[i0:]
+    after = rest[rest["mode"] != "SEARCH"]
+    t_a, t_b = d.t[i0], after.t.min()
     assert t_b - t_a == pytest.approx(28.0, abs=0.5)
     assert after.iloc[0]["mode"] == "HOVER"
     poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]
@@ -104,3 +119,21 @@ def test_low_battery_lands_and_stays_down(demo_run) -> None:
     assert len(takeoffs) == 1 and takeoffs[0]["t"] < fs.t.min()
     poses = [json.loads(x) for x in (run / "emulator" / "pose.jsonl").read_text().splitlines()]
     assert all(p["z_m"] < 0.01 for p in poses if p["t"] > fs.t.min() + 4.0)
+
+
+def test_the_demo_recording_reads_back_with_rerun(demo_run) -> None:
+    """`igate demo --rerun`: the .rrd holds the flight as Rerun reads it (issue 19)."""
+    import rerun.chunk as rc
+
+    _, run = demo_run
+    rows: dict[str, int] = {}
+    for ch in rc.RrdReader(str(run.parent / "demo.rrd")).store().stream():
+        if not ch.is_static:
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    dec = pd.read_csv(run / "decisions.csv")
+    frames = pd.read_csv(run / "frames.csv")
+    assert rows["/decision"] == len(dec)
+    assert rows["/camera/video"] >= 0.9 * len(frames)  # one sample per access unit with a frame
+    assert rows["/camera/faces"] >= int(frames["faces_ran"].sum())
+    assert rows["/camera/hands/0"] >= int(((frames["hands_ran"] == 1) & (frames["n_hands"] > 0)).sum()) > 20
+    assert rows["/telemetry/battery_pct"] == len(pd.read_csv(run / "telemetry.csv"))

@@ -93,17 +93,20 @@ class SessionRig:
     """
 
     def __init__(self, tmp_path: Any, *, faults: FaultConfig | None = None, overrides: tuple[str, ...] = (),
-                 max_duration_s: float = 120.0, speed: float = 1.0, **emu_kw: Any) -> None:
+                 max_duration_s: float = 120.0, clock: Any = None, speed: float = 1.0, **emu_kw: Any) -> None:
         from igate.clock import SYSTEM_CLOCK, ScaledClock
         from igate.config import load_config
         from igate.demo.scene import build_scene
         from igate.emulator.local import start_local_emulator
 
-        # speed < 1 (igate demo --speed): the emulator, the host and the cast on one scaled
-        # clock, so an overloaded host's embedder still delivers crops within Delta_max in
-        # scenario seconds; rig.sleep() waits scenario seconds.
-        self.speed = float(speed)
-        self.clock = SYSTEM_CLOCK if self.speed == 1.0 else ScaledClock(self.speed)
+        # One clock for the emulator, the scene and the host: a ScaledClock (``clock=``, or
+        # ``speed`` < 1 as igate demo --speed) slows them together, so an overloaded host's
+        # embedder still delivers crops within Delta_max in scenario seconds; rig.sleep()
+        # waits scenario seconds.
+        if clock is None:
+            clock = SYSTEM_CLOCK if float(speed) == 1.0 else ScaledClock(float(speed))
+        self.clock = clock
+        self.speed = float(getattr(clock, "speed", 1.0))
         self.scene, self.script = build_scene(clock=self.clock)
         self.script.done = True  # no demo choreography: the test moves the cast
         self.emu = start_local_emulator(clock=self.clock, scene=self.scene, faults=faults, **emu_kw)
@@ -141,7 +144,7 @@ class SessionRig:
             self.run_dir = run_fly(self.cfg, FlyOptions(
                 drone="emulator", camera="drone", emulator=self.emu, headless=True,
                 max_duration_s=self.max_duration_s, command_line=["pytest", "faults"],
-                clock=None if self.speed == 1.0 else self.clock),
+                clock=self.clock),
                 progress=self.progress.append, session_hook=self._hook)
         except BaseException as e:  # reported by finish()
             self.error = e
@@ -160,8 +163,12 @@ class SessionRig:
         time.sleep(scenario_s / self.speed)
 
     # -- the cast
+    def real_s(self, scenario_s: float) -> float:
+        """Real seconds for a scenario duration on this rig's clock (a bound for waits)."""
+        return scenario_s / float(getattr(self.clock, "speed", 1.0))
+
     def wait_airborne(self, timeout_s: float = 30.0) -> float:
-        assert wait_until(lambda: self.emu.pose().z_m > 0.5, timeout_s), "no takeoff"
+        assert wait_until(lambda: self.emu.pose().z_m > 0.5, self.real_s(timeout_s)), "no takeoff"
         return self.emu.clock.now()
 
     def stand_operator(self) -> None:
@@ -181,7 +188,7 @@ class SessionRig:
         """Stop the loop, wait for run_fly's shutdown (it lands), stop the emulator."""
         if self.session is not None:
             self.session.stop()
-        self._thread.join(timeout=timeout_s)
+        self._thread.join(timeout=self.real_s(timeout_s))
         alive = self._thread.is_alive()
         self.emu.stop()
         assert not alive, "run_fly did not return (hang)"

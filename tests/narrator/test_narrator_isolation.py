@@ -164,3 +164,16 @@ def test_the_frame_contract_and_vocabulary_are_neutral():
     """igate.frames (the frame contract) depends on no role package."""
     chains = _closure([SRC / "frames.py"])
     assert _bad(chains, ("igate.drone", "igate.camera", "igate.perception", "igate.runtime", "igate.control")) == {}
+
+
+def test_identity_never_imports_analysis_or_runlog():
+    """The live identity gate is not the offline evaluation (igate.analysis.faces) and writes
+    no run records (issue 15: identity -> analysis and identity -> runlog gone)."""
+    chains = _reach("identity")
+    assert "igate.identity.gate" in chains
+    assert _bad(chains, ("igate.analysis", "igate.runlog")) == {}
+
+
+def test_the_run_record_reader_needs_no_control():
+    """Reading a run directory (runlog) names modes from the vocabulary, not the arbiter."""
+    assert _bad(_reach("runlog"), ("igate.control", "igate.runtime", "igate.drone")) == {}

@@ -79,6 +79,13 @@ def test_no_display_is_a_clear_error_not_an_abort(monkeypatch) -> None:
     assert ow._DISPLAY_OK is None
 
 
+def test_a_lost_or_restarting_embedder_is_said_on_the_overlay():
+    """Issue 18 item 3: never a silent loss of identity."""
+    assert not any("IDENTITY" in line for line in OverlayModel(identity_status="ok").status_lines())
+    assert any(line.startswith("IDENTITY LOST") for line in OverlayModel(identity_status="lost").status_lines())
+    assert any(line.startswith("IDENTITY DOWN") for line in OverlayModel(identity_status="restarting").status_lines())
+
+
 # --------------------------------------------------------------------------- a real window (Xvfb)
 
 from igate.runtime.overlay_window import fit_window  # noqa: E402
@@ -112,20 +119,25 @@ print("shown", win.size_px, flush=True)
 """
 
 
-def _window_geometry(display: str, timeout_s: float = 30.0) -> tuple[int, int] | None:
+def _window_geometry(display: str, timeout_s: float = 120.0) -> tuple[int, int] | None:
     import re
     import subprocess
     import time
 
-    deadline = time.monotonic() + timeout_s  # a real X server and a real child: bounded real-time poll
+    # A real X server and a real child: a bounded real-time poll until the window has shown a
+    # frame (Qt maps it at a small initial size first) and its size is the same on two reads.
+    deadline = time.monotonic() + timeout_s
+    last = None
     while time.monotonic() < deadline:
         out = subprocess.run(["xwininfo", "-name", "IGate"], capture_output=True, text=True,
                              env={**__import__("os").environ, "DISPLAY": display}).stdout
         mw, mh = re.search(r"Width:\s*(\d+)", out), re.search(r"Height:\s*(\d+)", out)
-        if mw and mh:
-            return int(mw.group(1)), int(mh.group(1))
-        time.sleep(0.2)
-    return None
+        geom = (int(mw.group(1)), int(mh.group(1))) if mw and mh else None
+        if geom is not None and geom == last and min(geom) > 100:
+            return geom
+        last = geom
+        time.sleep(0.5)
+    return last
 
 
 _GRAB = r"""
@@ -170,7 +182,7 @@ def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_pa
     photo = cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
     with xvfb(*screen) as display:
         env = {**__import__("os").environ, "DISPLAY": display, "QT_QPA_PLATFORM": "xcb"}
-        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "25"], env=env,
+        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "180"], env=env,
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
             geom = _window_geometry(display)

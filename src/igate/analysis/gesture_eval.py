@@ -630,7 +630,7 @@ def load_hold_records(path: str | Path) -> HoldRecords:
     """
     p = Path(path)
     try:
-        with p.open(newline="") as fh:
+        with p.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
             need = ("hold_id", "cue", "prediction", "hand_detected")
             missing = [c for c in need if c not in (reader.fieldnames or [])]
@@ -639,6 +639,9 @@ def load_hold_records(path: str | Path) -> HoldRecords:
             rows = list(reader)
     except OSError as e:
         raise GestureEvalError(f"cannot read hold records {str(p)!r}: {e.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise GestureEvalError(f"hold records {str(p)!r}: not a UTF-8 CSV ({e}); expected a header with "
+                               "hold_id, cue, prediction, hand_detected") from None
     det = []
     for k, r in enumerate(rows, start=2):
         v = (r["hand_detected"] or "").strip().lower()
@@ -931,7 +934,8 @@ def run_gesture_eval(
     from igate.analysis import gesture_eval_report as report
 
     if not session_paths and not hold_records:
-        raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files")
+        raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files"
+                               + (f" (--blocks {blocks} and --nonvocab need session files)" if blocks or nonvocab else ""))
     result: dict[str, Any] = {"schema": SCHEMA, "seed": int(seed)}
     if blocks is not None and len(session_paths) != 1:
         raise GestureEvalError(f"--blocks splits ONE session file into contiguous blocks; got {len(session_paths)} files")

@@ -6,12 +6,33 @@ from typing import Annotated, Optional
 
 import typer
 
-from igate.cli.common import ConfigOpt, SetOpt, resolve
+from igate.cli.common import ConfigOpt, SetOpt, check_number, check_out_dir, check_out_file, resolve, writing
 from igate.cli.main import app
 
 
 def _progress(msg: str) -> None:
     typer.echo(f"igate: {msg}", err=True)
+
+
+def _check_view(rerun: str | None, view_port: int, view_host: str) -> str | None:
+    """--rerun / --view options checked before anything starts (one line each)."""
+    import ipaddress
+    from pathlib import Path
+
+    if rerun is not None:
+        p = Path(rerun)
+        if p.suffix != ".rrd" or p.is_dir():
+            raise typer.BadParameter(f"{rerun!r}: expected a PATH.rrd file", param_hint="'--rerun'")
+        if not p.parent.is_dir():
+            raise typer.BadParameter(f"{rerun!r}: the folder {str(p.parent)!r} does not exist", param_hint="'--rerun'")
+    if not 1 <= view_port <= 65534:
+        raise typer.BadParameter(f"{view_port}: expected a port in 1..65534", param_hint="'--view-port'")
+    try:
+        ipaddress.ip_address(view_host)
+    except ValueError:
+        raise typer.BadParameter(f"{view_host!r}: expected an IP address (127.0.0.1 by default)",
+                                 param_hint="'--view-host'") from None
+    return rerun
 
 
 @app.command("fly")
@@ -30,6 +51,10 @@ def fly(
     duration: Annotated[Optional[float], typer.Option(help="stop after this many seconds")] = None,
     drone_ip: Annotated[Optional[str], typer.Option("--drone-ip", help="override link.drone_ip")] = None,
     record_video: Annotated[bool, typer.Option("--record-video", help="keep the raw H.264 + seq/t_rx index for igate replay (biometric data: faces)")] = False,
+    rerun: Annotated[Optional[str], typer.Option("--rerun", help="also record the flight for Rerun into PATH.rrd (biometric data: face video, scores; the viewer extra)")] = None,
+    view: Annotated[bool, typer.Option("--view", help="serve the flight live to Rerun's web viewer (viewing only; the viewer extra)")] = False,
+    view_port: Annotated[int, typer.Option("--view-port", help="the web viewer's port (its gRPC server uses the next one)")] = 9090,
+    view_host: Annotated[str, typer.Option("--view-host", help="bind the live view to this address (default loopback only; another address shows the flight's faces to the network)")] = "127.0.0.1",
     protocol: Annotated[Optional[str], typer.Option(help="cued-holds: the cued-hold protocol (42 holds; in flight with --hover-lock)")] = None,
     trials: Annotated[Optional[str], typer.Option(help="YAML trial script: [{id, kind, cue, start_s, end_s, expected}], times from arming")] = None,
     rearm_step: Annotated[float, typer.Option("--rearm-step", help="the re-arm key lowers the battery failsafe threshold by this many %")] = 1.0,
@@ -45,11 +70,15 @@ def fly(
     from igate.runtime.fly import FlyOptions, run_fly
 
     cfg = resolve(config, set_)
+    check_number("--duration", duration, lo=0.0, lo_open=True, what="seconds")
+    check_number("--rearm-step", rearm_step, lo=0.0, hi=100.0, lo_open=True, what="a percentage")
     opts = FlyOptions(drone=drone, camera=camera, classifier=classifier, model_path=model,
                       model_sha256=model_sha256, no_takeoff=no_takeoff, hover_lock=hover_lock,
                       headless=headless, realtime=realtime, prereg=prereg, enrol_from=enrol_from,
                       max_duration_s=duration, drone_ip=drone_ip, record_video=record_video,
-                      protocol=protocol, trials=trials, rearm_step_pct=rearm_step)
+                      protocol=protocol, trials=trials, rearm_step_pct=rearm_step,
+                      rerun_path=_check_view(rerun, view_port, view_host), view=view, view_port=view_port,
+                      view_host=view_host)
     if drone == "emulator":  # the CLI injects the emulator and its scene (runtime imports neither)
         from igate.demo.scene import start_fly_emulator
 
@@ -103,7 +132,14 @@ def eval_gesture(
     """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
     from igate.analysis.gesture_eval import run_gesture_eval
 
+    from igate.gesture.features import FEATURE_VARIANTS
+
     cfg = resolve(config, set_)
+    if variant not in (*FEATURE_VARIANTS, "compare"):
+        raise typer.BadParameter(f"{variant!r}: expected compare or one of {', '.join(FEATURE_VARIANTS)}",
+                                 param_hint="'--variant'")
+    check_number("--blocks", blocks, lo=2, what="a number of blocks (at least 2)")
+    check_out_dir("--out", out)
     res = run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
                            gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [])
     intent = res.get("intent")
@@ -156,6 +192,25 @@ def audit(
     raise typer.Exit(main_audit(claims, runs))
 
 
+class _says_what_the_cache_holds:
+    """After the command (also when it fails): one line saying what --cache-dir now holds."""
+
+    def __init__(self, cache_dir: Optional[str]) -> None:
+        self.cache_dir = cache_dir
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, *exc: object) -> bool:
+        if self.cache_dir is not None:
+            from igate.analysis.faces.cache import describe_cache
+
+            line = describe_cache(self.cache_dir)
+            if line is not None:
+                typer.echo(f"igate: {line}", err=True)
+        return False
+
+
 @eval_app.command("faces")
 def eval_faces(
     positives: Annotated[Optional[list[str]], typer.Option("--positives", help="operator images: a folder, image files or a video (repeatable)")] = None,
@@ -167,7 +222,7 @@ def eval_faces(
     run: Annotated[Optional[list[str]], typer.Option("--run", help="a recorded run directory with the operator present (repeatable): per-frame vs gate FRR")] = None,
     subjects: Annotated[bool, typer.Option("--subjects/--no-subjects", help="folder names label subjects: bootstrap over subjects")] = False,
     out: Annotated[str, typer.Option(help="output directory (JSON, Markdown, DET plot, histogram, sweep plot)")] = "eval-faces",
-    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="embedding cache (by image hash and embedder)")] = ".igate-cache",
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="keep an embedding cache (by image hash and embedder) in DIR, mode 0600; biometric data, so off unless named")] = None,
     workers: Annotated[Optional[int], typer.Option(help="embedding worker processes (default: up to 2)")] = None,
     frame_step: Annotated[int, typer.Option("--frame-step", help="use every Nth frame of videos")] = 1,
     config: ConfigOpt = None,
@@ -178,18 +233,28 @@ def eval_faces(
     from igate.analysis.faces.evaluate import evaluate_faces
 
     cfg = resolve(config, set_)
-    if leave_one_out is not None:
-        if positives or negatives or enrol_from:
-            raise typer.BadParameter("--leave-one-out replaces --positives, --negatives and --enrol-from; give one or the other")
-        from igate.analysis.faces.loo import leave_one_out as run_loo
+    check_number("--workers", workers, lo=1, what="a number of worker processes")
+    check_number("--frame-step", frame_step, lo=1, what="a frame step")
+    check_out_dir("--out", out)
+    if leave_one_out is not None and (positives or negatives or enrol_from):
+        raise typer.BadParameter("--leave-one-out replaces --positives, --negatives and --enrol-from; give one or the other")
+    if leave_one_out is None and (not positives or not negatives):
+        given = ", ".join(f"{o} {v!r}" for o, v in (
+            ("--positives", positives), ("--negatives", negatives), ("--enrol-from", enrol_from),
+            ("--background", background), ("--sweep", sweep), ("--run", run), ("--cache-dir", cache_dir),
+            ("--workers", workers), ("--out", out if out != "eval-faces" else None),
+            ("--frame-step", frame_step if frame_step != 1 else None)) if v)
+        raise typer.BadParameter((f"{given}: " if given else "")
+                                 + "give both --positives and --negatives (or --leave-one-out DIR)")
+    with _says_what_the_cache_holds(cache_dir):
+        if leave_one_out is not None:
+            from igate.analysis.faces.loo import leave_one_out as run_loo
 
-        rep = run_loo(leave_one_out, cfg=cfg, cache_dir=cache_dir, workers=workers)
-    else:
-        if not positives or not negatives:
-            raise typer.BadParameter("give --positives and --negatives (or --leave-one-out DIR)")
-        rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
-                             workers=workers, frame_step=frame_step, background=background or None,
-                             sweep=sweep, runs=run or (), subjects=subjects)
+            rep = run_loo(leave_one_out, cfg=cfg, cache_dir=cache_dir, workers=workers)
+        else:
+            rep = evaluate_faces(positives, negatives, enrol_source=enrol_from, cfg=cfg, cache_dir=cache_dir,
+                                 workers=workers, frame_step=frame_step, background=background or None,
+                                 sweep=sweep, runs=run or (), subjects=subjects)
     paths = rep.write(out)
     for line in rep.summary_lines():
         typer.echo(line)
@@ -204,7 +269,7 @@ def calibrate_gate_cmd(
     target_fmr: Annotated[float, typer.Option("--target-fmr", help="false-match rate to choose tau_on for")] = 1e-3,
     sweep: Annotated[Optional[str], typer.Option("--sweep", help="a cued distance sweep (see 'eval faces --sweep'): also report the envelope and the standoff rho* corresponds to")] = None,
     background: Annotated[Optional[list[str]], typer.Option("--background", help="person-free frames for the background population (with --sweep)")] = None,
-    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir")] = ".igate-cache",
+    cache_dir: Annotated[Optional[str], typer.Option("--cache-dir", help="keep an embedding cache in DIR, mode 0600 (biometric data: off unless named)")] = None,
     frame_step: Annotated[int, typer.Option("--frame-step")] = 1,
     enrol_from: Annotated[Optional[str], typer.Option("--enrol-from", help="enrol on this folder/video; then every --operator image is a genuine probe (default: enrol on the head of the operator's images)")] = None,
     config: ConfigOpt = None,
@@ -217,9 +282,12 @@ def calibrate_gate_cmd(
     from igate.analysis.faces.calibrate import calibrate_gate
 
     cfg = resolve(config, set_)
-    cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
-                              frame_step=frame_step, sweep=sweep, background=background or None,
-                              enrol_source=enrol_from)
+    check_number("--target-fmr", target_fmr, lo=0.0, hi=1.0, lo_open=True, what="a false-match rate")
+    check_number("--frame-step", frame_step, lo=1, what="a frame step")
+    with _says_what_the_cache_holds(cache_dir):
+        cal, rep = calibrate_gate(operator, impostors, target_fmr=target_fmr, cfg=cfg, cache_dir=cache_dir,
+                                  frame_step=frame_step, sweep=sweep, background=background or None,
+                                  enrol_source=enrol_from)
     typer.echo(json.dumps(cal.to_dict(), indent=2))
     if cal.resolved:
         typer.echo("deploy with: " + " ".join(f"--set {s}" for s in cal.config_overrides(cfg.identity.embedder)))
@@ -318,9 +386,11 @@ def dataset_import(
     from igate.gesture.dataset import save_session
     from igate.gesture.importers import import_kinivi_csv
 
+    check_out_file("--out", out)
     sess = import_kinivi_csv(csv, label_names=labels, session_id=session_id, label_map=label_map,
                              mirrored_labels=mirrored_labels)
-    path = save_session(out, sess)
+    with writing("--out", out):
+        path = save_session(out, sess)
     m = sess.meta
     conv = {True: "mirrored preview (file Left = camera-view RIGHT)", False: "camera view", None: "no LEFT/RIGHT labels"}
     counts = ", ".join(f"{k} {v}" for k, v in sess.class_counts().items() if v)
@@ -340,6 +410,7 @@ def train(
     from igate.gesture.train import load_sessions, train_from_config
 
     cfg = resolve(config, set_)
+    check_out_file("--out", out)
     loaded = load_sessions(sessions)
     variant = cfg.gesture.feature_variant
     if loaded and not any(s.has_depth for s in loaded) and variant != "kinivi2d":
@@ -347,7 +418,8 @@ def train(
         from dataclasses import replace
 
         cfg = replace(cfg, gesture=replace(cfg.gesture, feature_variant="kinivi2d"))
-    res = train_from_config(loaded, out, cfg.gesture)
+    with writing("--out", out):
+        res = train_from_config(loaded, out, cfg.gesture)
     typer.echo(f"{res.path}  sha256 {res.sha256}")
     typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
                f"variant {res.feature_variant})")
@@ -378,6 +450,8 @@ def capture(
     from igate.runtime.fly import _parse_camera
 
     cfg = resolve(config, set_)
+    check_number("--per-class", per_class, lo=1, what="a number of frames per class")
+    check_out_file("--out", out)
     kind, cam = _parse_camera(source)
     link = None
     if kind == "drone":
@@ -430,6 +504,8 @@ def demo(
                                               "(for a slow host), 2 = twice as fast; 0.1 to 4")] = 1.0,
     out: Annotated[Optional[str], typer.Option(help="runs directory (default run.runs_dir)")] = None,
     classifier: Annotated[str, typer.Option(help="rule, or svm (trained first on the bundled hand photos)")] = "rule",
+    rerun: Annotated[Optional[str], typer.Option("--rerun", help="also record the demo flight for Rerun into PATH.rrd (biometric data: face video, scores)")] = None,
+    view: Annotated[bool, typer.Option("--view", help="serve the demo flight live to Rerun's web viewer on 127.0.0.1")] = False,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -438,7 +514,8 @@ def demo(
     from igate.demo.run import DemoOptions, run_demo
 
     cfg = resolve(config, set_)
-    rc = run_demo(cfg, DemoOptions(headless=headless, seed=seed, speed=speed, out=out, classifier=classifier),
+    rc = run_demo(cfg, DemoOptions(headless=headless, seed=seed, speed=speed, out=out, classifier=classifier,
+                                   rerun_path=_check_view(rerun, 9090, "127.0.0.1"), view=view),
                   progress=_progress)
     raise typer.Exit(rc)
 

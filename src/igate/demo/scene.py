@@ -412,17 +412,6 @@ def build_scene(*, clock: Any, **kw: Any) -> tuple[Scene, DemoScript]:
     return scene, script
 
 
-def start_fly_emulator(clock: Any):
-    """`igate fly --drone emulator`: a started loopback emulator staging the fly scene
-    (the CLI injects this into run_fly; the caller of run_fly's factory stops it)."""
-    from igate.emulator.local import start_local_emulator
-
-    scene, script = fly_scene(clock=clock)
-    emu = start_local_emulator(clock=clock, scene=scene)
-    script.emulator = emu
-    return emu
-
-
 # ------------------------------------------------------------------ step frames
 @dataclass
 class _PinnedAircraft:
@@ -492,3 +481,14 @@ def _planned_duration(script: DemoScript, name: str) -> float | None:
     if name.startswith(("gesture-", "side-")):
         return 2.0
     return {"follow": 15.0, "bystander": 8.0, "search": 10.0}.get(name)
+
+
+def start_fly_emulator(clock: Any):
+    """`igate fly --drone emulator`: a started loopback emulator staging the fly scene
+    (the CLI injects this into run_fly; the caller of run_fly's factory stops it)."""
+    from igate.emulator.local import start_local_emulator
+
+    scene, script = fly_scene(clock=clock)
+    emu = start_local_emulator(clock=clock, scene=scene)
+    script.emulator = emu
+    return emu

@@ -107,6 +107,9 @@ def parse_label_map(spec: "str | os.PathLike[str] | Mapping[str, str] | LabelMap
                     f"label map {text!r}: not a preset ({', '.join(LABEL_MAPS)}), not NAME=GESTURE,... and "
                     f"not a readable file ({e.strerror})"
                 ) from None
+            except UnicodeDecodeError as e:
+                raise DatasetError(f"--label-map {text!r}: not UTF-8 text (byte {e.start}); expected a map file "
+                                   "of NAME,GESTURE lines") from None
             names = {}
             for n, row in enumerate(csv.reader(lines), start=1):
                 if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
@@ -119,7 +122,7 @@ def parse_label_map(spec: "str | os.PathLike[str] | Mapping[str, str] | LabelMap
     if bad:
         raise DatasetError(f"label map targets {bad} are not IGate labels; expected one of {', '.join(MAP_TARGETS)}")
     if not lm.names:
-        raise DatasetError("label map is empty; expected NAME=GESTURE,...")
+        raise DatasetError("--label-map: the label map is empty; expected a preset name, NAME=GESTURE,... or a map file")
     return lm
 
 
@@ -145,6 +148,8 @@ def read_label_names(path: str | os.PathLike[str]) -> list[str]:
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise DatasetError(f"label file {str(p)!r}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise DatasetError(f"label file {str(p)!r}: not UTF-8 text (byte {e.start}); expected one class name per line") from None
     names = [row[0].strip() for row in csv.reader(text.splitlines()) if row and row[0].strip()]
     if not names:
         raise DatasetError(f"label file {str(p)!r} is empty")
@@ -171,9 +176,6 @@ def import_kinivi_csv(
     and counted (``meta["ignored_rows"]``).
     """
     p = Path(path)
-    if label_names is None:
-        label_names = p.with_name("keypoint_classifier_label.csv")
-    names = read_label_names(label_names) if isinstance(label_names, (str, os.PathLike)) else list(label_names)
     if isinstance(label_map, Mapping) and not isinstance(label_map, LabelMap) and mirrored_labels is None:
         lmap = LabelMap(dict(label_map), mirrored_labels=False, source="dict (camera view)")
     else:
@@ -183,6 +185,16 @@ def import_kinivi_csv(
         text = p.read_text(encoding="utf-8-sig")
     except OSError as e:
         raise DatasetError(f"kinivi CSV {str(p)!r}: cannot read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise DatasetError(f"kinivi CSV {str(p)!r}: not UTF-8 text (byte {e.start}); expected a keypoint.csv") from None
+    if label_names is None:
+        default = p.with_name("keypoint_classifier_label.csv")
+        try:
+            names = read_label_names(default)
+        except DatasetError as e:
+            raise DatasetError(f"{e} (the default label file beside kinivi CSV {str(p)!r}; name another with --labels)") from None
+    else:
+        names = read_label_names(label_names) if isinstance(label_names, (str, os.PathLike)) else list(label_names)
     values: list[list[float]] = []
     labels: list[str] = []
     rows_idx: list[int] = []

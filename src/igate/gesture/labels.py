@@ -24,9 +24,8 @@ from __future__ import annotations
 
 # The vocabulary lives in igate.vocab (outside control/ and drone/ so the narrator may
 # import it); this module re-exports the gesture half so existing imports keep working.
-from igate.vocab import (
-    ALL_LABELS, GESTURES, NONE, NOT_A_COMMAND, OTHER, TRAIN_LABELS, LabelError, check_label, check_train_label,
-)
+from igate.vocab import (ALL_LABELS, GESTURES, NONE, NOT_A_COMMAND, OTHER, TRAIN_LABELS, LabelError,
+                         check_label, check_train_label)
 
 __all__ = ["ALL_LABELS", "GESTURES", "NONE", "NOT_A_COMMAND", "OTHER", "TRAIN_LABELS", "LabelError",
            "check_label", "check_train_label"]

@@ -13,8 +13,23 @@ frames never cross the process boundary.
 Selection policy under load (exactly):
 
 1. Per ``submit`` (one frame's detections): drop faces whose detection is older than
-   ``max_crop_age_s`` now; keep the ``max_faces`` largest by box area (default 2).
-2. At most **one job in flight**.  If the child is busy (or still starting), the
+   ``max_crop_age_s`` now; of the fresh ones keep ``faces_per_job()``, **least recently
+   embedded first** (faces matched across frames by box centre within 0.06 of the frame),
+   then largest by box area (so with no history: the largest, as before).  The job size
+   is ``floor(job_budget_ms / per-face cost)`` clipped to [1, ``max_faces``], the per-face
+   cost being the child's own measured time per face (an EMA over jobs): a score reaches
+   the gate only if its detection is <= 0.35 s old when applied, and a detection can wait
+   one job in the pending slot and then take one job, so the budget (150 ms,
+   ``identity.embed_job_budget_ms``) keeps 2 jobs + the detector's ~30 ms inside 0.35 s.
+   With dlib's onnx backend (~15 ms per face alone, less in a batch) that is all 8 faces
+   (``identity.max_faces_embedded``) in one batched call on every face-detection frame
+   the child is free for (faces run every 4th frame: 7.5 Hz at 30 fps); on a loaded
+   machine fewer per job, taking turns; with dlib-bin (~100 ms per face) one per job.
+   ``job_budget_ms=0`` turns sizing off (always ``max_faces``; deterministic replays,
+   where the wall-clock cost must not change which faces are scored).
+2. At most **one job in flight**, one process with one onnxruntime thread
+   (``identity.dlib.onnx_threads``): it owns one of the 2 cores; a second job or thread
+   would take the core the control loop and MediaPipe need.  If the child is busy (or still starting), the
    submission goes into a single *pending* slot, replacing any older pending one
    (queue depth 1, latest wins; replacements are counted).  Pending submissions keep a
    reference to the frame and are cropped only when dispatched.
@@ -26,6 +41,22 @@ objects carrying the detection's ``seq`` and ``t_rx``.  A dead or failed child n
 raises from ``submit``/``poll``: the worker reports ``healthy == False`` and ``error``,
 and no results arrive, so the gate closes by its absence rule.  Start-up errors
 (corrupt model file, ...) raise :class:`EmbedderWorkerError` from ``start``/``wait_ready``.
+
+Lifecycle (issue 18 items 3 and 7):
+
+* **Death is never silent.**  ``poll()`` notices a child that exited after it was
+  ready (killed, OOM, a crash in dlib): it reports ``embedder_died`` through
+  ``on_event(kind, detail)``, drops the job in flight, and starts a new child (with
+  a new shared-memory segment, as the RC sender is restarted) without blocking;
+  ``embedder_restarted`` follows when the new one is ready.  After
+  ``max_restarts`` consecutive deaths with no result in between it gives up:
+  ``embedder_lost``, ``status == "lost"`` (shown on the overlay), the gate stays
+  closed for the rest of the flight.  ``status`` is "starting" / "ok" /
+  "restarting" / "lost"; ``restarts`` counts the children started after a death.
+* **No segment outlives the processes.**  The face-chip segment is unlinked from
+  /dev/shm as soon as both sides have it mapped (the child's "ready"), so a SIGKILL
+  of the whole process group (systemd, docker) leaves no face crops behind; the
+  mappings stay valid until each side closes them.
 """
 
 from __future__ import annotations
@@ -45,6 +76,14 @@ import numpy as np
 from igate.clock import SYSTEM_CLOCK, Clock
 from igate.identity.embedder import CropError, EmbedderSpec, EmbedderWorkerError
 from igate.perception.types import FaceDetection
+
+
+#: Two detections are the same face if their box centres are this close (fraction of the frame).
+_SAME_FACE_NORM = 0.06
+#: Faces not embedded for this long are forgotten (then they count as never embedded).
+_FACE_MEMORY_S = 5.0
+#: Weight of the newest job in the per-face cost estimate (about the last 3 jobs count).
+_COST_EMA_ALPHA = 0.3
 
 
 @dataclass(frozen=True)
@@ -88,15 +127,18 @@ def _worker_main(spec: EmbedderSpec, shm_name: str, conn: Any) -> None:
         os.nice(5)
     except OSError:
         pass
+    shm = shared_memory.SharedMemory(name=shm_name, create=False)
+    # No resource_tracker.unregister here: a spawned child shares the parent's tracker,
+    # where the name is one set entry; the parent unregisters it once when it unlinks.
+    # Mapped on both sides: the parent unlinks the name now, before the model loads (s).
+    conn.send(("attached",))
     try:
         embedder = spec.build()
     except Exception as exc:  # report any start-up failure as text; the parent raises it typed
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
+        shm.close()
         conn.close()
         return
-    shm = shared_memory.SharedMemory(name=shm_name, create=False)
-    # No resource_tracker.unregister here: a spawned child shares the parent's tracker,
-    # where the name is one set entry; the parent unregisters it once when it unlinks.
     conn.send(("ready", embedder.embedder_id, int(embedder.dim), int(embedder.chip_size_px)))
     try:
         while True:
@@ -132,16 +174,25 @@ class EmbedderWorker:
         *,
         max_faces: int = 2,
         max_crop_age_s: float = 0.35,
+        job_budget_ms: float = 0.0,
         clock: Clock = SYSTEM_CLOCK,
         start_method: str = "spawn",
+        max_restarts: int = 3,
     ) -> None:
         if start_method not in ("spawn", "forkserver"):
             raise ValueError(f"EmbedderWorker start_method: 'spawn' or 'forkserver' (never fork), got {start_method!r}")
         if int(max_faces) < 1:
             raise ValueError(f"EmbedderWorker max_faces must be >= 1, got {max_faces}")
-        self.spec = spec
+        # Resolve here, in the parent: the child then loads exactly this (pinned) build, and
+        # the manifest's implementation (EmbedderSpec.manifest_info) is the one that scores.
+        self.spec = spec.resolved()
         self.max_faces = int(max_faces)
         self.max_crop_age_s = float(max_crop_age_s)
+        if not (float(job_budget_ms) >= 0.0):
+            raise ValueError(f"EmbedderWorker job_budget_ms must be >= 0 (0 = no sizing), got {job_budget_ms}")
+        self.job_budget_ms = float(job_budget_ms)
+        self.face_cost_ms: float | None = None  # EMA of the child's time per face
+        self._last_embedded: list[list[float]] = []  # [cx, cy, t] of faces recently dispatched
         self.clock = clock
         self._ctx = mp.get_context(start_method)
         self._cropper = spec.build_cropper()
@@ -157,14 +208,27 @@ class EmbedderWorker:
         self._in_flight: tuple[int, _Pending, float] | None = None  # (job_id, submission, t_submitted)
         self._pending: _Pending | None = None
         self._job_id = 0
+        self.max_restarts = int(max_restarts)
+        self.restarts = 0  # children started after a death
+        self._deaths_in_a_row = 0  # reset by a result
+        self._lost = False
+        self._closing = False
+        self._unlinked = False
+        self.final_status: str | None = None
+        # Called with (kind, detail) for embedder_died / embedder_restarted / embedder_lost
+        # (``igate fly`` writes them as events); never raises into the caller.
+        self.on_event: Any = None
 
     @classmethod
-    def from_config(cls, ident: IdentityConfig, *, clock: Clock = SYSTEM_CLOCK) -> "EmbedderWorker":
+    def from_config(cls, ident: IdentityConfig, *, clock: Clock = SYSTEM_CLOCK, size_jobs: bool = True) -> "EmbedderWorker":
+        """``size_jobs=False`` (deterministic replays): always ``max_faces_embedded`` per job."""
         return cls(
             EmbedderSpec.from_config(ident),
             max_faces=ident.max_faces_embedded,
             max_crop_age_s=ident.max_crop_age_s,
+            job_budget_ms=float(ident.embed_job_budget_ms) if size_jobs else 0.0,
             clock=clock,
+            max_restarts=ident.embedder_max_restarts,
         )
 
     # ------------------------------------------------------------------ lifecycle
@@ -174,8 +238,10 @@ class EmbedderWorker:
         phase only; spawning + importing dlib takes a few seconds on this CPU)."""
         if self._proc is not None:
             return self
+        self._closing = False
         nbytes = self.max_faces * self.chip_size_px * self.chip_size_px * 3
         self._shm = shared_memory.SharedMemory(create=True, size=nbytes)
+        self._unlinked = False
         parent_conn, child_conn = self._ctx.Pipe(duplex=True)
         self._conn = parent_conn
         self._proc = self._ctx.Process(
@@ -219,7 +285,89 @@ class EmbedderWorker:
     def healthy(self) -> bool:
         return self.error is None and self._proc is not None and self._proc.is_alive()
 
+    @property
+    def status(self) -> str:
+        """'starting' | 'ok' | 'restarting' (a new child after a death) | 'lost' (gave up) | 'closed'."""
+        if self._lost:
+            return "lost"
+        if self._closing:
+            return "closed"
+        if self._ready:
+            return "ok"
+        return "restarting" if self.restarts else "starting"
+
+    @property
+    def shm_name(self) -> str | None:
+        return None if self._shm is None else self._shm.name
+
+    def _event(self, kind: str, detail: str) -> None:
+        cb = self.on_event
+        if cb is None:
+            return
+        try:
+            cb(kind, detail)
+        except Exception:  # an event sink must never take the identity path down
+            import logging  # noqa: PLC0415
+
+            logging.getLogger(__name__).exception("embedder: on_event callback failed")
+
+    def _unlink_shm(self) -> None:
+        """Remove the segment's name from /dev/shm (both mappings stay valid)."""
+        if self._shm is not None and not self._unlinked:
+            self._unlinked = True
+            try:
+                self._shm.unlink()
+            except FileNotFoundError:
+                pass
+
+    def _release_child(self) -> None:
+        """Forget a dead child: reap it, close its pipe and its segment."""
+        if self._proc is not None:
+            self._proc.join(0.1)
+            self._proc = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        if self._shm is not None:
+            self._unlink_shm()
+            try:
+                self._shm.close()
+            except BufferError:
+                pass
+            self._shm = None
+        self._ready = False
+        self._in_flight = None
+
+    def _check_alive(self) -> None:
+        """Detect a child that died after start-up and restart it (or give up, loudly)."""
+        if self._closing or self._lost or self._proc is None:
+            return
+        if self._proc.is_alive():
+            return  # alive (a bad 'ready' or a job error is reported through error, not here)
+        code = self._proc.exitcode
+        was = "ready" if self._ready else "starting"
+        self._deaths_in_a_row += 1
+        detail = f"embedder process exited (code {code}) while {was}; identity is unavailable"
+        self._event("embedder_died", detail)
+        self._release_child()
+        if self._deaths_in_a_row > self.max_restarts:
+            self._lost = True
+            self.error = f"embedder process lost after {self.restarts} restart(s) (last exit code {code})"
+            self._event("embedder_lost", self.error + "; the gate stays closed for the rest of the flight")
+            return
+        self.restarts += 1
+        self.error = None
+        try:
+            self.start(wait=False)
+        except Exception as exc:  # noqa: BLE001 - cannot even spawn: give up loudly
+            self._lost = True
+            self.error = f"embedder process could not be restarted: {type(exc).__name__}: {exc}"
+            self._event("embedder_lost", self.error)
+
     def close(self, *, timeout_s: float = 5.0) -> None:
+        if not self._closing:
+            self.final_status = self.status  # what the run's summary reports (ok / restarting / lost)
+        self._closing = True
         if self._proc is not None:
             try:
                 self._conn.send(("stop",))
@@ -235,10 +383,7 @@ class EmbedderWorker:
             self._conn = None
         if self._shm is not None:
             self._shm.close()
-            try:
-                self._shm.unlink()
-            except FileNotFoundError:
-                pass
+            self._unlink_shm()
             self._shm = None
         self._ready = False
         self._in_flight = None
@@ -252,13 +397,40 @@ class EmbedderWorker:
 
     # ------------------------------------------------------------------ hot path
 
+    def faces_per_job(self) -> int:
+        """How many faces the next job takes (see the module docstring, rule 1)."""
+        if self.job_budget_ms <= 0.0 or self.face_cost_ms is None:
+            return self.max_faces if self.job_budget_ms <= 0.0 else 1  # unmeasured: one face first
+        return max(1, min(self.max_faces, int(self.job_budget_ms // max(self.face_cost_ms, 1e-3))))
+
+    def _last_embedded_t(self, d: FaceDetection) -> float:
+        cx, cy = d.centre_norm
+        for e in self._last_embedded:
+            if abs(e[0] - cx) <= _SAME_FACE_NORM and abs(e[1] - cy) <= _SAME_FACE_NORM:
+                return e[2]
+        return -float("inf")
+
     def select_faces(self, detections: Sequence[FaceDetection], *, now: float) -> tuple[FaceDetection, ...]:
-        """Fresh faces (age <= max_crop_age_s), largest box area first, at most max_faces."""
+        """Fresh faces (age <= max_crop_age_s), least recently embedded first, then the
+        largest box area, at most ``faces_per_job()``."""
         fresh = [d for d in detections if 0.0 <= now - d.t_rx <= self.max_crop_age_s]
         self.stats.faces_stale += len(detections) - len(fresh)
-        fresh.sort(key=lambda d: d.area_frac, reverse=True)
-        self.stats.faces_beyond_max += max(0, len(fresh) - self.max_faces)
-        return tuple(fresh[: self.max_faces])
+        fresh.sort(key=lambda d: (self._last_embedded_t(d), -d.area_frac))
+        n = self.faces_per_job()
+        self.stats.faces_beyond_max += max(0, len(fresh) - n)
+        return tuple(fresh[:n])
+
+    def _note_embedded(self, dets: Sequence[FaceDetection], *, now: float) -> None:
+        keep = [e for e in self._last_embedded if now - e[2] <= _FACE_MEMORY_S]
+        for d in dets:
+            cx, cy = d.centre_norm
+            for e in keep:
+                if abs(e[0] - cx) <= _SAME_FACE_NORM and abs(e[1] - cy) <= _SAME_FACE_NORM:
+                    e[0], e[1], e[2] = cx, cy, now
+                    break
+            else:
+                keep.append([cx, cy, now])
+        self._last_embedded = keep
 
     def submit(self, image_rgb: np.ndarray, detections: Sequence[FaceDetection]) -> str:
         """Offer one frame's faces.  Never blocks.  Returns what happened:
@@ -279,8 +451,10 @@ class EmbedderWorker:
         return "pending"
 
     def poll(self) -> list[EmbedResult]:
-        """Results received since the last call (non-blocking); dispatches the pending job."""
+        """Results received since the last call (non-blocking); dispatches the pending job.
+        Also the place a dead child is noticed and restarted (see the module docstring)."""
         results = self._drain()
+        self._check_alive()
         if self._ready and self._in_flight is None and self._pending is not None:
             sub, self._pending = self._pending, None
             now = self.clock.now()
@@ -316,6 +490,7 @@ class EmbedderWorker:
             return False
         self._in_flight = (self._job_id, _Pending(sub.image_rgb, tuple(dets), sub.seq, sub.t_rx), now)
         self.stats.dispatched += 1
+        self._note_embedded(dets, now=now)
         return True
 
     def _drain(self) -> list[EmbedResult]:
@@ -326,11 +501,19 @@ class EmbedderWorker:
             while self._conn.poll(0):
                 msg = self._conn.recv()
                 kind = msg[0]
-                if kind == "ready":
+                if kind == "attached":
+                    # Both sides have the segment mapped: its name can go, so a SIGKILL of the
+                    # whole process group leaves no face crops in /dev/shm (issue 18 item 7).
+                    self._unlink_shm()
+                elif kind == "ready":
                     _, self.embedder_id, self.dim, chip = msg
                     if chip != self.chip_size_px:
                         self.error = f"child chip size {chip} != expected {self.chip_size_px}"
                     self._ready = True
+                    self._unlink_shm()  # (already done at 'attached'; idempotent)
+                    if self.restarts:
+                        self._event("embedder_restarted", f"embedder process #{self.restarts + 1} ready "
+                                                          f"(pid {self._proc.pid if self._proc else '?'})")
                 elif kind == "error":
                     self.error = msg[1]
                 elif kind in ("result", "job_error"):
@@ -343,6 +526,10 @@ class EmbedderWorker:
                         self.stats.job_errors += 1
                         continue
                     embs, compute_ms = msg[2], float(msg[3])
+                    self._deaths_in_a_row = 0  # a child that produced a result was a working one
+                    per_face = compute_ms / max(1, len(sub.detections))
+                    self.face_cost_ms = per_face if self.face_cost_ms is None else (
+                        _COST_EMA_ALPHA * per_face + (1.0 - _COST_EMA_ALPHA) * self.face_cost_ms)
                     self.stats.results += 1
                     self.stats.compute_ms.append(compute_ms)
                     out.append(

@@ -47,15 +47,30 @@ class Run:
         return [r.get(name) for r in self.tables.get(table, [])]
 
 
+# Columns whose values are a closed set (the arbiter's modes); anything else is a corrupt
+# or foreign run, refused rather than counted as a mode of its own.
+_MODE_COLUMNS = {"decisions": ("mode", "prev_mode", "candidate_mode")}
+
+
+def _mode_names() -> frozenset[str]:
+    from igate.vocab import MODES
+
+    return frozenset(MODES)
+
+
 def read_table(path: Path, table: str, warnings: list[str] | None = None, *,
                version: int = SCHEMA_VERSION) -> list[dict[str, Any]]:
     """Parse one table; a truncated last line (no newline) is dropped with a warning.
 
     ``version`` is the run's schema version: columns added after it are not required
     and read as empty (``None``) on every row (the migration, see ``schema.COLUMNS_ADDED``).
-    """
+    A time column (float, unit s) must be finite: a row at t=inf cannot be placed on the
+    run's time line, and dropping it silently would change every figure."""
     cols = {c.name: c.type for c in TABLES[table]}
     added_later = columns_missing_in(version, table)
+    times = {c.name for c in TABLES[table] if c.type == "float" and c.unit == "s"}
+    mode_cols = _MODE_COLUMNS.get(table, ())
+    modes = _mode_names() if mode_cols else frozenset()
     try:
         raw = path.read_bytes()
     except OSError as e:
@@ -99,6 +114,13 @@ def read_table(path: Path, table: str, warnings: list[str] | None = None, *,
                 raise RunLogError(
                     f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} is not {t}"
                 ) from None
+            v = row[name]
+            if name in times and v is not None and not math.isfinite(v):
+                raise RunLogError(f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} "
+                                  "is not a finite time in seconds")
+            if name in mode_cols and v is not None and v not in modes:
+                raise RunLogError(f"{path}: row {lineno - 1} (line {lineno}), column {name!r}: {value!r} "
+                                  f"is not a mode; expected one of {', '.join(sorted(modes))}")
         out.append(row)
     return out
 
@@ -134,7 +156,7 @@ def load_run(path: str | Path) -> Run:
     if sp.exists():
         try:
             summary = json.loads(sp.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError) as e:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
             raise RunLogError(f"{sp}: not valid JSON ({e})") from None
     else:
         warnings.append("summary.json missing: the run did not shut down cleanly")

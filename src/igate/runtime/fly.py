@@ -39,6 +39,8 @@ from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
 from igate.config import Config
 from igate.errors import UserError
 
+from igate.runlog.writer import RunLogError
+
 log = logging.getLogger(__name__)
 
 
@@ -81,6 +83,11 @@ class FlyOptions:
     # ScaledClock it shares with its emulator (``igate demo --speed``).
     clock: Clock | None = None
     command_line: list[str] = field(default_factory=lambda: list(sys.argv))
+    # issue 19: the flight as a Rerun recording (biometric data: faces, scores; opt-in by name)
+    rerun_path: str | None = None  # --rerun PATH.rrd
+    view: bool = False  # --view: serve it to Rerun's web viewer
+    view_host: str = "127.0.0.1"  # --view-host: another address only when named
+    view_port: int = 9090  # --view-port: the web viewer; its gRPC server listens on port + 1
 
 
 def _parse_camera(camera: str) -> tuple[str, Any]:
@@ -102,7 +109,6 @@ def _parse_camera(camera: str) -> tuple[str, Any]:
 
 def build_classifier(cfg: Config, *, name: str, model_path: str | None, model_sha256: str | None):
     """Load and self-test the classifier; returns (classifier, manifest info)."""
-    import numpy as np
 
     from igate.gesture.labels import GESTURES
     from igate.perception.types import HandReading
@@ -289,15 +295,13 @@ def preflight(cfg: Config, opts: FlyOptions) -> Preflight:
             prereg_sha = sha256_file(opts.prereg)
         except OSError as e:
             raise FlyError(f"--prereg {opts.prereg!r}: cannot read ({e.strerror})") from None
-    spec = EmbedderSpec.from_config(cfg.identity)
-    emb_info = {"name": spec.kind, "crop": spec.crop, "model_path": spec.model_path or None,
-                "model_sha256": (sha256_file(spec.model_path) if spec.model_path else None)}
-    if spec.kind == "dlib":
-        import face_recognition_models as frm
+    spec = EmbedderSpec.from_config(cfg.identity).resolved()  # dlib: the ONNX build (or the dlib fallback)
+    emb_info = spec.manifest_info()
+    if kind == "file":  # a video that cannot be decoded: one line, before a run directory exists
+        from igate.camera.file import check_video_file
 
-        p = frm.face_recognition_model_location()
-        emb_info["model_path"] = p
-        emb_info["model_sha256"] = sha256_file(p)
+        for v in {cam, opts.enrol_from or cam}:
+            check_video_file(v)
     recording: dict[str, Any] | None = None
     if opts.record_video:
         from igate.runtime.recorder import VIDEO_FILE, file_recording_info
@@ -365,6 +369,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 seeds={"run": cfg.run.seed, "split": cfg.gesture.split_seed},
                 classifier=pf.clf_info, embedder=pf.emb_info, prereg_sha256=pf.prereg_sha,
                 biometric_video=opts.record_video,
+                biometric_recording=("served" if opts.view else None) if opts.rerun_path is None else opts.rerun_path,
                 extra={"fly": {"drone": opts.drone, "camera": opts.camera, "hover_lock": opts.hover_lock,
                                "no_takeoff": opts.no_takeoff, "deterministic_clock": deterministic,
                                # seconds of run time per real second (1.0 unless `igate demo --speed`)
@@ -382,6 +387,13 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
                 recorder = VideoRecorder(run)
                 _closing(stack, "video recorder", recorder.close)
+            viewer = _viewer_sink(cfg, opts, run, say)
+            if viewer is not None:
+                _closing(stack, "rerun recording", viewer.close)
+                run.observers.append(viewer.write)
+                if kind == "file":
+                    viewer.video_file(str(cam))
+            video_tap = _chain_taps(recorder, viewer.access_unit if viewer is not None else None)
             if opts.drone in ("tello", "emulator"):
                 factory = opts.emulator_factory
                 if opts.drone == "emulator" and opts.emulator is None and factory is not None:
@@ -389,7 +401,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                     _closing(stack, "emulator", parts.emulator.stop)
                 emu = opts.emulator or parts.emulator
                 parts.link = _connect(cfg, opts, clock=clock, say=say, emulator=emu, state_tap=telemetry,
-                                      video_tap=recorder, command_tap=CommandLogger(run))
+                                      video_tap=video_tap, command_tap=CommandLogger(run))
                 _closing(stack, "link", parts.link.close)
                 # Land before the link closes, in every phase from here on (issue 18.1).
                 stack.callback(_land_at_shutdown, run, parts, cfg, clock)
@@ -412,8 +424,15 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
             # 4. embedder process and enrolment
             say("starting the embedder process")
-            parts.worker = worker = EmbedderWorker.from_config(cfg.identity, clock=clock)
+            parts.worker = worker = EmbedderWorker.from_config(cfg.identity, clock=clock, size_jobs=not deterministic)
             _closing(stack, "embedder", worker.close)
+
+            def _embedder_event(kind: str, detail: str) -> None:
+                # issue 18 item 3: a dead / restarted / lost embedder is an event and a console line, never silent
+                _best_effort_write(run, "events", {"t": clock.now(), "kind": kind, "detail": detail})
+                say(f"identity: {kind}: {detail}")
+
+            worker.on_event = _embedder_event
             worker.start(wait=True)
             say(f"enrolling the operator ({cfg.identity.enrol_n} face crops)")
             face_detector = FaceDetector.from_config(cfg.perception)
@@ -468,7 +487,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
                 protocols.append(ScriptedTrials(pf.script))
             ui = _OperatorUi(view=view, window=window, protocols=protocols, holds=holds,
-                             rearm_step_pct=opts.rearm_step_pct)
+                             rearm_step_pct=opts.rearm_step_pct, viewer=viewer)
             parts.session = session = FlightSession(
                 cfg, clock=clock, source=source, perception=perception, classifier=pf.classifier,
                 classifier_name=pf.classifier_name, run=run, identity=identity, rc=rc, drive_rc=link is None,
@@ -478,6 +497,11 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             )
             rc.on_record = session.on_rc_record  # one commands row per transmission
             _closing(stack, "pose", session.step.close)  # MediaPipe Pose of binding (issue 16), if it ran
+            if link is not None:  # issue 18 item 2: the sender went silent for a hung pipeline / resumed
+                rc.on_heartbeat = lambda silent, t: _best_effort_write(run, "events", {
+                    "t": t, "kind": "rc_heartbeat_lost" if silent else "rc_heartbeat_back",
+                    "detail": "no setpoint from the pipeline: rc stopped, the Tello auto-lands 15 s later"
+                              if silent else "setpoints again: rc resumed"})
             if link is not None:
                 # The landing again, now first of all (after the operator's actions finish):
                 # the first registration above then finds it done.
@@ -496,12 +520,16 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 p.start(run, session.t_start)
             session.run_loop(max_duration_s=opts.max_duration_s,
                              until=(lambda: holds.done(clock.now())) if holds is not None else None)
+        except RunLogError as e:  # the record cannot be written (a full disk): land, say so once
+            say(f"cannot write the run record: landing ({e})")
+            _best_effort_write(run, "events", {"t": clock.now(), "kind": "error", "detail": f"run record: {e}"})
+            raise
         except KeyboardInterrupt:
             # Any phase after the run directory exists: connecting, enrolling, inside
             # link.takeoff() (its ~2.7 s), flying.  The stack's landing below lands.
             parts.interrupted = True
             say("interrupted (Ctrl-C / SIGTERM): landing")
-            run.write("events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
+            _best_effort_write(run, "events", {"t": clock.now(), "kind": "interrupt", "detail": "SIGINT or SIGTERM"})
         finally:
             if guard is not None:
                 guard.shield()  # from here on a signal cannot abort the landing
@@ -510,6 +538,37 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
         raise LandingUnconfirmed(f"landing not confirmed: {landing.detail or landing.outcome} "
                                  f"({landing.attempts} land attempts); see {run.path}/events.csv")
     return run.path
+
+
+def _viewer_sink(cfg: Config, opts: FlyOptions, run: Any, say: Callable[[str], None]) -> Any:
+    """``--rerun PATH`` / ``--view``: the flight's Rerun recording (igate.viewer), or None."""
+    if opts.rerun_path is None and not opts.view:
+        return None
+    from igate.viewer.sink import RerunSink
+
+    say("recording for Rerun: it holds face video and similarity scores (biometric data, kept because you asked)")
+    tau_on, tau_off = cfg.identity.thresholds()
+    sink = RerunSink(recording_id=run.path.name, tau_on=tau_on, tau_off=tau_off, rrd_path=opts.rerun_path,
+                     serve=opts.view, web_port=opts.view_port, grpc_port=opts.view_port + 1,
+                     bind_host=opts.view_host)
+    if sink.url is not None:
+        say(f"live view: {sink.url} (viewing only; no control from the page)")
+    return sink
+
+
+def _chain_taps(*taps: Any) -> Any:
+    """One video tap calling each given tap (the recorder, the Rerun sink) in order."""
+    live = [t for t in taps if t is not None]
+    if not live:
+        return None
+    if len(live) == 1:
+        return live[0]
+
+    def tap(au: Any, seqs: Any, decoder_open: int) -> None:
+        for t in live:
+            t(au, seqs, decoder_open)
+
+    return tap
 
 
 def _vocabulary(classifier: Any, default: tuple[str, ...]) -> tuple[str, ...]:
@@ -530,17 +589,29 @@ def _keys_help() -> str:
 class _OperatorUi:
     """The session's per-frame and per-step callbacks: overlay, keys, protocols."""
 
-    def __init__(self, *, view: Any, window: Any, protocols: list[Any], holds: Any, rearm_step_pct: float) -> None:
+    def __init__(self, *, view: Any, window: Any, protocols: list[Any], holds: Any, rearm_step_pct: float,
+                 viewer: Any = None) -> None:
         self.view = view
         self.window = window
         self.protocols = protocols
         self.holds = holds
         self.rearm_step_pct = rearm_step_pct
         self._shown_seq: int | None = None
+        self.viewer = viewer
 
     def on_frame(self, recs: Any) -> None:
         read, pr = recs.read, recs.perception
         self.view.update(read, pr, recs.gate, recs.decision)
+        if self.viewer is not None:  # landmarks and boxes for Rerun: one queue put, off the loop
+            from igate.viewer.rerun_log import scored_face_labels
+
+            img = read.frame.image_bgr
+            faces = pr.face_list if pr.faces.ran else None
+            self.viewer.perception(
+                seq=read.frame.seq, t_s=read.frame.t_rx, hands=pr.hands.hands if pr.hands.ran else None,
+                faces=faces, width_px=int(img.shape[1]), height_px=int(img.shape[0]),
+                face_labels=None if faces is None else scored_face_labels(
+                    faces, similarity=recs.gate.score, authorized=recs.gate.authorized))
         if self.holds is not None:
             pred = recs.prediction.label if recs.prediction is not None else None
             self.holds.on_frame(seq=read.frame.seq, t_rx=read.frame.t_rx, hands_ran=pr.hands.ran,
@@ -554,6 +625,8 @@ class _OperatorUi:
             p.on_step(session.run, now)
             cue = cue or p.cue_text(now)
         self.view.cue = cue
+        worker = getattr(getattr(session, "identity", None), "worker", None)
+        self.view.identity_status = str(getattr(worker, "status", ""))
         if self.window is not None:
             if self.view.seq != self._shown_seq:
                 key = self.window.show(self.view)
@@ -628,6 +701,14 @@ def _airborne(link: Any) -> bool:
     return st is not None and st.state.h > 10
 
 
+def _best_effort_write(run: Any, table: str, row: dict[str, Any]) -> None:
+    """Shutdown bookkeeping must not raise over the error that got us here (e.g. a full disk)."""
+    try:
+        run.write(table, row)
+    except RunLogError as e:
+        log.warning("shutdown: %s", e)
+
+
 def _land_at_shutdown(run: Any, parts: _Parts, cfg: Config, clock: Clock) -> None:
     """Land if the aircraft may be off the ground (once; registered twice on the stack)."""
     from igate.drone.landing import LandingPolicy, land_until_down
@@ -645,15 +726,15 @@ def _land_at_shutdown(run: Any, parts: _Parts, cfg: Config, clock: Clock) -> Non
         # height in telemetry, or an interrupt: land, retried until down (bounded).
         if parts.interrupted or link.last_motion is not None or _airborne(link):
             watch_first = link.last_motion is None or link.last_motion[0] != "takeoff"
-            run.write("events", {"t": clock.now(), "kind": "land",
+            _best_effort_write(run, "events", {"t": clock.now(), "kind": "land",
                                  "detail": "shutdown: land until down" + (" (interrupt)" if parts.interrupted else "")})
             parts.landing = land_until_down(
                 link, policy=LandingPolicy.from_config(cfg.link), clock=clock, watch_first=watch_first,
-                event=lambda kind, detail: run.write("events", {"t": clock.now(), "kind": kind,
+                event=lambda kind, detail: _best_effort_write(run, "events", {"t": clock.now(), "kind": kind,
                                                                 "detail": f"shutdown: {detail}"}))
     except Exception as e:
         log.error("land at shutdown failed: %s", e)
-        run.write("events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
+        _best_effort_write(run, "events", {"t": clock.now(), "kind": "error", "detail": f"land at shutdown: {e}"})
     finally:
         if session is not None:
             session.log_link(clock.now())
@@ -674,9 +755,14 @@ def _summary(clock: Clock, parts: _Parts) -> dict[str, Any]:
     if link is not None:
         summary.update({"video_reconnects": link.video_reconnects,
                         "link_rehandshakes": link.link_rehandshakes})
+        try:  # issue 18: spoofed-port drops, re-latches, heartbeat trips, evidence completions ...
+            summary["link"] = link.counters()
+        except Exception as e:  # never fail the shutdown on a counter
+            log.warning("shutdown: link counters unavailable: %s", e)
     if worker is not None:
         st = worker.stats
         summary["embedder"] = {"submissions": st.submissions, "results": st.results,
                                "faces_stale": st.faces_stale, "faces_beyond_max": st.faces_beyond_max,
-                               "pending_replaced": st.pending_replaced}
+                               "pending_replaced": st.pending_replaced, "restarts": worker.restarts,
+                               "status": worker.final_status}
     return summary

@@ -65,6 +65,7 @@ REEMBED_KEYS = (
     "identity.embedder", "identity.crop", "identity.padded_crop_margin", "identity.enrol_n",
     "identity.enrol_min_face_px", "identity.enrol_min_score", "identity.enrol_min_sharpness",
     "identity.max_faces_embedded", "identity.arcface_onnx.model_path", "identity.arcface_onnx.model_sha256",
+    "identity.dlib.backend",
 )
 #: Decision columns that must agree for "reproduces the recorded decisions exactly".
 DECISION_KEYS = (
@@ -226,6 +227,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                                              model_sha256=clf_info.get("model_sha256"))
 
     out = RunWriter.create(cfg.run.runs_dir)
+    failed = False
     worker = None
     perception = None
     step = None
@@ -310,6 +312,11 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                            "replay_of": src.path.name, "identity": mode,
                            "mode_counts": mode_counts})
         return ReplayResult(out.path, mode, changed, len(decisions), n_frames)
+    except BaseException:
+        # a failed replay leaves no half-written run directory behind (it is derived data:
+        # rerunning the command recreates it)
+        failed = True
+        raise
     finally:
         for obj in (perception, worker, step):
             if obj is not None:
@@ -318,6 +325,10 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
                 except Exception as e:
                     log.warning("replay shutdown: %s", e)
         out.close()
+        if failed:
+            import shutil
+
+            shutil.rmtree(out.path, ignore_errors=True)
 
 
 def _set(clock: FakeClock, t: float) -> None:
@@ -342,7 +353,7 @@ def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_sta
         raise ReplayError(f"re-embedding needs a re-enrolment from the recording, which failed: {e}") from None
     finally:
         detector.close()
-    worker = EmbedderWorker.from_config(cfg.identity, clock=clock)
+    worker = EmbedderWorker.from_config(cfg.identity, clock=clock, size_jobs=False)  # sync: deterministic job sizes
     worker.start(wait=True)
     return IdentityStep(worker, template, gate, clock=clock, sync=True), worker
 

@@ -50,6 +50,7 @@ from igate.gesture.labels import NONE as NO_GESTURE
 from igate.gesture.prediction import GestureClassifier, GesturePrediction
 from igate.identity.gate import GateState
 from igate.identity.live import EmbedScore, IdentityStepper, IdentityUpdate
+from igate.perception.face_filter import FaceFilterParams, filter_faces
 from igate.perception.pipeline import Perception, PerceptionResult
 from igate.perception.types import FaceDetection, HandReading
 from igate.runtime.provenance import HandView, ProvenanceReading, TrackProvenance
@@ -175,6 +176,7 @@ class FlightStep:
                  recheck: Any | None = None) -> None:
         self.control = cfg.control
         self.perception_cfg = cfg.perception
+        self.face_filter = FaceFilterParams.from_config(cfg.perception)
         self._prev_auth = False
         self._recent_hands: tuple[HandReading, ...] = ()
         self.clock = clock
@@ -203,6 +205,7 @@ class FlightStep:
         self._face_count = 0
         self._follow: FaceTarget | None = None
         self._video_t: float | None = None
+        self._recent_hands: tuple[HandReading, ...] = ()  # the face-on-hand filter's hands (issue 17)
 
     # ------------------------------------------------------------------ the path of a frame
 
@@ -240,7 +243,7 @@ class FlightStep:
                 self._last_pred = pred
                 row["gesture"] = pred.label
                 row["gesture_confidence"] = pred.confidence
-                row["gesture_reason"] = getattr(pred, "reason", None)  # issue 17: why a hand read OTHER
+                row["gesture_reason"] = pred.reason  # issue 17: why a hand read OTHER
             if hand is not None:
                 self._hand_seen_t = frame.t_rx
                 row["handedness"] = hand.handedness
@@ -252,7 +255,9 @@ class FlightStep:
             faces = pr.face_list
             row["face_ms"] = pr.faces.cost_ms
             row["n_faces"] = len(faces)
-            faces, row["faces_rejected"] = _drop_faces_on_hands(faces, self._recent_hands, self.perception_cfg)  # issue 17
+            # issue 17: a face detection on a hand, or without face geometry, is not embedded
+            kept = filter_faces(faces, self._recent_hands, params=self.face_filter)
+            faces, row["faces_rejected"] = kept.kept, kept.n_rejected
             self._face_count = len(faces)
             if prov is not None:
                 prov.on_faces(faces, seq=frame.seq, t_rx=frame.t_rx)
@@ -396,14 +401,6 @@ class FlightStep:
         self.state = rearm_failsafe(self.state, new_threshold_pct=new_threshold_pct,
                                     now_s=max(now, self.state.last_tick_s or now))
         return float(old)
-
-
-def _drop_faces_on_hands(faces: tuple, hands: tuple, perception_cfg: Any) -> tuple[tuple, int]:
-    """Issue 17 hook: faces that lie on a hand or lack face geometry are not embedded (counted)."""
-    from igate.perception.face_filter import FaceFilterParams, filter_faces
-
-    res = filter_faces(faces, hands, params=FaceFilterParams.from_config(perception_cfg))
-    return res.kept, res.n_rejected
 
 
 def _pose_probe() -> Any:
