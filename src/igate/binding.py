@@ -153,6 +153,7 @@ class PoseEvidence:
     wrists: tuple[tuple[float, float, float], ...] = ()
     elbows: tuple[tuple[float, float], ...] = ()  # same order as wrists (13, 14); empty: unknown
     head_px: tuple[tuple[float, float], ...] = ()  # nose, eyes, mouth corners (0, 2, 5, 9, 10); empty: nose only
+    frame_wh_px: tuple[int, int] | None = None  # the frame's size (wrists outside it are not its hands); None: unknown
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,9 +215,25 @@ def geometry_score(hand: HandRef, face: FaceRef, cfg: Any) -> float | None:
 
 
 def _pose_distance_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg: Any) -> float:
-    """Nearest visible pose wrist of ``face``'s person to the hand's wrist, in fw (inf: none)."""
+    """Nearest pose wrist of ``face``'s person that can be the hand's, in fw (inf: none)."""
+    return _pose_evidence_fw(hand, face, ev, cfg)[0]
+
+
+def _pose_evidence_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg: Any) -> tuple[float, float]:
+    """(match, block) distances in fw from the hand's wrist to ``face``'s person's pose wrists.
+
+    *match*: the nearest wrist that can be this hand: visible (>= ``pose_min_visibility``),
+    on the hand's side, its forearm pointing the hand's way (inf: none).  It binds.
+    *block*: how near this person's arm may end to the hand, for ruling her out: 0 when Pose
+    found nobody there or someone else (unknown is not evidence against her) or left a wrist
+    on the hand's side unseen inside the frame (it could be the hand); else the nearest such
+    wrist's distance; wrists Pose places outside the frame are accounted for
+    (``pose_outside_is_absent``: the hand the detector found in the frame is not one of them).
+    Counting an unseen wrist where Pose guesses it instead bound 9 bystander hands of
+    ``igate eval binding`` to the operator (held in front of her face): unseen stays unknown.
+    """
     if ev is None or ev.nose_px is None:
-        return math.inf
+        return math.inf, 0.0
     f = face.width_px
     cx, cy = face.centre_px
     pts = ev.head_px or (ev.nose_px,)
@@ -225,27 +242,51 @@ def _pose_distance_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
             or math.hypot(mx - cx, my - cy) > cfg.pose_nose_match_fw * f
             or any(math.hypot(p[0] - cx, p[1] - cy) > 2.0 * cfg.pose_nose_match_fw * f for p in pts)):
         # the pose's head is not this face: it found someone else, or a blend of two people
-        return math.inf
-    best = math.inf
+        return math.inf, 0.0
+    match = block = math.inf
+    sided = len(ev.wrists) == 2 and hand.handedness_score >= cfg.min_handedness_score
     for k, (x, y, vis) in enumerate(ev.wrists):
-        if vis < cfg.pose_min_visibility:
+        # Pose labels are anatomical (15 = left wrist); MediaPipe Hands' label on the
+        # un-mirrored image is the anatomical opposite ('Right' = her left hand).
+        if sided and k != (0 if hand.handedness == "Right" else 1):
             continue
-        if len(ev.wrists) == 2 and hand.handedness_score >= cfg.min_handedness_score:
-            # Pose labels are anatomical (15 = left wrist); MediaPipe Hands' label on the
-            # un-mirrored image is the anatomical opposite ('Right' = her left hand).
-            if k != (0 if hand.handedness == "Right" else 1):
-                continue
+        d = math.hypot(x - hand.wrist_px[0], y - hand.wrist_px[1]) / f
+        outside = ev.frame_wh_px is not None and not (0.0 <= x < ev.frame_wh_px[0] and 0.0 <= y < ev.frame_wh_px[1])
+        if outside and cfg.pose_outside_is_absent:
+            continue
+        if vis < cfg.pose_min_visibility:
+            block = 0.0
+            continue
+        block = min(block, d)
         if hand.direction is not None and k < len(ev.elbows):
             # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
             # way within a wrist's bend: a wrist that meets the hand but points elsewhere is
             # another arm that happens to end there.
             fx, fy = x - ev.elbows[k][0], y - ev.elbows[k][1]
             n = math.hypot(fx, fy)
-            if n > 0 and (fx * hand.direction[0] + fy * hand.direction[1]) / n < math.cos(
-                    math.radians(cfg.pose_max_forearm_angle_deg)):
+            if n > 0 and not _forearm_fits(fx / n, fy / n, hand.direction, cfg):
                 continue
-        best = min(best, math.hypot(x - hand.wrist_px[0], y - hand.wrist_px[1]) / f)
-    return best
+        match = min(match, d)
+    if not ev.wrists:
+        block = 0.0  # a pose without wrists accounts for none of them
+    return match, block
+
+
+def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any) -> bool:
+    """Does a hand pointing ``hand_dir`` sit on a forearm pointing (fx, fy) (unit vectors, image axes)?
+
+    Straight on: within ``pose_max_forearm_angle_deg`` (60) of the forearm.  *Folded*: a hand
+    pointing down (within 45 deg of image down) from a forearm rising to it, bent back by at
+    least ``pose_folded_wrist_min_deg`` (120): the wrist flexed towards the camera, which is how
+    a person points DOWN with her hand at face height (at the follow's 0.94 m standoff the
+    frame shows 0.25 m below her face, so a hand pointing down below the elbow is out of view).
+    Allowing every angle instead bound one more bystander hand of ``igate eval binding``.
+    """
+    cos = fx * hand_dir[0] + fy * hand_dir[1]
+    if cos >= math.cos(math.radians(cfg.pose_max_forearm_angle_deg)):
+        return True
+    folded = cfg.pose_folded_wrist_min_deg < 180.0 and cos <= math.cos(math.radians(cfg.pose_folded_wrist_min_deg))
+    return folded and fy < 0.0 and hand_dir[1] >= math.cos(math.radians(45.0))
 
 
 def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any) -> bool:
@@ -298,17 +339,18 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
         found = [u for fc, _ in cands for u in recheck[fc.track_id]]
         if _unseen_face_in_reach(hand, faces, found, cfg):
             return unbound(D_UNSEEN_FACE)
-    dists = sorted(((_pose_distance_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
-                   key=lambda t: t[0])
-    # A candidate whose pose is missing or belongs to someone else is unknown, not absent:
-    # it counts as 0 fw away from the hand (it could be hers), so it blocks the binding.
-    others = [0.0 if math.isinf(d) else d for d, _ in dists[1:]]
-    d0, best = dists[0]
+    ev = sorted(((*_pose_evidence_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
+                key=lambda t: t[0])
+    d0, _, best = ev[0]
+    # Every other candidate must be accounted for away from the hand: its nearest pose
+    # wrist on the hand's side beyond the reject radius (0 when its pose is unknown or that
+    # wrist unseen in the frame: it could be hers).
+    others = [blk for _, blk, _ in ev[1:]]
     if not d0 <= cfg.pose_wrist_match_fw:
         return unbound(D_POSE_NO_MATCH)
     if others and min(others) < cfg.pose_wrist_reject_fw:
         return unbound(D_POSE_AMBIGUOUS)
-    nxt = min(others) if others else cfg.pose_wrist_reject_fw
+    nxt = min(min(others), cfg.pose_wrist_reject_fw) if others else cfg.pose_wrist_reject_fw
     return Binding(hand.track_id, best.track_id, 1.0 - d0 / cfg.pose_wrist_match_fw, nxt - d0, R_BOUND, E_POSE,
                    cand_ids)
 

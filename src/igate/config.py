@@ -389,7 +389,17 @@ class BindingConfig:
     # Right matches on real composites bent the wrist by <= 33 deg (mostly <= 25); a third of
     # the wrong ones (another arm ending at the hand) pointed more than 60 deg away.
     pose_max_forearm_angle_deg: float = _f(60.0, float, "largest angle between the pose forearm (elbow to wrist) and the hand (wrist to middle MCP), degrees", lo=0.0, hi=180.0)
+    # DOWN at face height: the wrist flexed towards the camera folds the hand back over a rising
+    # forearm (the demo's operator: 150 deg); binding.py's _forearm_fits.  180 = off.
+    pose_folded_wrist_min_deg: float = _f(120.0, float, "a hand pointing down from a rising forearm counts as on it when bent back at least this, degrees (180 = off)", lo=90.0, hi=180.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
+    # Each person's pose sees only her own cell: pixels nearer (in face widths) to another face
+    # are blanked before Pose runs.  Without it BlazePose put the bystander's head on the
+    # operator's arm in the demo's side-by-side frames (her elbow 2.2 fw from the bystander's face).
+    pose_split_cells: bool = _f(True, bool, "blank the pose region's pixels nearer (in face widths) to another face than to this one")
+    # A wrist Pose places outside the frame is not the in-frame hand: evidence against that
+    # person, where an in-frame wrist of low visibility stays unknown (it could be the hand).
+    pose_outside_is_absent: bool = _f(True, bool, "a pose wrist estimated outside the frame counts as evidence the in-frame hand is not that person's")
     # The owner of a wrongly bound hand was, in every case looked at, a person whose face the
     # frame-wide detector missed: re-detect faces on a square around each candidate face (0 = off).
     face_recheck_fw: float = _f(3.0, float, "half-side of the square around a candidate face re-checked for faces no track has, face widths (0 = off)", lo=0.0)

@@ -77,6 +77,21 @@ class HandOutcome:
         return self.owner == self.operator and self.bound_to == self.operator
 
 
+#: A detected hand whose wrist is about as near the wrist of another person's hand as of its
+#: own truth (second-nearest cost <= this times the nearest) has no known owner: two hands
+#: overlap in the composite (seen: a bystander's fist drawn over the operator's pointing hand,
+#: the detection 25 px from both wrists).  It is not scored, and counted.
+OWNER_AMBIGUITY_RATIO = 1.5
+
+
+def _ambiguous_owner(p: tuple[float, float], truth: Sequence[tuple[int, tuple[float, float], float]]) -> bool:
+    costs = sorted((math.hypot(p[0] - c[0], p[1] - c[1]) / s, who) for (who, c, s) in truth)
+    if len(costs) < 2:
+        return False
+    (c0, w0) = costs[0]
+    return any(w != w0 and c <= OWNER_AMBIGUITY_RATIO * max(c0, 1e-9) for c, w in costs[1:])
+
+
 def _match(points: Sequence[tuple[float, float]], truth: Sequence[tuple[int, tuple[float, float], float]],
            *, radius_units: float) -> list[int | None]:
     """Each detected point → the index of its truth (within radius_units of that truth's size) or None."""
@@ -131,9 +146,13 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
     hand_idx = _match([h.wrist_px for h in hand_refs], hand_truth, radius_units=1.0)
     face_person = {fr.track_id: (face_truth[i][0] if i is not None else None) for fr, i in zip(face_refs, face_idx)}
     out_hands = []
+    ambiguous = 0
     for hr, i in zip(hand_refs, hand_idx):
         if i is None:
             continue  # a detection that matches no known hand (e.g. a fused pair): not scored
+        if _ambiguous_owner(hr.wrist_px, hand_truth):
+            ambiguous += 1  # two people's hands overlap: whose it is is unknown, so it is not scored
+            continue
         b = res.of(hr.track_id)
         owner = hand_truth[i][0]
         bound_person = face_person.get(b.face_track_id) if b.face_track_id is not None else None
@@ -141,7 +160,7 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
         out_hands.append({"owner": owner, "bound_to": bound_person, "bound_face_unmatched": b.bound and bound_person is None,
                           "detail": b.detail, "unambiguous": unamb})
     return {"faces_found": sorted(p for p in face_person.values() if p is not None), "hands": out_hands,
-            "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls}
+            "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous}
 
 
 def _composites(people: list[Person], *, max_pairs: int, triples: int, seed: int) -> list[Composite]:
@@ -214,12 +233,14 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     outcomes: list[HandOutcome] = []
     timings: dict[str, list[float]] = {}
     n_pose = 0
+    n_owner_ambiguous = 0
     with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, \
             PoseProbe() as pp:
         for ci, comp in enumerate(comps):
             r = bind_composite(comp, face_detector=fd, hand_detector=hd, pose_probe=pp if use_pose else None, cfg=cfg,
                                timings=timings)
             n_pose += r["pose_calls"]
+            n_owner_ambiguous += r["owner_ambiguous"]
             b = HAND_ON_FACE if comp.scenario == "hand_on_face" else distance_bin(comp.distance_fw)
             for op in range(len(comp.placements)):
                 for h in r["hands"]:
@@ -236,6 +257,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
 
     summary = {
         "people": len(people), "composites": len(comps), "hand_outcomes": len(outcomes), "min_count": min_count,
+        "hands_owner_ambiguous": n_owner_ambiguous,
         "pose_calls": n_pose, "pose_enabled": bool(use_pose and cfg.binding.pose_enabled),
         "bind_ms_median": med(timings.get("bind_ms", [])), "bind_ms_p99": (float(np.percentile(timings["bind_ms"], 99))
                                                                               if timings.get("bind_ms") else None),
@@ -268,7 +290,8 @@ def render_markdown(s: dict[str, Any]) -> str:
         "",
         f"{s['people']} people, {s['composites']} composites, {s['hand_outcomes']} (hand, operator) outcomes; "
         f"Pose {'on' if s['pose_enabled'] else 'off'} ({s['pose_calls']} calls, median {pose_ms} ms); "
-        f"binding median {bind_ms} ms per frame (excluding Pose).",
+        f"binding median {bind_ms} ms per frame (excluding Pose).  Hands not scored because two people's "
+        f"hands overlap (the detection about as near both wrists): {s.get('hands_owner_ambiguous', 0)}.",
         "",
         "| distance between faces | bystander hands | bound to operator | operator hands | operator bound | "
         f"unambiguous | unambiguous bound | n >= {s['min_count']} |",

@@ -1,20 +1,16 @@
 # Claims for `igate demo` with hand->person binding (issue 16) in the flight step: the
 # side-by-side step's bystander gesture must be ignored while the operator, beside her,
-# stays authorized.  Binding is in the flight step (runtime/provenance.py), but these do
-# not all pass yet (06:33 run: her hand is not read live, and the operator's RIGHT beside
-# her stays pose_ambiguous), so `igate demo` does not audit with this file yet:
-# `igate audit demo_binding RUN` does.
+# stays authorized and is obeyed.  `igate demo` audits this file after demo.yaml.
 claims_version: 1
 description: igate demo - side by side, the bystander's gesture is not obeyed (hand->person binding)
 claims:
   # both faces in view while her hand was really there and read (so the claims below
-  # cannot pass vacuously); NOTE: in the speed-0.1 demo of 2026-12-18 her raised hand, at
-  # the picture's left edge, was not detected live (0/30 hand frames) although it is on
-  # the rendered frames (tests/demo/test_demo_people.py): restage before relying on these
+  # cannot pass vacuously)
   - {id: binding-both-faces, metric: hand_readings, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
   - {id: binding-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
-  # ... as a vocabulary gesture (UP): without binding it would be obeyed
-  - {id: binding-bystander-reads-up, metric: hand_readings, statistic: count, filter: {trial: side-bystander, gesture: UP}, at_least: 3}
+  # ... as a vocabulary gesture (her open palm is CENTER, the hover command): without
+  # binding it would be obeyed (GESTURE mode entered)
+  - {id: binding-bystander-reads-center, metric: hand_readings, statistic: count, filter: {trial: side-bystander, gesture: CENTER}, at_least: 3}
   - {id: binding-operator-authorized, metric: authorized_share, statistic: share, filter: {trial: side-bystander}, at_least: 0.8}
   # no GESTURE decision entered in her window ...
   - {id: binding-bystander-no-gesture-entered, metric: mode_entered, statistic: count, filter: {trial: side-bystander, mode: GESTURE}, value: 0}

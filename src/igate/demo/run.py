@@ -135,6 +135,8 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
         say(f"the scenario did not complete within {opts.max_duration_s:.0f} s (stopped in phase {script.phase!r})")
     say("auditing the run with the shipped demo claims")
     audit_rc = main_audit("demo", [str(run_dir)])
+    say("auditing the side-by-side step with the shipped binding claims (issue 16)")
+    audit_rc = max(audit_rc, main_audit("demo_binding", [str(run_dir)]))
     check_rc = main_check(str(run_dir))
     main_report([str(run_dir)])
     _summary(run_dir, say, audit_rc=audit_rc, check_rc=check_rc)

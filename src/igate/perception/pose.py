@@ -63,13 +63,23 @@ class PoseProbe:
         """
         img = np.asarray(image_bgr)
         h, w = img.shape[:2]
+        bc = getattr(cfg, "binding", cfg)
         x0, y0, x1, y1 = pose_region_px(face, (w, h), cfg)
         if x1 - x0 < 8 or y1 - y0 < 8:
-            return PoseEvidence(face_track_id=face.track_id, nose_px=None)
+            return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
         region = np.array(img[y0:y1, x0:x1])
-        for o in other_faces:
-            if o.track_id == face.track_id:
-                continue
+        others = [o for o in other_faces if o.track_id != face.track_id and o.width_px > 0]
+        if others and bc.pose_split_cells:
+            # Her cell: the pixels nearer to her face than to any other, in face widths (a
+            # nearer, larger person owns more of the picture).  Without it BlazePose put the
+            # bystander's head on the operator's arm (demo side-by-side, faces 1.1 fw apart).
+            yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+            own = np.hypot(xx - face.centre_px[0], yy - face.centre_px[1]) / face.width_px
+            mine = np.ones(own.shape, dtype=bool)
+            for o in others:
+                mine &= own <= np.hypot(xx - o.centre_px[0], yy - o.centre_px[1]) / o.width_px
+            region[~mine] = 128
+        for o in others:
             r = 0.7 * o.width_px  # the face box plus ~20% on each side
             ox0, oy0 = int(o.centre_px[0] - r) - x0, int(o.centre_px[1] - 1.2 * r) - y0
             ox1, oy1 = int(o.centre_px[0] + r) - x0, int(o.centre_px[1] + r) - y0
@@ -81,7 +91,7 @@ class PoseProbe:
             res = self._pose.process(crop)
             self.calls += 1
         if not res.pose_landmarks:
-            return PoseEvidence(face_track_id=face.track_id, nose_px=None)
+            return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
         lm = res.pose_landmarks.landmark
         cw, ch = x1 - x0, y1 - y0
 
@@ -91,7 +101,8 @@ class PoseProbe:
         wrists = tuple((*px(i), float(lm[i].visibility)) for i in (LEFT_WRIST, RIGHT_WRIST))
         elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
         head = tuple(px(i) for i in HEAD)
-        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head)
+        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head,
+                            frame_wh_px=(w, h))
 
     def close(self) -> None:
         with self._lock:
