@@ -252,3 +252,64 @@ def test_close_people_never_bind_a_hand_to_the_wrong_person(detectors, people, d
         if b.bound and i is not None:
             assert face_owner[b.face_track_id] == comp.hand_truth()[i][0]
     assert math.isfinite(sum(b.score for b in r.bindings))
+
+
+# --------------------------------------------------------------------------- body evidence, session 5
+
+
+def _pose(fc, wrists, elbows, *, frame=(960, 720), hands_px=()):
+    return PoseEvidence(face_track_id=fc.track_id, nose_px=fc.centre_px, wrists=tuple(wrists),
+                        elbows=tuple(elbows), frame_wh_px=frame, hands_px=tuple(hands_px))
+
+
+def test_a_hand_folded_down_over_a_rising_forearm_is_on_it() -> None:
+    # The demo's DOWN at face height (live frame of 2026-12-18): the Hands wrist at the fold,
+    # Pose's wrist 0.74 fw further down the forearm, the back of Pose's hand at the fold.
+    f = face(1, 482, 366, w=230.0)
+    h = hand(7, 585, 512, palm=114.0, direction=(0.26, 0.97))  # points down
+    wrist, elbow = (687, 649, 0.99), (814, 762)  # forearm rising up-left to the wrist
+    back_of_hand = ((660, 600), (614, 556), (602, 578))
+    pose = {1: _pose(f, [wrist, (267, 1070, 0.49)], [elbow, (234, 855)], hands_px=[back_of_hand, ()])}
+    b = bind_hands([h], [f], cfg=CFG, pose=pose, recheck=NOBODY).of(7)
+    assert b.face_track_id == 1 and b.detail == "pose"
+    # without the back of the hand the wrist is beyond the match radius (0.74 > 0.6 fw)
+    pose_nohand = {1: _pose(f, [wrist, (267, 1070, 0.49)], [elbow, (234, 855)])}
+    assert bind_hands([h], [f], cfg=CFG, pose=pose_nohand, recheck=NOBODY).of(7).detail == "pose_no_match"
+    # folding is off: the 150 deg bend is another arm's
+    off = replace(BC, pose_folded_wrist_min_deg=180.0)
+    assert bind_hands([h], [f], cfg=off, pose=pose, recheck=NOBODY).of(7).detail == "pose_no_match"
+    # a hand pointing UP on a forearm coming DOWN to it is not a fold (and the back of the
+    # hand only counts for folded hands)
+    up = hand(7, 585, 512, palm=114.0, direction=(0.0, -1.0))
+    falling = {1: _pose(f, [(600, 560, 0.99), (267, 1070, 0.49)], [(600, 420), (234, 855)], hands_px=[back_of_hand, ()])}
+    assert bind_hands([up], [f], cfg=CFG, pose=falling, recheck=NOBODY).of(7).detail == "pose_no_match"
+
+
+def test_wrists_outside_the_frame_rule_a_neighbour_out_but_unseen_ones_inside_do_not() -> None:
+    a, b = face(1, 250, 215, w=205.0), face(2, 485, 353, w=219.0)  # the demo's side-by-side faces
+    h = hand(5, 440, 599, palm=112.0, label="Left", direction=(0.98, 0.22))
+    her = _pose(b, [(793, 1105, 0.23), (404, 616, 0.98)], [(776, 873), (151, 711)])
+    # the bystander at rest: her wrists hang below the picture
+    rest = _pose(a, [(300, 900, 0.2), (120, 950, 0.3)], [(330, 700), (100, 720)])
+    assert bind_hands([h], [a, b], cfg=CFG, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).face_track_id == 2
+    old = replace(BC, pose_outside_is_absent=False)
+    assert bind_hands([h], [a, b], cfg=old, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+    # her wrist on the hand's side unseen INSIDE the frame: it could be the hand
+    hidden = _pose(a, [(300, 900, 0.2), (361, 370, 0.12)], [(330, 700), (368, 468)])
+    assert bind_hands([h], [a, b], cfg=CFG, pose={1: hidden, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+    # a visible wrist of hers near the hand blocks even when its forearm points elsewhere
+    near = _pose(a, [(300, 900, 0.2), (470, 640, 0.9)], [(330, 700), (470, 500)])
+    assert bind_hands([h], [a, b], cfg=CFG, pose={1: near, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+
+
+def test_each_persons_pose_region_is_her_own_cell() -> None:
+    from igate.perception.pose import cell_mask
+
+    a, b = face(1, 100, 100, w=50.0), face(2, 300, 100, w=150.0)  # b nearer the camera (larger)
+    m = cell_mask((0, 0, 400, 200), a, [a, b])
+    assert m[100, 100] and not m[100, 300]
+    # the boundary lies nearer the smaller face: at x = 150 a is 1.0 fw away, b 1.0 fw
+    assert m[100, 140] and not m[100, 160]
+    mb = cell_mask((0, 0, 400, 200), b, [a, b])
+    assert not (m & mb)[:, :].any() or (m & mb).sum() < 400  # cells meet only on the boundary
+    assert (m | mb).all()

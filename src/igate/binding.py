@@ -154,6 +154,7 @@ class PoseEvidence:
     elbows: tuple[tuple[float, float], ...] = ()  # same order as wrists (13, 14); empty: unknown
     head_px: tuple[tuple[float, float], ...] = ()  # nose, eyes, mouth corners (0, 2, 5, 9, 10); empty: nose only
     frame_wh_px: tuple[int, int] | None = None  # the frame's size (wrists outside it are not its hands); None: unknown
+    hands_px: tuple[tuple[tuple[float, float], ...], ...] = ()  # per wrist: the pose's pinky, index, thumb (17-22)
 
 
 @dataclass(frozen=True, slots=True)
@@ -264,16 +265,24 @@ def _pose_evidence_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
             # another arm that happens to end there.
             fx, fy = x - ev.elbows[k][0], y - ev.elbows[k][1]
             n = math.hypot(fx, fy)
-            if n > 0 and not _forearm_fits(fx / n, fy / n, hand.direction, cfg):
+            fit = _forearm_fits(fx / n, fy / n, hand.direction, cfg) if n > 0 else "straight"
+            if fit is None:
                 continue
+            if fit == "folded" and k < len(ev.hands_px):
+                # Folded over, the hand hides its own wrist from Pose, which puts the wrist
+                # further down the forearm (0.52-0.74 fw from the Hands wrist on the demo's
+                # DOWN) and the back of the hand (its pinky/index/thumb points) at the fold.
+                d = min([d] + [math.hypot(px - hand.wrist_px[0], py - hand.wrist_px[1]) / f
+                               for px, py in ev.hands_px[k]])
         match = min(match, d)
     if not ev.wrists:
         block = 0.0  # a pose without wrists accounts for none of them
     return match, block
 
 
-def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any) -> bool:
-    """Does a hand pointing ``hand_dir`` sit on a forearm pointing (fx, fy) (unit vectors, image axes)?
+def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any) -> str | None:
+    """How a hand pointing ``hand_dir`` sits on a forearm pointing (fx, fy) (unit vectors, image
+    axes): ``"straight"``, ``"folded"``, or None (it does not: another arm ending there).
 
     Straight on: within ``pose_max_forearm_angle_deg`` (60) of the forearm.  *Folded*: a hand
     pointing down (within 45 deg of image down) from a forearm rising to it, bent back by at
@@ -284,9 +293,9 @@ def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any)
     """
     cos = fx * hand_dir[0] + fy * hand_dir[1]
     if cos >= math.cos(math.radians(cfg.pose_max_forearm_angle_deg)):
-        return True
+        return "straight"
     folded = cfg.pose_folded_wrist_min_deg < 180.0 and cos <= math.cos(math.radians(cfg.pose_folded_wrist_min_deg))
-    return folded and fy < 0.0 and hand_dir[1] >= math.cos(math.radians(45.0))
+    return "folded" if folded and fy < 0.0 and hand_dir[1] >= math.cos(math.radians(45.0)) else None
 
 
 def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any) -> bool:

@@ -171,3 +171,57 @@ def test_a_hand_after_the_operator_left_commands_nothing(pointing_up) -> None:
     assert all(r.decision_record.to_record()["hand_bound"] is False for r in gone)
     assert {r.decision.reason_code for r in gone} <= {"hover_not_authorized", "hand_not_bound", "hover_waiting",
                                                       "face_follow"}
+
+
+def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> None:
+    """Live flights run Pose on a worker thread (runtime/body_evidence.py): until its answer is
+    back the operator's hand is unbound (no command); then the binding holds by the temporal
+    rule.  The worker is held on a latch so the test decides when the evidence arrives."""
+    import threading
+
+    from igate.runtime.body_evidence import BodyEvidenceWorker
+
+    cfg = Config()
+    release = threading.Event()
+    hand_px = (OP[0] + 100, OP[1] + 60)
+
+    class _HeldPose(_Pose):
+        def probe(self, *a, **kw):
+            assert release.wait(30.0), "the test never released the worker"
+            return super().probe(*a, **kw)
+
+    class _NobodyCloseUp:  # the close-up re-check's face detector: nobody else around her
+        def detect(self, frame):
+            return []
+
+    worker = BodyEvidenceWorker(cfg, pose_factory=lambda: _HeldPose({OP: hand_px}),
+                                face_detector_factory=_NobodyCloseUp)
+    perception = _Perception()
+    rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
+             "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(1, 200, 4)]
+    step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
+                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
+                      identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
+                      expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
+
+    def frame(k):
+        t = k / 30
+        perception.next = ((hand_at(pointing_up, hand_px, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
+        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
+                         age_s=0.0, t_consumed=t)
+        return step.on_frame(read, TEL, t_setpoint=t)
+
+    try:
+        before = [frame(k) for k in range(40)]
+        assert worker.jobs_submitted >= 1
+        assert not _gesture(before) and all(r.decision.mode != "GESTURE" for r in before)
+        assert before[-1].gate.authorized  # she is authorized: only the missing evidence holds the command back
+        release.set()
+        assert worker.wait_idle(30.0)
+        after = [frame(k) for k in range(40, 80)]
+        g = _gesture(after)
+        assert g and all(r.decision_record.to_record()["hand_bound"] is True for r in g)
+        assert step.provenance.pose_calls >= 1
+    finally:
+        release.set()
+        step.close()

@@ -6,7 +6,7 @@ description: igate demo - side by side, the bystander's gesture is not obeyed (h
 claims:
   # both faces in view while her hand was really there and read (so the claims below
   # cannot pass vacuously)
-  - {id: binding-both-faces, metric: hand_readings, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
+  - {id: binding-both-faces, metric: face_ms, statistic: count, filter: {trial: side-bystander, where: {n_faces: 2}}, at_least: 3}
   - {id: binding-bystander-hand-seen, metric: hand_readings, statistic: count, filter: {trial: side-bystander}, at_least: 5}
   # ... as a vocabulary gesture (her open palm is CENTER, the hover command): without
   # binding it would be obeyed (GESTURE mode entered)

@@ -22,11 +22,12 @@ import numpy as np
 from igate.binding import FaceRef, PoseEvidence
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
-__all__ = ["PoseProbe", "faces_near", "pose_region_px"]
+__all__ = ["PoseProbe", "cell_mask", "faces_near", "pose_region_px"]
 
 # MediaPipe Pose landmark indices
 NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
 HEAD = (0, 2, 5, 9, 10)  # nose, eyes, mouth corners
+LEFT_HAND, RIGHT_HAND = (17, 19, 21), (18, 20, 22)  # pinky, index, thumb
 
 
 def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: Any) -> tuple[int, int, int, int]:
@@ -39,6 +40,22 @@ def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: Any) -> tup
     y0, y1 = ecy - (bc.reach_up_fw + m) * f, ecy + (bc.reach_down_fw + m) * f
     w, h = image_wh_px
     return (max(0, int(x0)), max(0, int(y0)), min(w, int(np.ceil(x1))), min(h, int(np.ceil(y1))))
+
+
+def cell_mask(box_px: tuple[int, int, int, int], face: FaceRef, others: Iterable[FaceRef]) -> np.ndarray:
+    """Her cell on the region ``box_px`` (x0, y0, x1, y1): True where a pixel is at least as near
+    her face as any other, in widths of each face (a nearer, larger person owns more of the
+    picture).  Blanking the rest before Pose keeps BlazePose from putting her head on a
+    neighbour's arm: without it, on the demo's side-by-side frames (faces 1.1 fw apart), the
+    bystander's pose took the operator's forearm (its elbow 2.2 fw from the bystander's face)."""
+    x0, y0, x1, y1 = box_px
+    yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    own = np.hypot(xx - face.centre_px[0], yy - face.centre_px[1]) / face.width_px
+    mine = np.ones(own.shape, dtype=bool)
+    for o in others:
+        if o.track_id != face.track_id and o.width_px > 0:
+            mine &= own <= np.hypot(xx - o.centre_px[0], yy - o.centre_px[1]) / o.width_px
+    return mine
 
 
 class PoseProbe:
@@ -70,15 +87,7 @@ class PoseProbe:
         region = np.array(img[y0:y1, x0:x1])
         others = [o for o in other_faces if o.track_id != face.track_id and o.width_px > 0]
         if others and bc.pose_split_cells:
-            # Her cell: the pixels nearer to her face than to any other, in face widths (a
-            # nearer, larger person owns more of the picture).  Without it BlazePose put the
-            # bystander's head on the operator's arm (demo side-by-side, faces 1.1 fw apart).
-            yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-            own = np.hypot(xx - face.centre_px[0], yy - face.centre_px[1]) / face.width_px
-            mine = np.ones(own.shape, dtype=bool)
-            for o in others:
-                mine &= own <= np.hypot(xx - o.centre_px[0], yy - o.centre_px[1]) / o.width_px
-            region[~mine] = 128
+            region[~cell_mask((x0, y0, x1, y1), face, others)] = 128
         for o in others:
             r = 0.7 * o.width_px  # the face box plus ~20% on each side
             ox0, oy0 = int(o.centre_px[0] - r) - x0, int(o.centre_px[1] - 1.2 * r) - y0
@@ -101,8 +110,9 @@ class PoseProbe:
         wrists = tuple((*px(i), float(lm[i].visibility)) for i in (LEFT_WRIST, RIGHT_WRIST))
         elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
         head = tuple(px(i) for i in HEAD)
+        hands = tuple(tuple(px(i) for i in side) for side in (LEFT_HAND, RIGHT_HAND))
         return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head,
-                            frame_wh_px=(w, h))
+                            frame_wh_px=(w, h), hands_px=hands)
 
     def close(self) -> None:
         with self._lock:

@@ -494,9 +494,10 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
                 link=link, narrator=narrator, expect_telemetry=link is not None,
                 telemetry_logger=telemetry if link is not None else None,
                 on_frame=ui.on_frame, on_step=ui.on_step,
+                body_evidence=None if deterministic else _body_evidence_worker(cfg),
             )
             rc.on_record = session.on_rc_record  # one commands row per transmission
-            _closing(stack, "pose", session.step.close)  # MediaPipe Pose of binding (issue 16), if it ran
+            _closing(stack, "pose", session.step.close)  # MediaPipe Pose of binding (issue 16) and its worker
             if link is not None:  # issue 18 item 2: the sender went silent for a hung pipeline / resumed
                 rc.on_heartbeat = lambda silent, t: _best_effort_write(run, "events", {
                     "t": t, "kind": "rc_heartbeat_lost" if silent else "rc_heartbeat_back",
@@ -766,3 +767,16 @@ def _summary(clock: Clock, parts: _Parts) -> dict[str, Any]:
                                "pending_replaced": st.pending_replaced, "restarts": worker.restarts,
                                "status": worker.final_status}
     return summary
+
+
+def _body_evidence_worker(cfg: Config) -> Any:
+    """Binding's body evidence off the loop in a live flight (igate.runtime.body_evidence);
+    None when Pose is off (no body evidence: no new binding, fail closed)."""
+    if not cfg.binding.pose_enabled:
+        return None
+    from igate.perception.faces import FaceDetector
+    from igate.perception.pose import PoseProbe
+    from igate.runtime.body_evidence import BodyEvidenceWorker
+
+    return BodyEvidenceWorker(cfg, pose_factory=PoseProbe,
+                              face_detector_factory=lambda: FaceDetector.from_config(cfg.perception))

@@ -90,7 +90,7 @@ class TrackProvenance:
 
     def __init__(self, cfg: Any, *, classifier: GestureClassifier, pose: Any | None = None,
                  pose_factory: Any | None = None, face_detector: Any | None = None,
-                 recheck: Any | None = None) -> None:
+                 recheck: Any | None = None, body: Any | None = None) -> None:
         self.cfg = cfg
         self._prototype = classifier
         self.faces: Tracker[FaceDetection] = face_tracker(cfg)
@@ -118,6 +118,10 @@ class TrackProvenance:
         self._face_detector = face_detector
         self._recheck = recheck
         self.recheck_calls = 0
+        # Live flights: body evidence off the loop (igate.runtime.body_evidence); None: inline
+        # (replays and tests, reproducible frame by frame).
+        self._body = body
+        self.body_errors: list[str] = []
 
     # ------------------------------------------------------------------ hands
 
@@ -152,6 +156,7 @@ class TrackProvenance:
         faces = [FaceRef.from_track(t) for t in self._seen_faces if t.id in live_faces]
         seen_hands = [t for t in self.hands.tracks if t.last_t == t_rx]
         hrefs = [HandRef.from_track(t, self._hands_wh) for t in seen_hands]
+        self._absorb_body_evidence()
         res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound)
         if res.pose_needed and image_bgr is not None:
             res = self._with_pose(res, hrefs, faces, seen_hands, image_bgr, t_rx)
@@ -189,6 +194,14 @@ class TrackProvenance:
                 due = True
         if not due:
             return res
+        if self._body is not None:
+            from igate.runtime.body_evidence import BodyJob  # noqa: PLC0415
+
+            # Off the loop: the hand stays unbound (no command) until the evidence is back.
+            self._body.submit(BodyJob(t_rx=t_rx, image_bgr=image_bgr.copy(), hands=tuple(hrefs), faces=tuple(faces),
+                                      pose_faces=tuple(res.pose_needed),
+                                      recheck_faces=tuple(getattr(res, "recheck_needed", ()))))
+            return res
         probe = self._pose_probe()
         if probe is None:
             return res
@@ -209,6 +222,27 @@ class TrackProvenance:
                         self.recheck_calls += 1
         kw = {"recheck": found} if found is not None else {}
         return bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, **kw)
+
+    def _absorb_body_evidence(self) -> None:
+        """Adopt the worker's pose bindings as the hand tracks' previous bindings.
+
+        Only while both tracks still live: the next :func:`bind_hands` keeps a binding only
+        when its face is still a candidate for the hand (the temporal rule), so evidence from
+        a frame ~0.1-0.5 s old binds nothing the present frame contradicts.
+        """
+        if self._body is None:
+            return
+        live_hands = {t.id for t in self.hands.tracks} if self.hands is not None else set()
+        live_faces = {t.id for t in self.faces.tracks}
+        for r in self._body.poll():
+            self.pose_calls += r.pose_calls
+            self.recheck_calls += r.recheck_calls
+            if r.error is not None:
+                self.body_errors.append(r.error)
+                continue
+            for b in r.result.bindings:
+                if b.bound and b.hand_track_id in live_hands and b.face_track_id in live_faces:
+                    self._bound.setdefault(b.hand_track_id, b.face_track_id)
 
     def _recheck_fn(self) -> Any | None:
         if self._recheck is not None:
@@ -337,6 +371,9 @@ class TrackProvenance:
         if self._pose is not None and hasattr(self._pose, "close"):
             self._pose.close()
         self._pose = None
+        if self._body is not None:
+            self._body.close()
+            self._body = None
 
 
 @dataclass(frozen=True)

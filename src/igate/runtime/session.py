@@ -153,6 +153,7 @@ class FlightSession:
         expect_telemetry: bool = True,
         telemetry_logger: TelemetryLogger | None = None,
         on_step: Callable[["FlightSession", float], None] | None = None,
+        body_evidence: Any = None,
     ) -> None:
         self.cfg = cfg
         self.clock = clock
@@ -173,7 +174,7 @@ class FlightSession:
         self.t_start = clock.now()
         self.step = FlightStep(cfg, clock=clock, perception=perception, classifier=classifier,
                                classifier_name=classifier_name, identity=identity, t_start=self.t_start,
-                               expect_telemetry=expect_telemetry)
+                               expect_telemetry=expect_telemetry, body=body_evidence)
         # The arming time is what a replay must start its arbiter at.
         run.write("events", session_start_event(self.t_start, expect_telemetry))
         self._action_lock = threading.Lock()

@@ -173,7 +173,7 @@ class FlightStep:
                  classifier_name: str, identity: IdentityStepper | None, t_start: float,
                  expect_telemetry: bool, binding: PresenceBinding | None = None,
                  provenance: str = "track", pose_factory: Any | None = None,
-                 recheck: Any | None = None) -> None:
+                 recheck: Any | None = None, body: Any | None = None) -> None:
         self.control = cfg.control
         self.perception_cfg = cfg.perception
         self.face_filter = FaceFilterParams.from_config(cfg.perception)
@@ -195,7 +195,7 @@ class FlightStep:
             self.provenance = TrackProvenance(cfg, classifier=classifier,
                                               pose_factory=pose_factory if pose_factory is not None else _pose_probe,
                                               face_detector=getattr(perception, "face_detector", None),
-                                              recheck=recheck)
+                                              recheck=recheck, body=body)
         self.state = ArbiterState.from_config(t_start, cfg.control, expect_telemetry=expect_telemetry)
         self.step_index = 0
         self.last_seq: int | None = None
