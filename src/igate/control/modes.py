@@ -21,22 +21,18 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Final
 
+from igate.vocab import MODES
 
-class Mode(StrEnum):
-    BATTERY_FAILSAFE = "BATTERY_FAILSAFE"
-    LINK_LOST = "LINK_LOST"
-    VIDEO_STALE = "VIDEO_STALE"
-    GESTURE = "GESTURE"
-    FACE_FOLLOW = "FACE_FOLLOW"
-    SEARCH = "SEARCH"
-    HOVER = "HOVER"
+
+class _ModeBehaviour(StrEnum):
+    """What a mode means to the arbiter; the members come from :data:`igate.vocab.MODES`."""
 
     @property
     def rank(self) -> int:
         """0 is the highest priority; a lower rank outranks a higher one."""
         return PRIORITY.index(self)
 
-    def outranks(self, other: "Mode") -> bool:
+    def outranks(self, other: "_ModeBehaviour") -> bool:
         return self.rank < other.rank
 
     @property
@@ -55,15 +51,13 @@ class Mode(StrEnum):
         return self in LANDING_MODES
 
 
-PRIORITY: Final[tuple[Mode, ...]] = (
-    Mode.BATTERY_FAILSAFE,
-    Mode.LINK_LOST,
-    Mode.VIDEO_STALE,
-    Mode.GESTURE,
-    Mode.FACE_FOLLOW,
-    Mode.SEARCH,
-    Mode.HOVER,
-)
+#: The arbiter's modes.  Built from the one vocabulary (``igate.vocab.MODES``), never
+#: listed here: a member's name and its value (the string the run log's ``mode``
+#: columns carry) are both the vocabulary's name, and the member order is its order.
+Mode = _ModeBehaviour("Mode", [(name, name) for name in MODES], module=__name__, qualname="Mode")
+
+#: Highest priority first: the vocabulary's order.
+PRIORITY: Final[tuple[Mode, ...]] = tuple(Mode)
 SAFETY_MODES: Final[frozenset[Mode]] = frozenset({Mode.BATTERY_FAILSAFE, Mode.LINK_LOST, Mode.VIDEO_STALE})
 LATCHING_MODES: Final[frozenset[Mode]] = frozenset({Mode.BATTERY_FAILSAFE, Mode.LINK_LOST})
 LANDING_MODES: Final[frozenset[Mode]] = frozenset({Mode.BATTERY_FAILSAFE, Mode.LINK_LOST})

@@ -32,16 +32,9 @@ from dataclasses import dataclass
 from typing import Any
 
 from igate.narrator.facts import DecisionFacts
+from igate.narrator.template import MODE_NAME
 
-_PREV = {
-    "BATTERY_FAILSAFE": "the battery failsafe",
-    "LINK_LOST": "the link-lost landing",
-    "VIDEO_STALE": "the stale-video hover",
-    "GESTURE": "gesture control",
-    "FACE_FOLLOW": "face following",
-    "SEARCH": "the search sweep",
-    "HOVER": "hover",
-}
+_PREV = MODE_NAME  # the template's names of the modes: one table
 _DIRECTION = {"LEFT": "left", "RIGHT": "right", "UP": "up", "DOWN": "down", "FORWARD": "forward", "BACK": "back"}
 
 

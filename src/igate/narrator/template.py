@@ -10,7 +10,8 @@ from __future__ import annotations
 
 from igate.narrator.facts import DecisionFacts
 
-_MODE_NAME = {
+#: How a sentence names each mode (the keys: igate.vocab.MODES, all of them; tests/test_vocab.py).
+MODE_NAME = {
     "BATTERY_FAILSAFE": "the battery failsafe",
     "LINK_LOST": "the link-lost landing",
     "VIDEO_STALE": "the stale-video hover",
@@ -89,7 +90,7 @@ def template_sentence(facts: DecisionFacts) -> str:
     main = _main_clause(facts)
     tail = []
     if facts.prev_mode is not None and facts.prev_mode != facts.mode:
-        tail.append(f"after {_MODE_NAME[facts.prev_mode]}")
+        tail.append(f"after {MODE_NAME[facts.prev_mode]}")
     if facts.battery_pct is not None and facts.mode != "BATTERY_FAILSAFE":
         tail.append(f"battery {_pct(facts.battery_pct)}")
     tail.append(f"reason {facts.reason}")

@@ -32,10 +32,11 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from igate.errors import UserError
+from igate.vocab import MODES
 
 HOLDS_FILE = "holds.csv"
 TRIAL_KINDS = ("flight", "ground", "webcam", "cued_hold")
-_MODES = ("BATTERY_FAILSAFE", "LINK_LOST", "VIDEO_STALE", "GESTURE", "FACE_FOLLOW", "SEARCH", "HOVER", "*")
+_MODES = MODES + ("*",)  # a transition's end: a mode of the vocabulary, or any
 
 
 class ProtocolError(UserError):

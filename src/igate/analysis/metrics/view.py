@@ -10,12 +10,13 @@ from typing import Any, Mapping
 import numpy as np
 
 from igate.errors import UserError
+from igate import vocab
 from igate.runlog import Run
 
-#: Mode names written by the arbiter (fixed).
-MODES = ("BATTERY_FAILSAFE", "LINK_LOST", "VIDEO_STALE", "GESTURE", "FACE_FOLLOW", "SEARCH", "HOVER")
-#: Gesture names (fixed).
-GESTURES = ("CENTER", "LEFT", "RIGHT", "UP", "DOWN", "FORWARD", "BACK", "none")
+#: Mode names written by the arbiter: the one vocabulary (igate.vocab).
+MODES = vocab.MODES
+#: Gesture names a decision row may carry: the seven commands and "none" (igate.vocab).
+GESTURES = vocab.GESTURES + (vocab.NONE,)
 
 TIME_COLUMN: dict[str, str] = {
     "telemetry": "t_rx",
