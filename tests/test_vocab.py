@@ -94,6 +94,22 @@ def test_one_range_check_one_error_type(bad) -> None:
         assert vocab.check_rc_axis("yaw", v) == v
 
 
+@pytest.mark.parametrize("bad", [101, -101, 150])
+def test_the_wire_uses_the_one_range_check(bad) -> None:
+    """The rc wire grammar, formatting and parsing, raises the one RC error type with the one
+    check's message (and stays a CommandRangeError, so the protocol's contract holds)."""
+    from igate.drone.protocol import CommandRangeError, format_command, parse_command
+
+    expected = f"rc: yaw must be an int in -100..100, got {bad}"
+    for call in (lambda: format_command("rc", 0, 0, 0, bad), lambda: parse_command(f"rc 0 0 0 {bad}")):
+        with pytest.raises(vocab.RcRangeError) as err:
+            call()
+        assert str(err.value) == expected and isinstance(err.value, CommandRangeError)
+    with pytest.raises(vocab.RcRangeError, match="yaw must be an int in -100..100"):
+        RcCommand(yaw=bad)  # the same words from the arbiter's command
+    assert parse_command("rc -100 0 0 100").args == (-100, 0, 0, 100)
+
+
 def test_paper_constants_have_no_class_defaults() -> None:
     """SchmittGate, FollowLaw and SearchSweep take their constants from the config only."""
     import inspect

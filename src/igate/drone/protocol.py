@@ -16,6 +16,10 @@ Contract
   Two subclasses let the emulator answer like the drone:
   :class:`UnknownCommandError` (no such command / wrong arity / bad token)
   and :class:`CommandRangeError` (well-formed but a number out of range).
+  An ``rc`` value out of range is checked by the one RC range check
+  (:func:`igate.vocab.check_rc_axis`) and raises :class:`RcWireRangeError`, which
+  is both a :class:`CommandRangeError` and the one RC error type,
+  :class:`igate.vocab.RcRangeError`.
 * ``format_state`` writes exactly the real drone's text: ``%d`` for ints,
   ``%.2f`` for ``baro`` and ``agx/agy/agz``, ``;`` after every field and a
   trailing ``\\r\\n``.  ``parse_state(format_state(s, edu=...))`` returns
@@ -30,17 +34,19 @@ cm, angles deg, speeds cm/s; state ``tof``/``h`` cm, ``baro`` m (float),
 
 from __future__ import annotations
 
-from igate.vocab import RC_LIMIT
 import math
 import numbers
 import re
 from dataclasses import dataclass, field
 from typing import Any
 
+from igate.vocab import RC_AXES, RcRangeError, check_rc_axis
+
 __all__ = [
     "ProtocolError",
     "UnknownCommandError",
     "CommandRangeError",
+    "RcWireRangeError",
     "Command",
     "format_command",
     "parse_command",
@@ -75,6 +81,12 @@ class UnknownCommandError(ProtocolError):
 
 class CommandRangeError(ProtocolError):
     """A well-formed command with an argument outside the SDK's range."""
+
+
+class RcWireRangeError(CommandRangeError, RcRangeError):
+    """An ``rc`` value outside -100..100: the one RC error type (``igate.vocab.RcRangeError``),
+    raised on the wire as a :class:`CommandRangeError` so the grammar's contract holds (every
+    malformed command is a :class:`ProtocolError`; the emulator answers a range error like the drone)."""
 
 
 def _show(value: Any, limit: int = 80) -> str:
@@ -145,7 +157,27 @@ _DEG = _Int(1, 360, "angle (deg)")
 _XYZ = _Int(-500, 500, "coordinate (cm)")
 _GO_SPEED = _Int(10, 100, "speed (cm/s)")
 _CURVE_SPEED = _Int(10, 60, "speed (cm/s)")
-_RC = _Int(-RC_LIMIT, RC_LIMIT, "rc value")  # the wire text; RcCommand/RcSetpoint: igate.vocab.check_rc_axis
+
+
+@dataclass(frozen=True)
+class _RcAxis:
+    """One ``rc`` argument: an integer token (the grammar), then the one RC range check."""
+
+    axis: str  # roll / pitch / throttle / yaw: igate.vocab.RC_AXES
+
+    def check(self, cmd: str, value: Any) -> int:
+        if isinstance(value, str) and _INT_RE.match(value):
+            value = int(value)
+        # A float or bool is not an rc token (never truncated): a grammar error, as for any integer.
+        if isinstance(value, bool) or not isinstance(value, numbers.Integral):
+            raise UnknownCommandError(f"{cmd}: {self.axis} must be an integer token, got {_show(value)}")
+        try:
+            return check_rc_axis(self.axis, int(value), where=f"{cmd}: ")
+        except RcRangeError as exc:
+            raise RcWireRangeError(str(exc)) from None
+
+
+_RC_ARGS = tuple(_RcAxis(axis) for axis, *_ in RC_AXES)  # the SDK order: rc a b c d
 # Mission pads m1..m8; SDK 3.0 adds m-1 (nearest pad) and m-2 (the other camera).
 _MID = _Choice(tuple(f"m{i}" for i in range(1, 9)) + ("m-1", "m-2"), "mission pad")
 _PORT = _Int(1025, 65535, "port")
@@ -179,7 +211,7 @@ _GRAMMAR: dict[str, tuple[tuple[Any, ...], ...]] = {
     "jump": ((_XYZ, _XYZ, _XYZ, _GO_SPEED, _Int(0, 360, "yaw (deg)"), _MID, _MID),),
     # Set
     "speed": ((_Int(10, 100, "speed (cm/s)"),),),
-    "rc": ((_RC, _RC, _RC, _RC),),
+    "rc": (_RC_ARGS,),
     "wifi": ((_Word("ssid"), _Word("password")),),
     "ap": ((_Word("ssid"), _Word("password")),),
     "mon": (_NO_ARGS,),
