@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from typing import Any, Callable
 
 from igate.clock import Clock
+from igate.config import LinkConfig
 from igate.drone.protocol import TelloState
 
 log = logging.getLogger(__name__)
@@ -56,7 +57,7 @@ class LandingPolicy:
     emergency_max_height_cm: float
 
     @classmethod
-    def from_config(cls, link_cfg: Any) -> "LandingPolicy":
+    def from_config(cls, link_cfg: LinkConfig) -> "LandingPolicy":
         return cls(bound_s=link_cfg.land_retry_bound_s, retry_interval_s=link_cfg.land_retry_interval_s,
                    ground_settle_s=link_cfg.land_ground_settle_s,
                    emergency_max_height_cm=link_cfg.emergency_land_max_height_cm)

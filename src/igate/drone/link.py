@@ -58,6 +58,7 @@ is idempotent.  Nothing happens in ``__del__``.
 
 from __future__ import annotations
 
+from igate.config import Config
 from igate.errors import UserError
 
 import collections
@@ -329,7 +330,7 @@ class TelloLink:
         self.completed_by_evidence = 0
 
     @classmethod
-    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> "TelloLink":
+    def from_config(cls, cfg: Config, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> "TelloLink":
         """Build from the top-level ``Config`` (link section + control.rc_rate_hz)."""
         lc = cfg.link
         kw: dict[str, Any] = dict(

@@ -41,10 +41,10 @@ be fed two hands (issue 16 keeps one per track).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 
+from igate.config import GestureConfig
 from igate.errors import UserError
 from igate.gesture.features import digit_flexion_deg
 
@@ -84,7 +84,7 @@ class PoseThresholds:
             raise PoseError(f"pose enter_readings: expected an int >= 1, got {self.enter_readings!r}")
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "PoseThresholds":
+    def from_config(cls, cfg: GestureConfig) -> "PoseThresholds":
         """From a :class:`igate.config.GestureConfig`."""
         return cls(
             extended_max_deg=cfg.pose_extended_max_deg,
@@ -120,7 +120,7 @@ class PoseHysteresis:
         self._count = 0
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "PoseHysteresis":
+    def from_config(cls, cfg: GestureConfig) -> "PoseHysteresis":
         return cls(PoseThresholds.from_config(cfg))
 
     @property

@@ -34,10 +34,10 @@ neutral hand, 0.5 at a threshold.
 
 from __future__ import annotations
 
-from typing import Any
 
 import numpy as np
 
+from igate.config import GestureConfig
 from igate.gesture.labels import NONE, OTHER
 from igate.gesture.pose import NO_POSE, PALM, POINTING, PoseHysteresis, PoseThresholds
 from igate.gesture.prediction import GesturePrediction
@@ -87,15 +87,15 @@ class RuleClassifier:
         self.default_image_wh_px = default_image_wh_px
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "RuleClassifier":
+    def from_config(cls, cfg: GestureConfig) -> "RuleClassifier":
         """From a :class:`igate.config.GestureConfig`."""
         return cls(
             alpha=cfg.ema_alpha,
             theta_dir=cfg.theta_dir,
             theta_scale=cfg.theta_scale,
             divide_by_dt=cfg.scale_divide_by_dt,
-            ref_dt_s=getattr(cfg, "scale_ref_dt_s", 0.0667),
-            intent=getattr(cfg, "rule_intent", True),
+            ref_dt_s=cfg.scale_ref_dt_s,
+            intent=cfg.rule_intent,
             pose=PoseHysteresis(PoseThresholds.from_config(cfg)),
         )
 

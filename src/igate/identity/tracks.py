@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 from typing import Any, Iterable
 
+from igate.config import Config
 from igate.identity.gate import R_OPEN, SchmittGate, ScoredCrop
 
 __all__ = [
@@ -125,7 +126,7 @@ class TrackIdentity:
         self._operator: int | None = None
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "TrackIdentity":
+    def from_config(cls, cfg: Config) -> "TrackIdentity":
         """From a :class:`igate.config.Config` (identity thresholds of the selected embedder + tracking)."""
         tau_on, tau_off = cfg.identity.thresholds()
         return cls(tau_on=tau_on, tau_off=tau_off, k=cfg.identity.k, max_crop_age_s=cfg.identity.max_crop_age_s,

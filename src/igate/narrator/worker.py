@@ -38,6 +38,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from igate.clock import SYSTEM_CLOCK, Clock
+from igate.config import Config
 from igate.narrator.backend import Deadline, NarratorBackend, TemplateBackend, make_backend
 from igate.narrator.errors import BackendError, BackendTimeout, FactsError, NarratorError
 from igate.narrator.facts import DecisionFacts
@@ -135,16 +136,16 @@ class Narrator:
             self.start()
 
     @classmethod
-    def from_config(cls, cfg: Any, *, sink: Sink, clock: Clock = SYSTEM_CLOCK, **kw: Any) -> "Narrator":
-        """From a :class:`igate.config.Config` or its ``NarratorConfig`` section."""
-        n = getattr(cfg, "narrator", cfg)
+    def from_config(cls, cfg: Config, *, sink: Sink, clock: Clock = SYSTEM_CLOCK, **kw: Any) -> "Narrator":
+        """From a :class:`igate.config.Config` (its ``narrator`` section)."""
+        n = cfg.narrator
         backend = make_backend(
             n.backend, n_threads=n.n_threads, model_sha256=n.model_sha256, openai_model=n.openai_model
         )
         return cls(
             sink=sink, backend=backend, clock=clock, queue_size=n.queue_size,
             deadline_s=n.deadline_s, max_tokens=n.max_tokens,
-            constrained=getattr(n, "constrained", True), **kw,
+            constrained=n.constrained, **kw,
         )
 
     # ------------------------------------------------------------------ control side

@@ -30,10 +30,11 @@ Rejected detections are counted per reason (``frames.faces_rejected`` in the run
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 
+from igate.config import PerceptionConfig
 from igate.perception.types import FaceDetection, HandReading
 
 ON_HAND = "on_hand"
@@ -48,7 +49,7 @@ class FaceFilterParams:
     max_nose_eye_ratio: float = 1.6
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "FaceFilterParams":
+    def from_config(cls, cfg: PerceptionConfig) -> "FaceFilterParams":
         """From a :class:`igate.config.PerceptionConfig`."""
         return cls(max_hand_age_s=cfg.face_on_hand_max_age_s, min_eye_frac=cfg.face_min_eye_dist_frac,
                    max_eye_frac=cfg.face_max_eye_dist_frac, max_nose_eye_ratio=cfg.face_max_nose_eye_ratio)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from igate.config import PerceptionConfig
 from igate.perception._mp import PerceptionError, frame_rgb, solutions
 from igate.perception.types import FaceDetection, Frame
 
@@ -34,7 +35,7 @@ class FaceDetector:
         self._lock = threading.Lock()
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "FaceDetector":
+    def from_config(cls, cfg: PerceptionConfig) -> "FaceDetector":
         """From a :class:`igate.config.PerceptionConfig`."""
         return cls(model_selection=cfg.face_model_selection, min_detection_confidence=cfg.min_face_detection_confidence)
 

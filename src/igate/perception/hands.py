@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from igate.config import PerceptionConfig
 from igate.perception._mp import PerceptionError, frame_rgb, solutions
 from igate.perception.types import Frame, HandReading
 
@@ -102,7 +103,7 @@ class HandDetector:
         self.resets = 0
 
     @classmethod
-    def from_config(cls, cfg: Any) -> "HandDetector":
+    def from_config(cls, cfg: PerceptionConfig) -> "HandDetector":
         """From a :class:`igate.config.PerceptionConfig`."""
         return cls(
             max_num_hands=cfg.max_num_hands,

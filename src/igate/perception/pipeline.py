@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Callable
 
+from igate.config import PerceptionConfig
 from igate.perception.faces import FaceDetector
 from igate.perception.hands import HandDetector
 from igate.perception.types import FaceDetection, Frame, HandReading, StageResult
@@ -77,14 +78,14 @@ class Perception:
         self._index = 0
 
     @classmethod
-    def from_config(cls, cfg: Any, *, hands: bool = True, faces: bool = True) -> "Perception":
+    def from_config(cls, cfg: PerceptionConfig, *, hands: bool = True, faces: bool = True) -> "Perception":
         """Build both detectors from a :class:`igate.config.PerceptionConfig`."""
         return cls(
             hands=HandDetector.from_config(cfg) if hands else None,
             faces=FaceDetector.from_config(cfg) if faces else None,
             hands_every_n=cfg.hands_every_n,
             faces_every_n=cfg.faces_every_n,
-            faces_phase=getattr(cfg, "faces_phase", None),
+            faces_phase=cfg.faces_phase,
         )
 
     @property

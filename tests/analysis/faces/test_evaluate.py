@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from igate.config import IdentityConfig
+from igate.config import Config, IdentityConfig
 from igate.analysis.faces.calibrate import calibrate_tau_on
 from igate.identity.embedder import EmbedderSpec
 from igate.analysis.faces.evaluate import (
@@ -100,7 +100,7 @@ def test_real_evaluation_in_process_with_cache(shared_data, tmp_path):
     """Video positives (every 16th frame; enrolled on the head) vs 10 HaGRID photos."""
     video = shared_data / "videos" / "gesture_recognizer_test_video.mp4"
     hagrid = shared_data / "images" / "hagrid_sample" / "call"
-    cfg = IdentityConfig(enrol_n=5)
+    cfg = Config(identity=IdentityConfig(enrol_n=5))
     cache = tmp_path / "cache"
     rep = evaluate_faces(video, hagrid, cfg=cfg, cache_dir=cache, workers=1, frame_step=16, progress=False)
     assert rep.cache == {"cached": 0, "computed": 13 + 10}
@@ -126,7 +126,7 @@ def test_real_evaluation_in_process_with_cache(shared_data, tmp_path):
 def test_real_evaluation_with_two_worker_processes(shared_data, tmp_path):
     video = shared_data / "videos" / "gesture_recognizer_test_video.mp4"
     neg = [shared_data / "images" / "hagrid_sample", shared_data / "images" / "mediapipe_samples"]
-    rep = evaluate_faces(video, neg, cfg=IdentityConfig(), cache_dir=tmp_path, workers=2, frame_step=4, progress=False)
+    rep = evaluate_faces(video, neg, cfg=Config(), cache_dir=tmp_path, workers=2, frame_step=4, progress=False)
     assert rep.cache["computed"] == rep.counts["genuine_probes"] + rep.n_enrol + rep.counts["impostor_probes"]
     assert rep.n_enrol == 20 and rep.counts["impostor_scored"] >= 18
     assert rep.at_deployed["fmr"]["k"] == 0 and rep.hysteresis["impostor_frames_authorized"]["gate"]["k"] == 0

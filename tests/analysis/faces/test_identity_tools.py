@@ -38,6 +38,24 @@ def test_too_few_positives_fail_before_embedding_and_name_the_fixes(shared_data,
     assert "10 image(s)" in msg and "--enrol-from" in msg and "identity.enrol_n" in msg and "--leave-one-out" in msg
 
 
+def test_the_evaluations_take_the_typed_config(shared_data, tmp_path, no_embedding) -> None:
+    """evaluate_faces, calibrate_gate and leave_one_out take a Config (or None: the paper's
+    defaults); a section passed in its place is named at once, before any embedding."""
+    from igate.analysis.faces.calibrate import calibrate_gate
+
+    call = shared_data / "images" / "hagrid_sample" / "call"
+    for run in (lambda c: evaluate_faces(call, call, cfg=c), lambda c: calibrate_gate(call, call, cfg=c),
+                lambda c: leave_one_out(tmp_path, cfg=c)):
+        with pytest.raises(TypeError, match="cfg must be an igate.config.Config .*got IdentityConfig"):
+            run(IdentityConfig())
+    # the Config's identity section is what is read: the default enrol_n (20) wants more than
+    # the 10 images, enrol_n=5 passes the check and reaches the embedding
+    with pytest.raises(EvaluationError, match="identity.enrol_n"):
+        evaluate_faces(call, call, cfg=None)
+    with pytest.raises(AssertionError, match="embedding started"):
+        evaluate_faces(call, call, cfg=Config(identity=IdentityConfig(enrol_n=5)))
+
+
 def test_positives_that_are_enrolment_images_are_refused(shared_data, tmp_path, no_embedding) -> None:
     g = shared_data / "images" / "google_samples"
     copy = tmp_path / "renamed.jpg"  # the same image under another name: caught by content

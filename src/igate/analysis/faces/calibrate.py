@@ -20,7 +20,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.analysis.faces.evaluate import EvaluationError, evaluate_faces
+from igate.analysis.faces.evaluate import EvaluationError, config_of, evaluate_faces
+from igate.config import Config
 
 
 @dataclass(frozen=True)
@@ -96,7 +97,7 @@ def calibrate_gate(
     impostors: str | Path | Sequence[str | Path],
     *,
     target_fmr: float = 1e-3,
-    cfg: Any = None,
+    cfg: Config | None = None,
     cache_dir: str | Path | None = None,
     workers: int | None = None,
     frame_step: int = 1,
@@ -110,14 +111,12 @@ def calibrate_gate(
 
     With ``sweep`` (and optionally ``background``) the report also carries the
     envelope and the standoff calibration (:mod:`igate.analysis.faces.sweep`) at the current
-    thresholds and ``control.follow_target_area_frac`` (``cfg`` a whole Config)."""
-    from igate.config import IdentityConfig
-
-    ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
+    thresholds and ``control.follow_target_area_frac``."""
+    cfg = config_of(cfg, "calibrate_gate")
     report = evaluate_faces(
-        operator, impostors, cfg=cfg if cfg is not None else ident, cache_dir=cache_dir, workers=workers,
+        operator, impostors, cfg=cfg, cache_dir=cache_dir, workers=workers,
         frame_step=frame_step, progress=progress, sweep=sweep, background=background, enrol_source=enrol_source,
     )
-    tau_on, tau_off = ident.thresholds()
+    tau_on, tau_off = cfg.identity.thresholds()
     cal = calibrate_tau_on(report.genuine, report.impostor, target_fmr=target_fmr, gap=tau_on - tau_off)
     return cal, report

@@ -48,11 +48,12 @@ import os
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
 from igate.analysis.faces.cache import CachedFaces, EmbeddingCache, file_sha256
+from igate.config import Config
 from igate.identity.embedder import EmbedderSpec, IdentityError
 from igate.identity.enrol import Template
 from igate.identity.gate import SchmittGate, ScoredCrop
@@ -607,12 +608,22 @@ def evaluate_scores(
     )
 
 
+def config_of(cfg: Config | None, where: str) -> Config:
+    """``cfg``, or the paper's defaults for None; anything else (a section such as an
+    IdentityConfig) is a caller's mistake, named here rather than as an AttributeError later."""
+    if cfg is None:
+        return Config()
+    if not isinstance(cfg, Config):
+        raise TypeError(f"{where}: cfg must be an igate.config.Config (or None), got {type(cfg).__name__}")
+    return cfg
+
+
 def evaluate_faces(
     positives: str | Path | Sequence[str | Path],
     negatives: str | Path | Sequence[str | Path],
     *,
     enrol_source: str | Path | Sequence[str | Path] | None = None,
-    cfg: Any = None,
+    cfg: Config | None = None,
     cache_dir: str | Path | None = None,
     workers: int | None = None,
     frame_step: int = 1,
@@ -629,15 +640,13 @@ def evaluate_faces(
 ) -> FaceEvalReport:
     """Evaluate the configured embedder on operator positives vs impostor negatives.
 
-    ``cfg``: an IdentityConfig or a whole Config (the sweep's rho* comes from its
+    ``cfg``: the Config (``identity``; the sweep's rho* comes from its
     ``control.follow_target_area_frac``); default: the paper's defaults (dlib).
     ``background``/``sweep``/``runs``/``subjects``: the optional sections of the module
     docstring.
     """
-    from igate.config import ControlConfig, IdentityConfig
-
-    ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
-    control = getattr(cfg, "control", None) or ControlConfig()
+    cfg = config_of(cfg, "evaluate_faces")
+    ident, control = cfg.identity, cfg.control
     spec = EmbedderSpec.from_config(ident)
     tau_on, tau_off = ident.thresholds()
     n_workers = workers if workers is not None else max(1, min(2, os.cpu_count() or 1))

@@ -21,18 +21,18 @@ from typing import Any
 
 from igate.analysis.faces.evaluate import (
     EvaluationError, FaceEvalReport, Item, embedder_id_of, image_key, acceptable_for_enrolment, collect_items,
-    embed_items, evaluate_scores, probe_score, template_of,
+    embed_items, evaluate_scores, probe_score, template_of, config_of,
 )
+from igate.config import Config
 
 
-def leave_one_out(root: str | Path, *, cfg: Any = None, cache_dir: str | Path | None = None,
+def leave_one_out(root: str | Path, *, cfg: Config | None = None, cache_dir: str | Path | None = None,
                   workers: int | None = None, progress: bool = True) -> FaceEvalReport:
     import os
 
-    from igate.config import IdentityConfig
     from igate.identity.embedder import EmbedderSpec
 
-    ident = getattr(cfg, "identity", cfg) if cfg is not None else IdentityConfig()
+    ident = config_of(cfg, "leave_one_out").identity
     root = Path(root)
     if not root.is_dir():
         raise EvaluationError(f"--leave-one-out {str(root)!r}: expected a folder of identity folders")
