@@ -294,8 +294,8 @@ class LinkConfig:
     # Landing on an interrupt / at shutdown (igate.drone.landing, issue 18.1): a takeoff in
     # progress (~2.7 s on the emulator, up to ~6 s on a Tello) refuses 'land', so it is
     # retried; 30 s covers a full takeoff plus a 0.8 m descent at 0.5 m/s with room for loss.
-    land_retry_bound_s: float = _f(30.0, float, "interrupt/shutdown landing: retry land for at most this long", lo=0.0, lo_open=True)
-    land_retry_interval_s: float = _f(0.5, float, "interrupt/shutdown landing: wait between refused land attempts", lo=0.0, lo_open=True)
+    land_retry_bound_s: float = _f(30.0, float, "every landing (failsafe, interrupt, shutdown): retry land for at most this long", lo=0.0, lo_open=True)
+    land_retry_interval_s: float = _f(0.5, float, "every landing (failsafe, interrupt, shutdown): wait between refused land attempts", lo=0.0, lo_open=True)
     # > 1 s: the Tello's motor time counts whole seconds, so running motors change it within any longer window.
     land_ground_settle_s: float = _f(1.5, float, "telemetry on the ground with motor time unchanged this long = landed", lo=1.0, lo_open=True)
     # emergency (motors off) is a landing only this close to the ground: a 20 cm drop on the skids.

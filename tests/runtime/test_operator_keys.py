@@ -5,7 +5,6 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-import pytest
 
 from igate.clock import FakeClock
 from igate.config import load_config
@@ -30,6 +29,15 @@ class StandInLink:
         self.link_rehandshakes = 0
         self.command_tap = None
         self.state = None  # a _Telemetry (set by _session)
+
+    connected = True
+    takeoff_timeout_s = 20.0
+    last_motion = None
+
+    def send_command(self, name: str, *args, timeout_s: float | None = None):
+        """Only ``land`` (a failsafe landing sends it through the link's one command path)."""
+        assert name == "land", name
+        self.land()
 
     def land(self) -> None:
         self.calls.append("land")

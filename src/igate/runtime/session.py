@@ -16,8 +16,10 @@ Contract (issue 6):
   arbiter's GESTURE command is non-zero only when a_t = 1 on that tick.  Hover lock
   sits at the transmit boundary (the sender's suppressor) and nothing upstream
   reads it.  A landing decision (battery failsafe, link lost) lands at once on a
-  separate thread so the loop keeps logging; after a failsafe landing nothing in
-  this session takes off again.
+  separate thread so the loop keeps logging, ``land`` retried until acknowledged or
+  telemetry shows the ground (``igate.drone.landing.land_until_down``, bounded by
+  ``link.land_retry_bound_s``); after a failsafe landing nothing in this session
+  takes off again.
 
 Every consumed frame writes a ``frames`` row and a ``decisions`` row; every
 arbiter tick without a frame writes a ``decisions`` row; every RC transmission
@@ -44,6 +46,7 @@ from igate.clock import Clock
 from igate.config import Config
 from igate.control.arbiter import ArbiterState, Decision
 from igate.drone.drivers import DrivenRcSink, Link, RcSink
+from igate.drone.landing import GROUND, NO_LINK, LandingOutcome, LandingPolicy, land_until_down
 from igate.drone.rc import RcSendRecord
 from igate.frames import FrameRead, FrameSource
 from igate.gesture.labels import NONE as NO_GESTURE
@@ -182,6 +185,8 @@ class FlightSession:
         self._last_telemetry_t: float | None = None
         self._landing_thread: threading.Thread | None = None
         self._landed_after_failsafe = False
+        # The outcome of the last failsafe landing (igate.drone.landing.LandingOutcome), once done.
+        self.failsafe_landing: LandingOutcome | None = None
         self._stop = threading.Event()
         self._next_tick = clock.now() + self.period_s
         self._rc_deadline: float | None = None
@@ -316,19 +321,43 @@ class FlightSession:
             log.warning("narrator: observe failed: %s", e)
 
     def _land(self, decision: Decision, now: float) -> None:
+        """A landing decision (battery failsafe, link lost): land on a thread, retried.
+
+        The one landing rule (:func:`igate.drone.landing.land_until_down`, as at an
+        interrupt or shutdown): ``land`` is retried until acknowledged or telemetry shows
+        the ground, for at most ``link.land_retry_bound_s`` (a lost or refused reply —
+        a takeoff still in progress refuses ``land`` — no longer ends the landing).
+        ``watch_first`` is False: a failsafe sends ``land`` at once rather than first
+        watching ~2.5 s of telemetry; on the ground the ``land`` is refused and the
+        telemetry proves the ground.
+        """
         link = self.link
         if self._landing_thread is not None or link is None:
             return
         self.run.write("events", {"t": now, "kind": "failsafe_land", "detail": f"{decision.mode}: {decision.reason_code}"})
         self.counters.landings += 1
+        policy = LandingPolicy.from_config(self.cfg.link)
+        why = str(decision.mode)
+
+        def event(kind: str, detail: str) -> None:
+            self.run.write("events", {"t": self.clock.now(), "kind": kind, "detail": f"{why}: {detail}"})
 
         def land() -> None:
             try:
-                link.land()
-                self.run.write("events", {"t": self.clock.now(), "kind": "landed", "detail": str(decision.mode)})
-            except Exception as e:
+                out = land_until_down(link, policy=policy, clock=self.clock, watch_first=False, event=event)
+                self.failsafe_landing = out
+                if out.outcome == GROUND:  # land_until_down writes the other outcomes' events
+                    event("landed", out.detail)
+                elif out.outcome == NO_LINK and out.attempts == 0:
+                    event("error", f"land not sent: {out.detail}")
+                if not out.landed:
+                    log.error("failsafe landing %s after %d attempt(s): %s", out.outcome, out.attempts, out.detail)
+            except Exception as e:  # land_until_down never raises for the link; the record may
                 log.error("failsafe land failed: %s", e)
-                self.run.write("events", {"t": self.clock.now(), "kind": "error", "detail": f"land failed: {e}"})
+                try:
+                    self.run.write("events", {"t": self.clock.now(), "kind": "error", "detail": f"land failed: {e}"})
+                except Exception:
+                    pass
             self._landed_after_failsafe = True
 
         self._landing_thread = threading.Thread(target=land, name="igate-failsafe-land", daemon=True)
