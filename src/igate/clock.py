@@ -8,7 +8,9 @@ time (``time.time()``) is never used for deadlines; it only appears in run
 directory names and manifests.
 
 Everything that waits takes a ``Clock`` and calls ``clock.sleep()`` so a
-``FakeClock`` lets tests advance time instantly and deterministically.
+``FakeClock`` advances time instantly and deterministically: the product's
+deterministic runs (``igate replay`` on the logged times, ``igate fly --camera FILE``
+on the file's timestamps, the demo's scene steps) as well as the tests.
 """
 
 from __future__ import annotations
@@ -51,7 +53,7 @@ class SystemClock:
 
 
 class FakeClock:
-    """A manually advanced clock for tests.
+    """A manually advanced clock: deterministic replays and file runs, and tests.
 
     ``sleep`` advances time instead of blocking, so code under test that paces
     itself with ``clock.sleep`` runs instantly.  ``advance`` moves time forward
