@@ -4,11 +4,11 @@ import threading
 
 import pytest
 
-from igate.clock import Clock, FakeClock, SystemClock, ScaledClock, is_real_time, real_seconds
+from igate.clock import Clock, ManualClock, SystemClock, ScaledClock, is_real_time, real_seconds
 
 
-def test_fake_clock_advances_and_sleep_is_instant() -> None:
-    c = FakeClock(start_s=5.0)
+def test_manual_clock_advances_and_sleep_is_instant() -> None:
+    c = ManualClock(start_s=5.0)
     assert isinstance(c, Clock)
     assert c.now() == 5.0
     c.sleep(0.25)
@@ -21,8 +21,8 @@ def test_fake_clock_advances_and_sleep_is_instant() -> None:
         c.set(1.0)
 
 
-def test_fake_clock_is_thread_safe() -> None:
-    c = FakeClock(start_s=0.0)
+def test_manual_clock_is_thread_safe() -> None:
+    c = ManualClock(start_s=0.0)
 
     def work() -> None:
         for _ in range(1000):
@@ -85,5 +85,5 @@ def test_scaled_clock_refuses_speeds_outside_its_range(bad: float) -> None:
 
 def test_real_seconds_and_is_real_time_for_the_other_clocks() -> None:
     assert real_seconds(SystemClock(), 0.25) == 0.25
-    assert real_seconds(FakeClock(), 0.25) == 0.25
-    assert is_real_time(SystemClock()) and not is_real_time(FakeClock())
+    assert real_seconds(ManualClock(), 0.25) == 0.25
+    assert is_real_time(SystemClock()) and not is_real_time(ManualClock())

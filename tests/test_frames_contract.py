@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from igate.clock import SYSTEM_CLOCK, FakeClock
+from igate.clock import SYSTEM_CLOCK, ManualClock
 from igate.frames import Frame, FrameRead, FrameSource, ScriptedFrameSource
 
 VIDEO = ("videos", "gesture_recognizer_test_video.mp4")
@@ -42,7 +42,7 @@ def _source(kind: str, shared_data: Path) -> Iterator[tuple[FrameSource, bool]]:
     elif kind == "file":
         from igate.camera.file import VideoFileSource
 
-        yield VideoFileSource(shared_data.joinpath(*VIDEO), clock=FakeClock(start_s=0.0)), True
+        yield VideoFileSource(shared_data.joinpath(*VIDEO), clock=ManualClock(start_s=0.0)), True
     elif kind == "file-realtime":
         from igate.camera.file import VideoFileSource
 
@@ -122,12 +122,12 @@ def test_the_driver_protocols_hold_for_the_real_classes() -> None:
     link = TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", rc_sender="thread")
     assert isinstance(link, Link)
     assert isinstance(link.rc, RcSink)
-    assert isinstance(RcSender(lambda text: None, clock=FakeClock()), RcSink)
+    assert isinstance(RcSender(lambda text: None, clock=ManualClock()), RcSink)
     assert isinstance(ProcessRcSender(lambda: None, ("127.0.0.2", 8889), clock=SYSTEM_CLOCK), RcSink)
     rx = VideoReceiver(local_ip="127.0.0.1", port=_free_port(), clock=SYSTEM_CLOCK, source_ip="127.0.0.2")
     assert isinstance(rx, VideoSource)
     seen = []
-    sender = RcSender(lambda text: None, clock=FakeClock(start_s=0.0))
+    sender = RcSender(lambda text: None, clock=ManualClock(start_s=0.0))
     sender.on_record = seen.append  # the public hook (was rc._on_record)
     sender.set_setpoint(roll=1, pitch=2, throttle=3, yaw=4, t_setpoint=0.0)
     sender.tick(0.0)

@@ -8,7 +8,7 @@ time (``time.time()``) is never used for deadlines; it only appears in run
 directory names and manifests.
 
 Everything that waits takes a ``Clock`` and calls ``clock.sleep()`` so a
-``FakeClock`` advances time instantly and deterministically: the product's
+``ManualClock`` advances time instantly and deterministically: the product's
 deterministic runs (``igate replay`` on the logged times, ``igate fly --camera FILE``
 on the file's timestamps, the demo's scene steps) as well as the tests.
 """
@@ -29,7 +29,7 @@ class Clock(Protocol):
         ...
 
     def sleep(self, duration_s: float) -> None:
-        """Block (or, for a fake clock, advance) for ``duration_s`` seconds."""
+        """Block (or, for a manual clock, advance) for ``duration_s`` seconds."""
         ...
 
 
@@ -52,7 +52,7 @@ class SystemClock:
         return "SystemClock()"
 
 
-class FakeClock:
+class ManualClock:
     """A manually advanced clock: deterministic replays and file runs, and tests.
 
     ``sleep`` advances time instead of blocking, so code under test that paces
@@ -72,7 +72,7 @@ class FakeClock:
 
     def advance(self, duration_s: float) -> float:
         if duration_s < 0:
-            raise ValueError(f"FakeClock.advance: duration_s must be >= 0, got {duration_s}")
+            raise ValueError(f"ManualClock.advance: duration_s must be >= 0, got {duration_s}")
         with self._cond:
             self._t += duration_s
             self._cond.notify_all()
@@ -81,7 +81,7 @@ class FakeClock:
     def set(self, t_s: float) -> None:
         with self._cond:
             if t_s < self._t:
-                raise ValueError(f"FakeClock.set: time may not go backwards ({t_s} < {self._t})")
+                raise ValueError(f"ManualClock.set: time may not go backwards ({t_s} < {self._t})")
             self._t = float(t_s)
             self._cond.notify_all()
 
@@ -90,7 +90,7 @@ class FakeClock:
             self.advance(duration_s)
 
     def __repr__(self) -> str:
-        return f"FakeClock(t={self.now():.6f})"
+        return f"ManualClock(t={self.now():.6f})"
 
 
 SYSTEM_CLOCK = SystemClock()
@@ -158,7 +158,7 @@ def real_seconds(clock: Clock, duration_s: float) -> float:
 
 def is_real_time(clock: Clock) -> bool:
     """True when ``clock`` follows real time (possibly scaled), so blocking primitives
-    (``Event.wait``) can stand in for ``clock.sleep``; False for a FakeClock."""
+    (``Event.wait``) can stand in for ``clock.sleep``; False for a ManualClock."""
     return isinstance(clock, (SystemClock, ScaledClock))
 
 
@@ -167,7 +167,7 @@ def clock_spec(clock: Clock) -> tuple:
 
     CLOCK_MONOTONIC is shared by the processes of one host, so a SystemClock is the
     same clock everywhere and a ScaledClock is rebuilt with the parent's origin and
-    speed.  A FakeClock cannot cross a process boundary.
+    speed.  A ManualClock cannot cross a process boundary.
     """
     if isinstance(clock, ScaledClock):
         return ("scaled", clock.speed, clock.origin_real)

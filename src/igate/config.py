@@ -274,7 +274,7 @@ class LinkConfig:
     # from sendto(); with the pipeline running, sends waited up to a 5 ms switch
     # interval for it (p99 jitter 4.5-5.8 ms, single sends 20 ms late, bench/e2e.py).
     # 'process' (igate/drone/rc_process.py) has its own GIL.  Real-time clocks only;
-    # a FakeClock keeps the thread.
+    # a ManualClock keeps the thread.
     rc_sender: str = _f("process", str, "where the 10 Hz RC sender runs (process | thread)",
                         choices=("process", "thread"))
     # Issue 18 item 2: a hung host (SIGSTOP, deadlock) must not keep the aircraft hovering

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from igate.camera.file import VideoFileError, VideoFileSource, iter_video_frames
-from igate.clock import FakeClock, SystemClock
+from igate.clock import ManualClock, SystemClock
 
 
 def _video(shared_data: Path) -> Path:
@@ -15,7 +15,7 @@ def _video(shared_data: Path) -> Path:
 
 
 def test_deterministic_replay_returns_every_frame_once(shared_data: Path) -> None:
-    clock = FakeClock(start_s=100.0)
+    clock = ManualClock(start_s=100.0)
     src = VideoFileSource(_video(shared_data), clock=clock)
     src.start()
     seqs, t_rx, polls = [], [], 0
@@ -31,13 +31,13 @@ def test_deterministic_replay_returns_every_frame_once(shared_data: Path) -> Non
             last = r.frame.seq
     src.close()
     assert seqs == list(range(1, 196))  # 195 frames, none lost, none repeated
-    # 25 fps: the fake clock ends at 194/25 s after the start
+    # 25 fps: the manual clock ends at 194/25 s after the start
     assert clock.now() == pytest.approx(100.0 + 194 / 25, abs=1e-6)
     assert all(b > a for a, b in zip(t_rx, t_rx[1:]))
 
 
 def test_waits_shorter_than_frame_spacing_advance_the_clock(shared_data: Path) -> None:
-    clock = FakeClock(start_s=0.0)
+    clock = ManualClock(start_s=0.0)
     src = VideoFileSource(_video(shared_data), clock=clock)
     src.start()
     first = src.get(timeout_s=0.0)
@@ -50,8 +50,8 @@ def test_waits_shorter_than_frame_spacing_advance_the_clock(shared_data: Path) -
     assert clock.now() == pytest.approx(0.04)
 
 
-def test_deterministic_mode_needs_a_fake_clock(shared_data: Path) -> None:
-    with pytest.raises(ValueError, match="FakeClock"):
+def test_deterministic_mode_needs_a_manual_clock(shared_data: Path) -> None:
+    with pytest.raises(ValueError, match="ManualClock"):
         VideoFileSource(_video(shared_data), clock=SystemClock())
 
 

@@ -1,4 +1,4 @@
-"""A scripted world for driving the arbiter on a FakeClock (tests only).
+"""A scripted world for driving the arbiter on a ManualClock (tests only).
 
 The world holds what is physically in view and which links deliver; each ``step``
 advances the clock, refreshes the "latest" values the way the fly loop would (only
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import ControlConfig
 from igate.control.arbiter import ArbiterState, Decision, arbitrate
 from igate.control.inputs import ArbiterInputs, FaceTarget
@@ -34,7 +34,7 @@ class Sim:
     start_s: float = 1000.0
 
     def __post_init__(self) -> None:
-        self.clock = FakeClock(self.start_s)
+        self.clock = ManualClock(self.start_s)
         self.world = World()
         self.state = ArbiterState.from_config(self.clock.now(), self.cfg, expect_telemetry=self.expect_telemetry)
         now = self.clock.now()

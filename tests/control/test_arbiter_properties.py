@@ -1,4 +1,4 @@
-"""Arbiter properties over generated worlds (Hypothesis, FakeClock).
+"""Arbiter properties over generated worlds (Hypothesis, ManualClock).
 
 Each example is a sequence of segments (what is in view, which links deliver, the
 battery) played at 10 Hz-ish ticks.  An independent oracle recomputes every mode's

@@ -1,4 +1,4 @@
-"""One test per arbiter rule, on scripted worlds over a FakeClock (10 Hz ticks)."""
+"""One test per arbiter rule, on scripted worlds over a ManualClock (10 Hz ticks)."""
 
 import math
 

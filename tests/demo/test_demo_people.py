@@ -1,6 +1,6 @@
 """The restaged demo scene, frame by frame, judged by the real detectors.
 
-``igate.demo.scene.step_frames`` runs the real demo script on a fake clock with the
+``igate.demo.scene.step_frames`` runs the real demo script on a manual clock with the
 aircraft pinned where the follow controller holds it and renders one frame per step
 with the emulator's own renderer (no UDP server, no H.264: ~2.5 s).  On those frames:
 

@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from igate.clock import SYSTEM_CLOCK, FakeClock
+from igate.clock import SYSTEM_CLOCK, ManualClock
 from igate.drone.landing import (
     ACKNOWLEDGED,
     EMERGENCY_LOW,
@@ -170,7 +170,7 @@ class _StuckLink:
 @pytest.mark.parametrize("h, outcome, emergencies", [(15, EMERGENCY_LOW, 1), (80, UNCONFIRMED, 0)])
 def test_the_bound_ends_it_and_emergency_is_not_a_landing_above_the_limit(h, outcome, emergencies) -> None:
     link = _StuckLink(h)
-    clock = FakeClock(start_s=0.0)  # sleep advances it: the 20 s bound passes instantly
+    clock = ManualClock(start_s=0.0)  # sleep advances it: the 20 s bound passes instantly
     out = land_until_down(link, policy=POLICY, clock=clock, watch_first=False)
     assert out.outcome == outcome
     assert link.emergencies == emergencies

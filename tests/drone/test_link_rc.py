@@ -1,10 +1,10 @@
-"""RC sender units on a FakeClock: rate, deadline pacing, TTL, suppression, pause."""
+"""RC sender units on a ManualClock: rate, deadline pacing, TTL, suppression, pause."""
 
 from __future__ import annotations
 
 import pytest
 
-from igate.clock import FakeClock, SystemClock
+from igate.clock import ManualClock, SystemClock
 from igate.config import load_config
 from igate.drone.rc import DeadlinePacer, RcError, RcSender, RcSetpoint
 
@@ -21,13 +21,13 @@ class Wire:
             self.clock.advance(self.cost_s)
 
 
-def make(clk: FakeClock, **kw):
+def make(clk: ManualClock, **kw):
     w = Wire(clk)
     return RcSender(w, clock=clk, **kw), w
 
 
 def test_ten_sends_per_simulated_second_for_a_minute():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, w = make(clk, rate_hz=10.0)
     s.run_until(60.0 - 1e-6)  # stop just before the boundary tick
     per_second = [sum(1 for t, _ in w.sent if k <= t < k + 1) for k in range(60)]
@@ -37,7 +37,7 @@ def test_ten_sends_per_simulated_second_for_a_minute():
 
 
 def test_slow_tick_borrows_from_the_next_without_drift():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     w = Wire(clk)
     s = RcSender(w, clock=clk, rate_hz=10.0)
     s.run_until(0.25)  # ticks at 0.0, 0.1, 0.2
@@ -64,7 +64,7 @@ def test_stall_longer_than_a_period_skips_instead_of_bursting():
 
 
 def test_fresh_setpoint_is_sent_and_recorded():
-    clk = FakeClock(10.0)
+    clk = ManualClock(10.0)
     s, w = make(clk)
     s.set_setpoint(roll=0, pitch=65, throttle=0, yaw=-13, t_setpoint=10.0)
     rec = s.tick(10.05)
@@ -74,7 +74,7 @@ def test_fresh_setpoint_is_sent_and_recorded():
 
 
 def test_ttl_zeroes_a_stale_setpoint():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, w = make(clk, rate_hz=10.0, ttl_s=0.25)  # off the 0.1 s grid: no float tie at the boundary
     s.set_setpoint(roll=10, pitch=20, throttle=30, yaw=40, t_setpoint=0.0)
     s.run_until(1.0 - 1e-6)  # the producer stalls after t=0
@@ -91,14 +91,14 @@ def test_ttl_zeroes_a_stale_setpoint():
 
 
 def test_future_stamped_setpoint_is_treated_as_expired():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, _ = make(clk)
     s.set_setpoint(roll=0, pitch=50, throttle=0, yaw=0, t_setpoint=5.0)  # clock bug upstream
     assert s.tick(0.0).sent == (0, 0, 0, 0)
 
 
 def test_suppression_zeroes_the_wire_but_not_the_record():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, w = make(clk)
     s.set_setpoint(roll=0, pitch=65, throttle=0, yaw=0, t_setpoint=0.0)
     s.suppress_transmit(True)
@@ -118,7 +118,7 @@ def test_suppression_zeroes_the_wire_but_not_the_record():
 
 
 def test_no_setpoint_sends_zeros_as_keepalive():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, w = make(clk)
     s.run_until(15.0 - 1e-6)
     assert len(w.sent) == 150 and {t for _, t in w.sent} == {"rc 0 0 0 0"}
@@ -126,7 +126,7 @@ def test_no_setpoint_sends_zeros_as_keepalive():
 
 
 def test_pause_sends_nothing_and_resume_continues():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, w = make(clk)
     s.pause()
     s.run_until(1.0 - 1e-6)
@@ -137,7 +137,7 @@ def test_pause_sends_nothing_and_resume_continues():
 
 
 def test_invalid_setpoints_raise_clear_errors():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     s, _ = make(clk)
     with pytest.raises(RcError, match="pitch must be an int in -100..100, got 101"):
         s.set_setpoint(roll=0, pitch=101, throttle=0, yaw=0, t_setpoint=0.0)
@@ -148,7 +148,7 @@ def test_invalid_setpoints_raise_clear_errors():
 
 
 def test_transmit_errors_are_counted_and_the_tick_still_recorded():
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
 
     def broken(text: str) -> None:
         raise OSError("network unreachable")
@@ -160,7 +160,7 @@ def test_transmit_errors_are_counted_and_the_tick_still_recorded():
 
 def test_from_config_takes_rate_and_ttl():
     cfg = load_config(overrides=["control.rc_rate_hz=20", "link.rc_ttl_s=0.5"])
-    s = RcSender.from_config(cfg, lambda t: None, clock=FakeClock())
+    s = RcSender.from_config(cfg, lambda t: None, clock=ManualClock())
     assert s.rate_hz == 20 and s.ttl_s == 0.5
 
 

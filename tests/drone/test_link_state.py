@@ -1,4 +1,4 @@
-"""State listener units (FakeClock, no sockets) plus one bounded loopback check."""
+"""State listener units (ManualClock, no sockets) plus one bounded loopback check."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import threading
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from igate.clock import FakeClock, SystemClock
+from igate.clock import ManualClock, SystemClock
 from igate.drone.protocol import TelloState, format_state
 from igate.drone.state import StateListener
 
@@ -22,7 +22,7 @@ def state(**kw) -> TelloState:
 
 
 def test_latest_and_age_follow_packets():
-    clk = FakeClock(10.0)
+    clk = ManualClock(10.0)
     sl = StateListener(local_ip="127.0.0.1", port=1, clock=clk, source_ip="127.0.0.2")
     assert sl.latest() is None and math.isinf(sl.age_s())
     sl.process(format_state(state(h=0)), 10.0, source_ip="127.0.0.2")
@@ -35,7 +35,7 @@ def test_latest_and_age_follow_packets():
 
 
 def test_malformed_packets_are_counted_not_raised():
-    sl = StateListener(local_ip="127.0.0.1", port=1, clock=FakeClock())
+    sl = StateListener(local_ip="127.0.0.1", port=1, clock=ManualClock())
     good = format_state(state(h=30))
     sl.process(good, 1.0)
     for bad in (b"", b"\xcc\x58\x00\x7c", b"pitch:0;roll:", b"mid:-1;x:0;" + b"garbage" * 10, b"h:abc;"):
@@ -45,7 +45,7 @@ def test_malformed_packets_are_counted_not_raised():
 
 
 def test_foreign_source_is_ignored():
-    sl = StateListener(local_ip="127.0.0.1", port=1, clock=FakeClock(), source_ip="192.168.10.1")
+    sl = StateListener(local_ip="127.0.0.1", port=1, clock=ManualClock(), source_ip="192.168.10.1")
     sl.process(format_state(state(h=99)), 1.0, source_ip="192.168.10.77")
     assert sl.latest() is None and sl.foreign_packets == 1
 
@@ -53,7 +53,7 @@ def test_foreign_source_is_ignored():
 @settings(max_examples=100, deadline=None)
 @given(st.binary(max_size=400))
 def test_any_bytes_never_crash(data):
-    sl = StateListener(local_ip="127.0.0.1", port=1, clock=FakeClock())
+    sl = StateListener(local_ip="127.0.0.1", port=1, clock=ManualClock())
     sl.process(data, 1.0)
     assert sl.packets + sl.parse_errors == 1
 

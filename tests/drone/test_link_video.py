@@ -1,6 +1,6 @@
 """Video path units: Annex-B reassembly, sync gate, decoding, latest-frame buffer, watchdog.
 
-Real H.264 (libx264 through PyAV), no sockets, FakeClock.
+Real H.264 (libx264 through PyAV), no sockets, ManualClock.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from drone_h264_helpers import encode_frames, frame_index_candidates, level, packetize, pad_to_multiple
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.drone.video import (
     NAL_IDR,
     NAL_PPS,
@@ -250,7 +250,7 @@ def _frame(seq: int, t_rx: float) -> Frame:
 
 
 def test_buffer_hands_out_the_newest_and_counts_overwrites():
-    clk = FakeClock(100.0)
+    clk = ManualClock(100.0)
     b = LatestFrameBuffer(clock=clk)
     assert b.get() is None
     b.put(_frame(1, 100.0))
@@ -272,7 +272,7 @@ def test_buffer_hands_out_the_newest_and_counts_overwrites():
 def test_buffer_wait_returns_when_a_frame_arrives():
     import threading
 
-    b = LatestFrameBuffer(clock=FakeClock())
+    b = LatestFrameBuffer(clock=ManualClock())
     threading.Timer(0.05, lambda: b.put(_frame(7, 1000.0))).start()
     got = b.get(newer_than_seq=0, timeout_s=5.0)
     assert got is not None and got.frame.seq == 7
@@ -281,7 +281,7 @@ def test_buffer_wait_returns_when_a_frame_arrives():
 # --------------------------------------------------------------------------- receiver + watchdog
 
 
-def _stream(vr: VideoReceiver, clk: FakeClock, aus_: list[bytes], fps: float = 30.0) -> None:
+def _stream(vr: VideoReceiver, clk: ManualClock, aus_: list[bytes], fps: float = 30.0) -> None:
     for au in aus_:
         for d in packetize(au):
             vr.process_datagram(d, clk.now(), source_ip="127.0.0.2")
@@ -292,7 +292,7 @@ def _stream(vr: VideoReceiver, clk: FakeClock, aus_: list[bytes], fps: float = 3
 
 
 def test_receiver_frames_have_increasing_seq_and_t_rx(aus):
-    clk = FakeClock(50.0)
+    clk = ManualClock(50.0)
     vr = VideoReceiver(local_ip="127.0.0.1", port=1, clock=clk, source_ip="127.0.0.2")
     vr.arm(clk.now())
     seqs, t_rxs = [], []
@@ -310,7 +310,7 @@ def test_receiver_frames_have_increasing_seq_and_t_rx(aus):
 
 
 def test_watchdog_reopens_after_stall_and_frames_resume(aus):
-    clk = FakeClock(50.0)
+    clk = ManualClock(50.0)
     stalls = []
     vr = VideoReceiver(local_ip="127.0.0.1", port=1, clock=clk, watchdog_s=2.0, on_stall=lambda: stalls.append(clk.now()))
     vr.arm(clk.now())
@@ -335,7 +335,7 @@ def test_watchdog_reopens_after_stall_and_frames_resume(aus):
 
 
 def test_watchdog_is_quiet_while_frames_flow(aus):
-    clk = FakeClock(0.0)
+    clk = ManualClock(0.0)
     vr = VideoReceiver(local_ip="127.0.0.1", port=1, clock=clk, watchdog_s=0.5)
     vr.arm(clk.now())
     _stream(vr, clk, aus)  # 25 frames at 30 fps = 0.83 s > watchdog_s

@@ -12,7 +12,7 @@ import socket
 import pytest
 
 from drone_stub import free_udp_port
-from igate.clock import SYSTEM_CLOCK, FakeClock, ScaledClock, clock_from_spec, clock_spec
+from igate.clock import SYSTEM_CLOCK, ManualClock, ScaledClock, clock_from_spec, clock_spec
 from igate.drone.link import TelloLink
 from igate.drone.video import VideoError, VideoReceiver
 from igate.drone.video_process import ProcessVideoReceiver
@@ -120,10 +120,10 @@ def test_clocks_cross_the_process_boundary_or_fall_back_to_the_thread():
     twin = clock_from_spec(clock_spec(sc))
     assert twin.speed == 2.0 and abs(twin.now() - sc.now()) < 0.05  # the same time base
     with pytest.raises(TypeError):
-        clock_spec(FakeClock())
-    # a FakeClock link keeps the in-process receiver even when 'process' is asked for
+        clock_spec(ManualClock())
+    # a ManualClock link keeps the in-process receiver even when 'process' is asked for
     link = TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", video_port=free_udp_port("127.0.0.1"),
-                     clock=FakeClock(), video_receiver="process")
+                     clock=ManualClock(), video_receiver="process")
     link._connected = True  # streamon without a drone: only the receiver choice is under test
     link.send_command = lambda *a, **k: "ok"
     link._with_evidence = lambda *a, **k: "ok"  # streamon completes by its reply or by video evidence

@@ -23,7 +23,7 @@ import time
 import pytest
 
 from drone_stub import free_udp_port
-from igate.clock import FakeClock, ScaledClock, clock_spec
+from igate.clock import ManualClock, ScaledClock, clock_spec
 from igate.config import Config
 from igate.drone.link import TelloLink
 from igate.drone.rc import RcSender
@@ -37,12 +37,12 @@ BOUND_S = 1.0  # link.rc_heartbeat_timeout_s (asserted below)
 
 def test_the_bound_is_in_config_with_a_documented_default():
     assert Config().link.rc_heartbeat_timeout_s == BOUND_S
-    link = TelloLink.from_config(Config(), clock=FakeClock())
+    link = TelloLink.from_config(Config(), clock=ManualClock())
     assert link.rc.heartbeat_timeout_s == BOUND_S
 
 
 def test_thread_sender_goes_silent_past_the_bound_and_resumes_on_the_next_heartbeat():
-    clock = FakeClock(start_s=100.0)
+    clock = ManualClock(start_s=100.0)
     sent: list[tuple[float, str]] = []
     changes: list[tuple[bool, float]] = []
     s = RcSender(lambda text: sent.append((clock.now(), text)), clock=clock, heartbeat_timeout_s=1.0,
@@ -64,7 +64,7 @@ def test_thread_sender_goes_silent_past_the_bound_and_resumes_on_the_next_heartb
 def test_the_rule_is_armed_by_the_first_heartbeat_not_by_start():
     """Connect and enrolment happen on the ground before the pipeline's first setpoint:
     zeros go on as before; takeoff ends with the link's own hover(), which arms the rule."""
-    clock = FakeClock(start_s=0.0)
+    clock = ManualClock(start_s=0.0)
     sent: list[str] = []
     s = RcSender(sent.append, clock=clock, heartbeat_timeout_s=1.0)
     s.run_until(5.0)

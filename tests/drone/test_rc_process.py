@@ -18,7 +18,7 @@ import time
 import pytest
 
 from drone_stub import free_udp_port
-from igate.clock import FakeClock, ScaledClock
+from igate.clock import ManualClock, ScaledClock
 from igate.drone.link import TelloLink
 from igate.drone.rc import RcSender
 from igate.drone.rc_process import _N_FIELDS, ProcessRcSender, _SharedState
@@ -246,12 +246,12 @@ def test_link_picks_the_process_sender_for_real_time_clocks_and_the_thread_other
     assert isinstance(TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", video_port=port).rc, ProcessRcSender)
     assert isinstance(TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", clock=ScaledClock(2.0)).rc,
                       ProcessRcSender)
-    assert type(TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", clock=FakeClock()).rc) is RcSender
+    assert type(TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", clock=ManualClock()).rc) is RcSender
     assert type(TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", rc_sender="thread").rc) is RcSender
     with pytest.raises(ValueError, match="rc_sender"):
         TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", rc_sender="fork")
     with pytest.raises(TypeError):
-        ProcessRcSender(lambda: None, ("127.0.0.1", 1), clock=FakeClock())
+        ProcessRcSender(lambda: None, ("127.0.0.1", 1), clock=ManualClock())
 
 
 @pytest.mark.parametrize("rc_sender", ["process", "thread"])

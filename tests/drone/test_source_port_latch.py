@@ -13,7 +13,7 @@ import time
 import pytest
 
 from drone_h264_helpers import encode_frames, packetize
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.drone.protocol import TelloState, format_state
 from igate.drone.state import StateListener
 from igate.drone.video import VideoReceiver
@@ -29,7 +29,7 @@ def _st(**kw) -> TelloState:
 
 
 def test_state_latches_the_first_port_drops_the_rest_and_relatches_when_asked():
-    sl = StateListener(local_ip="127.0.0.1", port=1, clock=FakeClock(), source_ip="192.168.10.1")
+    sl = StateListener(local_ip="127.0.0.1", port=1, clock=ManualClock(), source_ip="192.168.10.1")
     got = []
     sl.on_sample = got.append
     assert sl.process(format_state(_st(bat=90)), 1.0, source_ip="192.168.10.1", source_port=8889)
@@ -48,7 +48,7 @@ def test_state_latches_the_first_port_drops_the_rest_and_relatches_when_asked():
 
 def test_video_latches_at_streamon_and_relatches_only_at_a_watchdog_reconnect():
     aus = encode_frames(40)
-    clk = FakeClock(50.0)
+    clk = ManualClock(50.0)
     vr = VideoReceiver(local_ip="127.0.0.1", port=1, clock=clk, source_ip="127.0.0.2", watchdog_s=2.0)
     vr.arm(clk.now())
 

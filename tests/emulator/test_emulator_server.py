@@ -4,7 +4,7 @@ The emulator binds 127.0.0.2 (works on Linux loopback without setup) on an
 ephemeral command port; each test binds its own client sockets on 127.0.0.1
 port 0, so tests never collide.  Real-time waits are bounded and generous
 (a loaded 2-core machine); timing-sensitive behaviour is tested in manual
-mode on a FakeClock instead.
+mode on a ManualClock instead.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import time
 import av
 import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.drone.protocol import ProtocolError, parse_reply, parse_state
 from igate.emulator import Emulator, FaultConfig, Phase, read_counter
 from igate.emulator.encoder import NAL_IDR, NAL_PPS, NAL_SPS, TELLO_VIDEO_MTU, nal_type
@@ -226,12 +226,12 @@ def test_jsonl_log(client, tmp_path):
     assert all(r["source"].startswith("127.0.0.1:") for r in rows)
 
 
-# ----------------------------------------------------------------- manual mode (FakeClock)
+# ----------------------------------------------------------------- manual mode (ManualClock)
 
 
 @pytest.fixture
 def manual(client):
-    clock = FakeClock()
+    clock = ManualClock()
     emu = Emulator(ip=EMU_IP, command_port=0, clock=clock, autostep=False, **client.ports).start()
     client.emu_addr = emu.command_address
     yield emu
@@ -402,7 +402,7 @@ def test_reply_reordering_duplication_and_spurious_forced_stop(client):
 
 def test_scene_script_runs_per_frame(client):
     calls = []
-    clock = FakeClock()
+    clock = ManualClock()
     emu = Emulator(ip=EMU_IP, command_port=0, clock=clock, autostep=False, video_startup_s=0.0, **client.ports)
     board = emu.scene.billboards[0]
     y0 = board.center_m[1]
@@ -422,9 +422,9 @@ def test_scene_script_runs_per_frame(client):
     assert board.center_m[1] == pytest.approx(y0 + 0.5 * calls[-1])
 
 
-def test_fake_clock_requires_manual_mode():
+def test_manual_clock_requires_manual_mode():
     with pytest.raises(ValueError, match="autostep=False"):
-        Emulator(ip=EMU_IP, command_port=0, clock=FakeClock())
+        Emulator(ip=EMU_IP, command_port=0, clock=ManualClock())
 
 
 def test_run_emulator_foreground_runner(client):
@@ -453,7 +453,7 @@ def test_run_emulator_foreground_runner(client):
 def test_video_and_state_loss_are_deterministic_per_seed(client):
     runs = []
     for _ in range(2):
-        clock = FakeClock()
+        clock = ManualClock()
         faults = FaultConfig(seed=9, video_burst=0.03, video_burst_len=(3, 10), state_loss=0.3)
         with Emulator(ip=EMU_IP, command_port=0, clock=clock, autostep=False, video_startup_s=0.0,
                       faults=faults, **client.ports) as emu:

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.gesture.capture import CaptureError, capture_session, video_frames
 from igate.gesture.dataset import assemble_parts, load_session, parts_dir_for
 from igate.perception.hands import HandDetector
@@ -17,8 +17,8 @@ pytestmark = MEDIAPIPE_WARNINGS
 VIDEO = ("videos", "gesture_recognizer_test_video.mp4")
 
 
-def paced(clock: FakeClock, frames, *, period_s=0.04, fail_at=None):
-    """Advance the fake clock one frame period per frame (the video is 25 fps)."""
+def paced(clock: ManualClock, frames, *, period_s=0.04, fail_at=None):
+    """Advance the manual clock one frame period per frame (the video is 25 fps)."""
     for k, f in enumerate(frames):
         if fail_at is not None and k == fail_at:
             raise RuntimeError("simulated crash")
@@ -27,7 +27,7 @@ def paced(clock: FakeClock, frames, *, period_s=0.04, fail_at=None):
 
 
 def test_capture_records_and_counts_dropped_frames(tmp_path):
-    clock = FakeClock()
+    clock = ManualClock()
     shown, progress = [], []
     # The video opens on a face without a hand (~25 frames): CENTER's frames are mostly dropped.
     with HandDetector() as det:
@@ -52,7 +52,7 @@ def test_capture_records_and_counts_dropped_frames(tmp_path):
 
 
 def test_abort_keeps_completed_classes(tmp_path):
-    clock = FakeClock()
+    clock = ManualClock()
     calls = {"n": 0}
 
     def show(img):
@@ -70,7 +70,7 @@ def test_abort_keeps_completed_classes(tmp_path):
 
 
 def test_crash_loses_only_the_current_class(tmp_path):
-    clock = FakeClock()
+    clock = ManualClock()
     out = tmp_path / "c.npz"
     frames = (f for f in video_frames(data_path(*VIDEO)) if f.seq >= 40)
     with HandDetector() as det, pytest.raises(RuntimeError, match="simulated crash"):
@@ -82,7 +82,7 @@ def test_crash_loses_only_the_current_class(tmp_path):
 
 
 def test_no_usable_sample_is_an_error(tmp_path):
-    clock = FakeClock()
+    clock = ManualClock()
     blank = (f for f in video_frames(data_path(*VIDEO), max_frames=20))  # face only, no hand
     with HandDetector() as det, pytest.raises(CaptureError, match="no usable sample"):
         capture_session(paced(clock, blank), tmp_path / "n.npz", detector=det, clock=clock,

@@ -293,26 +293,26 @@ def _faces(n: int, *, t: float):
 
 
 def test_job_size_follows_the_measured_cost_per_face():
-    from igate.clock import FakeClock
+    from igate.clock import ManualClock
     from igate.identity.worker import EmbedderWorker
 
-    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=FakeClock())
+    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=ManualClock())
     assert w.faces_per_job() == 1  # nothing measured yet: one face first
     for cost, n in ((12.0, 8), (18.75, 8), (40.0, 3), (100.0, 1), (400.0, 1)):
         w.face_cost_ms = cost
         assert w.faces_per_job() == n, cost
     assert len(w.select_faces(_faces(8, t=1.0), now=1.1)) == 1 and w.stats.faces_beyond_max == 7
-    unsized = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=0.0, clock=FakeClock())
+    unsized = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=0.0, clock=ManualClock())
     unsized.face_cost_ms = 400.0
     assert unsized.faces_per_job() == 8
 
 
 def test_faces_take_turns_least_recently_embedded_first():
     """8 faces, 3 per job: every face is embedded within 3 jobs, the largest first."""
-    from igate.clock import FakeClock
+    from igate.clock import ManualClock
     from igate.identity.worker import EmbedderWorker
 
-    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=FakeClock())
+    w = EmbedderWorker(EmbedderSpec(dlib_backend="dlib"), max_faces=8, job_budget_ms=150.0, clock=ManualClock())
     w.face_cost_ms = 50.0  # -> 3 faces per job
     seen: list[list[int]] = []
     for k in range(3):

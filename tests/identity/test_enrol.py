@@ -10,7 +10,7 @@ import cv2
 import numpy as np
 import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import IdentityConfig
 from igate.identity.enrol import EnrolmentError, Template, check_crop_quality, enrol, enrol_from_config
 
@@ -76,7 +76,7 @@ def test_enrol_rejects_bad_frames_and_counts_why(shared_data, face_detector, dli
     blurred = cv2.GaussianBlur(face, (0, 0), 6)
     tiny = cv2.resize(face, None, fx=0.3, fy=0.3)
     frames = [no_face, two, blurred, tiny, face, face]
-    tpl = enrol(frames, face_detector, dlib_embedder, n=2, min_face_px=40, min_score=0.6, min_sharpness=10.0, clock=FakeClock())
+    tpl = enrol(frames, face_detector, dlib_embedder, n=2, min_face_px=40, min_score=0.6, min_sharpness=10.0, clock=ManualClock())
     r = tpl.stats.rejected
     assert tpl.n_samples == 2 and tpl.stats.frames_seen == 6
     assert r["no_face"] == 1 and r["several_faces"] == 1
@@ -89,11 +89,11 @@ def test_enrol_rejects_bad_frames_and_counts_why(shared_data, face_detector, dli
 def test_enrol_runs_out_of_frames_with_a_clear_error(shared_data, face_detector, dlib_embedder):
     no_face = load_bgr(shared_data / "images" / "google_samples" / "thumbs_down.jpg")
     with pytest.raises(EnrolmentError, match=r"ran out of frames: 0/3 .*no_face"):
-        enrol([no_face] * 2, face_detector, dlib_embedder, n=3, clock=FakeClock())
+        enrol([no_face] * 2, face_detector, dlib_embedder, n=3, clock=ManualClock())
 
 
 def test_enrol_times_out_on_the_injected_clock(shared_data, face_detector, dlib_embedder):
-    clock = FakeClock()
+    clock = ManualClock()
     no_face = load_bgr(shared_data / "images" / "google_samples" / "thumbs_down.jpg")
 
     def camera():  # a 10 fps camera that never shows a face
@@ -108,10 +108,10 @@ def test_enrol_times_out_on_the_injected_clock(shared_data, face_detector, dlib_
 
 def test_enrol_rejects_non_images(face_detector, dlib_embedder):
     with pytest.raises(EnrolmentError, match="uint8 BGR"):
-        enrol([np.zeros((4, 4))], face_detector, dlib_embedder, n=1, clock=FakeClock())
+        enrol([np.zeros((4, 4))], face_detector, dlib_embedder, n=1, clock=ManualClock())
 
 
 def test_enrol_from_config_uses_the_sections_values(shared_data, face_detector, dlib_embedder):
     face = load_bgr(shared_data / "images" / "google_samples" / "pointing_up.jpg")
-    tpl = enrol_from_config([face] * 3, face_detector, dlib_embedder, IdentityConfig(enrol_n=2), clock=FakeClock())
+    tpl = enrol_from_config([face] * 3, face_detector, dlib_embedder, IdentityConfig(enrol_n=2), clock=ManualClock())
     assert tpl.n_samples == 2 and tpl.embedder_id == dlib_embedder.embedder_id

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import IdentityConfig
 from igate.identity.enrol import Template, enrol
 from igate.identity.gate import SchmittGate, ScoredCrop
@@ -33,7 +33,7 @@ def test_same_woman_in_two_google_samples_scores_above_tau_on(shared_data, face_
 
 @pytest.fixture(scope="module")
 def video_template(video_frames, face_detector, dlib_embedder):
-    clock = FakeClock()
+    clock = ManualClock()
     frames = (to_frame(img, seq=i, t_rx=clock.now()) for i, img in enumerate(video_frames[:40]))
     tpl = enrol(frames, face_detector, dlib_embedder, n=20, clock=clock, keep_samples=True)
     return tpl
@@ -88,7 +88,7 @@ def test_hagrid_impostors_are_scored_and_none_opens_the_gate(shared_data, video_
 
 def test_grace_hopper_enrolled_does_not_admit_astronaut(face_detector, dlib_embedder, grace_hopper_bgr, astronaut_bgr):
     # one still repeated N=3 times: the template of that single image
-    tpl = enrol([grace_hopper_bgr] * 3, face_detector, dlib_embedder, n=3, clock=FakeClock())
+    tpl = enrol([grace_hopper_bgr] * 3, face_detector, dlib_embedder, n=3, clock=ManualClock())
     e = embed_image(face_detector, dlib_embedder, astronaut_bgr)
     assert e is not None
     s = tpl.cosine(e)

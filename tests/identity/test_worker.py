@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import pytest
 
-from igate.clock import FakeClock, SystemClock
+from igate.clock import ManualClock, SystemClock
 from igate.config import IdentityConfig
 from igate.identity.embedder import EmbedderSpec, EmbedderWorkerError
 from igate.identity.enrol import Template
@@ -87,7 +87,7 @@ def test_latest_wins_while_busy(dlib_worker, face):
 
 
 def test_select_faces_keeps_the_largest_fresh_ones():
-    w = EmbedderWorker(EmbedderSpec(), max_faces=2, max_crop_age_s=0.35, clock=FakeClock())
+    w = EmbedderWorker(EmbedderSpec(), max_faces=2, max_crop_age_s=0.35, clock=ManualClock())
     kp = np.full((6, 2), 0.5)
     mk = lambda side, t: FaceDetection((0.1, 0.1, side, side), kp, 0.9, 1, t, 640, 480)  # noqa: E731
     dets = [mk(0.1, 10.0), mk(0.3, 10.0), mk(0.5, 9.0), mk(0.2, 10.0)]  # the biggest is stale

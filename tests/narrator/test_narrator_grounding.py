@@ -22,7 +22,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.narrator import DecisionFacts, Narrator, check_sentence, template_sentence
 from igate.narrator.lexicon import VOCABULARY
 from igate.narrator.phrasing import phrasebook
@@ -272,7 +272,7 @@ class _SlowConstrained:
     supports_constraint = True
     name = "slow-constrained"
 
-    def __init__(self, clock: FakeClock, *, fail: bool = False) -> None:
+    def __init__(self, clock: ManualClock, *, fail: bool = False) -> None:
         self.clock, self.fail = clock, fail
         self.entered = threading.Event()
         self.release = threading.Event()
@@ -296,14 +296,14 @@ class _SlowConstrained:
 
 @pytest.mark.parametrize("fail", [False, True])
 def test_a_slow_or_failing_constrained_model_never_delays_a_decision(sink, fail):
-    clock = FakeClock()
+    clock = ManualClock()
     backend = _SlowConstrained(clock, fail=fail)
     f = FACTS[0]
     n = Narrator(sink=sink, backend=backend, clock=clock, deadline_s=2.0)
     n.observe(f)
     assert backend.entered.wait(20.0)
     # While the model is busy, 100 decisions (10 s of 10 Hz) pass without waiting for it:
-    # observe() returns at once and the fake clock shows no time spent inside it.
+    # observe() returns at once and the manual clock shows no time spent inside it.
     for k in range(100):
         t = clock.now()
         assert n.observe(FACTS[k % len(FACTS)]) is None

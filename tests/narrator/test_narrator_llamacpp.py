@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from igate.clock import FakeClock, SystemClock
+from igate.clock import ManualClock, SystemClock
 from igate.narrator import (
     BackendTimeout,
     Deadline,
@@ -26,7 +26,7 @@ from igate.narrator.prompt import build_messages, clean_reply
 pytest.importorskip("xllamacpp", reason="xllamacpp (the 'llm' extra) is not installed")
 
 
-class TickingClock(FakeClock):
+class TickingClock(ManualClock):
     """Each now() advances 50 ms: a deadline passes after a known number of reads."""
 
     def now(self) -> float:
@@ -124,7 +124,7 @@ def test_checked_sha256_and_gguf_magic(tiny_gguf, tmp_path):
 
 
 def test_missing_model_falls_back_to_the_template_logged_once(tmp_path, sink, make_facts, caplog):
-    clock = FakeClock()
+    clock = ManualClock()
     with caplog.at_level(logging.WARNING, logger="igate.narrator"):
         with Narrator(sink=sink, backend=f"gguf:{tmp_path / 'missing.gguf'}", clock=clock) as n:
             for mode in ("HOVER", "SEARCH", "HOVER"):

@@ -1,6 +1,6 @@
 """The narrator's worker: change detection, drop-oldest queue, deadlines, guard, sink.
 
-All on a FakeClock except where a thread must be given time to run (bounded waits).
+All on a ManualClock except where a thread must be given time to run (bounded waits).
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from typing import Any
 
 import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.narrator import (
     ROW_COLUMNS,
     BackendError,
@@ -29,7 +29,7 @@ class ScriptedBackend:
 
     is_model = True
 
-    def __init__(self, replies: list[Any] | None = None, *, block: bool = False, clock: FakeClock | None = None,
+    def __init__(self, replies: list[Any] | None = None, *, block: bool = False, clock: ManualClock | None = None,
                  advance_s: float = 0.0) -> None:
         self.name = "scripted"
         self.replies = list(replies or [])
@@ -70,7 +70,7 @@ def _wait(pred, what: str) -> None:
 
 
 def test_only_narratable_changes_are_queued(sink, make_facts):
-    clock = FakeClock()
+    clock = ManualClock()
     with Narrator(sink=sink, backend="template", clock=clock) as n:
         seq = [
             make_facts(),                                   # first decision: narrated
@@ -94,7 +94,7 @@ def test_only_narratable_changes_are_queued(sink, make_facts):
 
 
 def test_battery_flicker_at_the_threshold_is_narrated_once(sink, make_facts):
-    with Narrator(sink=sink, backend="template", clock=FakeClock(), battery_bands_pct=()) as n:
+    with Narrator(sink=sink, backend="template", clock=ManualClock(), battery_bands_pct=()) as n:
         for b in (16, 15, 16, 15, 16, 15, 17):  # 17 > 15 + 1 % hysteresis: back up
             n.observe(make_facts(battery_pct=b))
         sink.wait_for(3)
@@ -108,7 +108,7 @@ def test_rows_carry_exactly_the_run_record_columns(tmp_path, make_facts):
     assert set(ROW_COLUMNS) == set(columns("narrator"))
     table = TableWriter(tmp_path / "narrator.csv", "narrator")
     backend = ScriptedBackend(["The drone hovers because the operator is not verified."])
-    with Narrator(sink=table.write, backend=backend, clock=FakeClock()) as n:
+    with Narrator(sink=table.write, backend=backend, clock=ManualClock()) as n:
         n.observe(make_facts())
     table.close()
     assert n.stats().sink_errors == 0 and n.stats().rows == 1
@@ -117,8 +117,8 @@ def test_rows_carry_exactly_the_run_record_columns(tmp_path, make_facts):
 
 
 def test_blocked_backend_never_blocks_the_control_loop(sink, make_facts):
-    """10 Hz ticks on a FakeClock while the model is stuck: every tick and RC send completes."""
-    clock = FakeClock()
+    """10 Hz ticks on a ManualClock while the model is stuck: every tick and RC send completes."""
+    clock = ManualClock()
     backend = ScriptedBackend(block=True)
     n = Narrator(sink=sink, backend=backend, clock=clock, queue_size=8, deadline_s=2.0)
     n.observe(make_facts(mode="HOVER"))
@@ -157,7 +157,7 @@ def test_blocked_backend_never_blocks_the_control_loop(sink, make_facts):
 
 
 def test_deadline_during_generation_logs_the_template(sink, make_facts):
-    clock = FakeClock()
+    clock = ManualClock()
     backend = ScriptedBackend([BackendTimeout("took too long", partial_text="The dro")], clock=clock, advance_s=2.5)
     with Narrator(sink=sink, backend=backend, clock=clock, deadline_s=2.0) as n:
         f = make_facts()
@@ -178,7 +178,7 @@ def test_guard_rejection_and_backend_errors_are_logged_and_counted(sink, make_fa
         "The drone is searching.",           # true
     ]
     backend = ScriptedBackend(replies)
-    with Narrator(sink=sink, backend=backend, clock=FakeClock()) as n:
+    with Narrator(sink=sink, backend=backend, clock=ManualClock()) as n:
         for mode in ("HOVER", "FACE_FOLLOW", "HOVER", "SEARCH"):
             n.observe(make_facts(mode=mode, authorized=mode == "FACE_FOLLOW", battery_pct=94))
             sink.wait_for(len(backend.calls))
@@ -198,7 +198,7 @@ def test_a_failing_sink_is_counted_not_raised(make_facts):
     def bad_sink(row):
         raise OSError("disk full")
 
-    with Narrator(sink=bad_sink, backend="template", clock=FakeClock()) as n:
+    with Narrator(sink=bad_sink, backend="template", clock=ManualClock()) as n:
         n.observe(make_facts())
         n.observe(make_facts(mode="SEARCH"))
         _wait(lambda: n.stats().sink_errors == 2, "two sink errors")
@@ -206,7 +206,7 @@ def test_a_failing_sink_is_counted_not_raised(make_facts):
 
 
 def test_close_logs_what_is_queued_without_the_model(sink, make_facts):
-    clock = FakeClock()
+    clock = ManualClock()
     backend = ScriptedBackend(block=True)
     n = Narrator(sink=sink, backend=backend, clock=clock, deadline_s=100.0)
     n.observe(make_facts())
@@ -240,7 +240,7 @@ def test_from_config(sink, make_facts):
     from igate.config import load_config
 
     cfg = load_config(overrides=["narrator.queue_size=3", "narrator.deadline_s=0.5"])
-    with Narrator.from_config(cfg, sink=sink, clock=FakeClock()) as n:
+    with Narrator.from_config(cfg, sink=sink, clock=ManualClock()) as n:
         assert n.backend_name == "template"
         n.observe(make_facts())
         sink.wait_for(1)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import load_config
 from igate.drone.landing import ACKNOWLEDGED, GROUND, UNCONFIRMED
 from igate.drone.link import CommandRefused, MotionUnverified
@@ -41,7 +41,7 @@ class ScriptedLink:
     video_reconnects = 0
     link_rehandshakes = 0
 
-    def __init__(self, clock: FakeClock, battery_pct: float, script: list[str], *, lands_anyway: bool = False) -> None:
+    def __init__(self, clock: ManualClock, battery_pct: float, script: list[str], *, lands_anyway: bool = False) -> None:
         self.clock, self.battery_pct, self.script = clock, battery_pct, list(script)
         self.lands_anyway = lands_anyway  # a lost reply whose land executed: the aircraft comes down
         self.sent: list[float] = []  # clock time of each land
@@ -80,7 +80,7 @@ class ScriptedLink:
 
 def _fly_into_the_failsafe(tmp_path: Path, link_script: list[str], **kw):
     cfg = load_config()
-    clock = FakeClock(start_s=100.0)
+    clock = ManualClock(start_s=100.0)
     run = RunWriter.create(tmp_path, name="failsafe")
     run.write_manifest(build_manifest(config=cfg.to_dict(), command_line=["test"]))
     link = ScriptedLink(clock, battery_pct=cfg.control.battery_failsafe_pct - 1, script=link_script, **kw)

@@ -1,7 +1,7 @@
 """A narrator whose backend blocks forever never stalls control (issue 6).
 
 The deterministic file replay of the real test video: every frame is still consumed
-and decided, and every 10 Hz RC send still happens, counted on the fake clock.
+and decided, and every 10 Hz RC send still happens, counted on the manual clock.
 """
 
 from __future__ import annotations
@@ -62,7 +62,7 @@ def test_blocked_narrator_never_stalls_frames_or_rc(tmp_path: Path, shared_data:
         assert c.frames == len(frames) == 195
         assert c.decisions == len(decisions) == 195
         duration_s = float(frames.t_rx.max() - frames.t_rx.min())
-        assert abs(len(rc) - (int(duration_s * 10) + 1)) <= 1  # every 10 Hz send on the fake clock
+        assert abs(len(rc) - (int(duration_s * 10) + 1)) <= 1  # every 10 Hz send on the manual clock
         assert c.rc_sends == len(rc)
         assert rc["rc_jitter_ms"].max() < 1.0
         st = narrator.stats()

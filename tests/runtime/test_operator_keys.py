@@ -6,7 +6,7 @@ import threading
 from pathlib import Path
 
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import load_config
 from igate.drone.rc import RcSender
 from igate.runlog import load_run
@@ -53,7 +53,7 @@ class StandInLink:
 class _Telemetry:
     """The aircraft's telemetry, airborne at 0.8 m, with the test's battery value."""
 
-    def __init__(self, battery: list[float], clock: FakeClock) -> None:
+    def __init__(self, battery: list[float], clock: ManualClock) -> None:
         self.battery, self.clock = battery, clock
 
     def latest(self) -> StateSample:
@@ -64,7 +64,7 @@ class _Telemetry:
 
 def _session(tmp_path: Path, battery: list[float]):
     cfg = load_config()
-    clock = FakeClock(start_s=100.0)
+    clock = ManualClock(start_s=100.0)
     run = RunWriter.create(tmp_path, name="keys")
     run.write_manifest(build_manifest(config=cfg.to_dict(), command_line=["test"]))
     link = StandInLink()

@@ -11,7 +11,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "drone"))
 from drone_h264_helpers import encode_frames, packetize  # noqa: E402
 
-from igate.clock import FakeClock  # noqa: E402
+from igate.clock import ManualClock  # noqa: E402
 from igate.drone.video import VideoReceiver  # noqa: E402
 from igate.runlog import load_run  # noqa: E402
 from igate.runlog.manifest import build_manifest  # noqa: E402
@@ -23,7 +23,7 @@ def test_round_trip_through_a_decoder_reopen(tmp_path: Path) -> None:
     run = RunWriter.create(tmp_path, name="rec")
     run.write_manifest(build_manifest(config={}, command_line=["t"], biometric_video=True))
     rec = VideoRecorder(run)
-    clock = FakeClock(start_s=0.0)
+    clock = ManualClock(start_s=0.0)
     rx = VideoReceiver(local_ip="127.0.0.1", port=0, watchdog_s=1.0, clock=clock)
     rx.on_access_unit = rec
     live: dict[int, np.ndarray] = {}

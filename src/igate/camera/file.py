@@ -3,7 +3,7 @@
 Two pacing modes:
 
 - **deterministic** (default): the file's own timestamps drive the injected
-  ``FakeClock``.  ``get()`` advances the clock to the next frame's presentation
+  ``ManualClock``.  ``get()`` advances the clock to the next frame's presentation
   time when that falls inside the caller's wait, and returns every frame exactly
   once (no drops), so a replay is reproducible and runs as fast as the pipeline.
   ``t_rx`` is the presentation time; frame age at consumption is therefore 0.
@@ -21,7 +21,7 @@ from typing import Iterator
 
 import numpy as np
 
-from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
+from igate.clock import SYSTEM_CLOCK, Clock, ManualClock
 from igate.errors import UserError
 from igate.frames import Frame, FrameRead, LatestFrameBuffer, SourceLifecycle
 
@@ -95,14 +95,14 @@ def iter_video_frames(path: str | Path) -> Iterator[tuple[float, np.ndarray]]:
 
 
 class VideoFileSource(SourceLifecycle):
-    """Frames of a file, deterministic on a FakeClock or paced in real time."""
+    """Frames of a file, deterministic on a ManualClock or paced in real time."""
 
     def __init__(self, path: str | Path, *, clock: Clock, realtime: bool = False) -> None:
         self.path = Path(path)
         self._clock = clock
         self.realtime = realtime
-        if not realtime and not isinstance(clock, FakeClock):
-            raise ValueError("deterministic file replay needs a FakeClock (the file's timestamps drive it)")
+        if not realtime and not isinstance(clock, ManualClock):
+            raise ValueError("deterministic file replay needs a ManualClock (the file's timestamps drive it)")
         self._iter: Iterator[tuple[float, np.ndarray]] | None = None
         self._pending: Frame | None = None
         self._seq = 0
@@ -170,7 +170,7 @@ class VideoFileSource(SourceLifecycle):
             assert self._buffer is not None
             return self._buffer.get(newer_than_seq=newer_than_seq, timeout_s=timeout_s)
         clock = self._clock
-        assert isinstance(clock, FakeClock)
+        assert isinstance(clock, ManualClock)
         f = self._pending
         now = clock.now()
         if f is None:

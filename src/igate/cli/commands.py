@@ -311,7 +311,7 @@ def enrol_cmd(
     The template is never saved."""
     from pathlib import Path
 
-    from igate.clock import FakeClock, SYSTEM_CLOCK
+    from igate.clock import ManualClock, SYSTEM_CLOCK
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.enrol import EnrolmentError, enrol
     from igate.perception.faces import FaceDetector
@@ -328,7 +328,7 @@ def enrol_cmd(
         paths = [it.path for it in collect_items(source)]
         if not paths:
             raise typer.BadParameter(f"{source!r}: no photos (.jpg, .png, ...) in this folder")
-        clock = FakeClock(start_s=0.0)
+        clock = ManualClock(start_s=0.0)
         frames = (img for img in (cv2.imread(p) for p in paths) if img is not None)
         src = None
     else:
@@ -343,7 +343,7 @@ def enrol_cmd(
         else:
             from igate.camera.file import VideoFileSource
 
-            clock = FakeClock(start_s=0.0)
+            clock = ManualClock(start_s=0.0)
             src = VideoFileSource(cam, clock=clock)
         src.start()
         frames = iter_frames(src, clock=clock, limit_s=ident.enrol_timeout_s)
@@ -444,7 +444,7 @@ def capture(
     set_: SetOpt = None,
 ) -> None:
     """Record a gesture session: cue each class, keep N frames with a hand per class (no-hand frames dropped)."""
-    from igate.clock import SYSTEM_CLOCK, FakeClock
+    from igate.clock import SYSTEM_CLOCK, ManualClock
     from igate.gesture.capture import capture_session, video_frames, webcam_frames
     from igate.perception.hands import HandDetector
     from igate.runtime.fly import _parse_camera
@@ -469,7 +469,7 @@ def capture(
         clock = SYSTEM_CLOCK
         frames = webcam_frames(cam, clock=clock)
     else:
-        clock = FakeClock(start_s=0.0)
+        clock = ManualClock(start_s=0.0)
         frames = video_frames(cam)
     show = None
     if not headless:

@@ -45,7 +45,7 @@ from igate.control.inputs import ArbiterInputs
 from igate.control.modes import PRIORITY, Mode
 from igate.control.search import SearchSweep
 
-_EPS_S = 1e-9  # float slack: FakeClock time is a sum of 0.1 s steps
+_EPS_S = 1e-9  # float slack: ManualClock time is a sum of 0.1 s steps
 
 
 class ArbiterTimeError(ValueError):

@@ -722,7 +722,7 @@ class TelloLink:
         if not self._connected:
             raise NotConnected("streamon: the link is not connected")
         if self.video is None:
-            # A FakeClock cannot be shared with a child process: tests on one get the thread.
+            # A ManualClock cannot be shared with a child process: tests on one get the thread.
             cls: Any = VideoReceiver
             if self.video_receiver == "process" and is_real_time(self._clock):
                 from igate.drone.video_process import ProcessVideoReceiver as cls

@@ -4,7 +4,7 @@ Contract
 --------
 * ``tick(now)`` is the whole per-send decision; the sender's thread calls it on a
   deadline grid (``DeadlinePacer``) and tests call it (or ``run_until``) on a
-  ``FakeClock``.  Each tick transmits exactly one ``rc a b c d`` datagram unless
+  ``ManualClock``.  Each tick transmits exactly one ``rc a b c d`` datagram unless
   the sender is paused (while a blocking motion command runs, or after emergency).
 * **TTL.**  Every setpoint carries ``t_setpoint``, the time its inputs were
   computed.  Once ``now - t_setpoint > ttl_s`` (default 0.3 s = 3 periods at
@@ -48,7 +48,7 @@ of the 100 ms period and, thanks to the grid, never cumulative, but enough to mi
 5 ms p99 jitter target with the full pipeline running (bench/e2e.py: p99 4.5-5.8 ms,
 single sends 20 ms late).  So the link runs this same decision in a child process by
 default (``link.rc_sender = "process"``, :mod:`igate.drone.rc_process`; p99 3.0 ms in
-the same bench); this class is the thread variant, the FakeClock path and the
+the same bench); this class is the thread variant, the ManualClock path and the
 decision both share.  ``gil_switch_interval_s`` on ``start()`` tightens the thread's
 wait instead (process-global, costs the perception threads throughput).
 """
@@ -357,7 +357,7 @@ class RcSender:
             sleep(pacer.wait_s(now))
 
     def run_until(self, t_end_s: float) -> None:
-        """Run the paced loop synchronously until ``clock.now() >= t_end_s`` (tests, FakeClock)."""
+        """Run the paced loop synchronously until ``clock.now() >= t_end_s`` (tests, ManualClock)."""
         if self._pacer is None:
             self._pacer = DeadlinePacer(self.period_s, start_s=self._clock.now())
         while self._clock.now() < t_end_s:
@@ -378,7 +378,7 @@ class RcSender:
 
     def _run(self) -> None:
         # Real (or scaled real) clock: wait on the stop event so stop() is immediate;
-        # a fake clock advances.
+        # a manual clock advances.
         if is_real_time(self._clock):
             def sleep(duration_s: float) -> None:
                 self._stop.wait(real_seconds(self._clock, duration_s))

@@ -33,7 +33,7 @@ silence and each resumption come back over the pipe (``heartbeat_trips``,
 ``on_heartbeat``), read when the parent runs again.  It ignores SIGINT (Ctrl-C belongs to the parent, which lands).  A
 child that dies while the link is connected is restarted (``sender_restarts``).
 
-A FakeClock cannot cross a process boundary: :class:`~igate.drone.link.TelloLink`
+A ManualClock cannot cross a process boundary: :class:`~igate.drone.link.TelloLink`
 uses the thread sender for it (and the ``tick()``/``run_until()`` test entry points
 exist only on the thread sender).
 """
@@ -229,7 +229,7 @@ class ProcessRcSender:
             raise ValueError(f"ProcessRcSender: rate_hz must be > 0, got {rate_hz}")
         if ttl_s <= 0:
             raise ValueError(f"ProcessRcSender: ttl_s must be > 0, got {ttl_s}")
-        self._clock_spec = clock_spec(clock)  # TypeError for a FakeClock: use RcSender
+        self._clock_spec = clock_spec(clock)  # TypeError for a ManualClock: use RcSender
         self._clock = clock
         self._sock_provider = sock_provider
         self.address = (str(address[0]), int(address[1]))

@@ -349,7 +349,7 @@ class VideoReceiver:
     """Receives the Tello's video datagrams and publishes decoded frames.
 
     ``process_datagram`` / ``poll`` / ``check_watchdog`` carry all the logic and
-    take ``now`` explicitly, so tests drive them on a ``FakeClock`` without sockets;
+    take ``now`` explicitly, so tests drive them on a ``ManualClock`` without sockets;
     ``start()`` binds the UDP port (bind *before* sending ``streamon``) and runs
     them in a daemon thread on ``clock.now()``.
     """

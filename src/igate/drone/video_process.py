@@ -17,7 +17,7 @@ pipeline, whose MediaPipe calls release the GIL, the extra process on 2 cores co
 The child runs the unchanged :class:`~igate.drone.video.VideoReceiver` (watchdog,
 decoder reopen, every counter), on the same clock: CLOCK_MONOTONIC is shared by the
 processes of one host, and a :class:`~igate.clock.ScaledClock` is rebuilt in the child
-with the parent's origin and speed.  A FakeClock cannot cross a process boundary;
+with the parent's origin and speed.  A ManualClock cannot cross a process boundary;
 :class:`~igate.drone.link.TelloLink` uses the thread receiver for it.
 
 Transport: ``SLOTS`` frame slots in one shared-memory block, each ``[int64 seq][BGR

@@ -2,7 +2,7 @@
 
 :class:`SdkDrone` is driven by the emulator server (``igate.emulator.server``)
 with the clock's time; it can also be driven directly in unit tests with a
-``FakeClock``.  It owns the :class:`~igate.emulator.flight.FlightModel`.
+``ManualClock``.  It owns the :class:`~igate.emulator.flight.FlightModel`.
 
 Behaviour (notes sections 1, 2 and the checklist; policies where the real
 drone is undocumented are marked *policy*):

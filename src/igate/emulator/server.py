@@ -21,7 +21,7 @@ Two driving modes:
   ``tick_s`` (10 ms) and a video thread renders/encodes frames, both paced
   with ``clock.sleep``.  Use the system clock.
 * ``autostep=False``: no pacing threads; the test calls :meth:`advance`,
-  which moves a :class:`~igate.clock.FakeClock` forward in ``tick_s`` steps
+  which moves a :class:`~igate.clock.ManualClock` forward in ``tick_s`` steps
   and does everything that falls due (motion replies, state packets, auto
   land, video frames).  Commands still arrive over real UDP.  This keeps a
   15 s auto-land test instant and deterministic.
@@ -113,8 +113,8 @@ class Emulator:
         if exact_multiple not in ("pad", "none"):
             raise ValueError(f"Emulator: exact_multiple must be 'pad' or 'none', got {exact_multiple!r}")
         if autostep and hasattr(clock, "advance"):
-            # Pacing threads sleeping on a FakeClock would each advance it: time would run away.
-            raise ValueError("Emulator: a FakeClock needs autostep=False (drive it with advance())")
+            # Pacing threads sleeping on a ManualClock would each advance it: time would run away.
+            raise ValueError("Emulator: a ManualClock needs autostep=False (drive it with advance())")
         self.ip = ip
         self.clock: Clock = clock or SYSTEM_CLOCK
         self.autostep = autostep
@@ -315,7 +315,7 @@ class Emulator:
             raise RuntimeError("Emulator.advance: only with autostep=False")
         adv = getattr(self.clock, "advance", None)
         if adv is None:
-            raise RuntimeError("Emulator.advance needs a clock with advance() (FakeClock)")
+            raise RuntimeError("Emulator.advance needs a clock with advance() (ManualClock)")
         end = self.clock.now() + duration_s
         while True:
             now = self.clock.now()

@@ -257,7 +257,7 @@ class EmbedderWorker:
         """Block until the child reports ready; raise EmbedderWorkerError on its failure."""
         if self._proc is None:
             raise EmbedderWorkerError("EmbedderWorker.wait_ready: call start() first")
-        deadline = time.monotonic() + timeout_s  # real time: a child process does not follow a fake clock
+        deadline = time.monotonic() + timeout_s  # real time: a child process does not follow a manual clock
         while not self._ready:
             self._drain()
             if self.error is not None:

@@ -2,7 +2,7 @@
 
 The paper's paired ablations (crop freshness Delta_max on/off, hysteresis on/off) are
 redone on identical data: the frames of a run flown with ``--record-video``, under
-changed parameters, with the **logged times as the clock** (a FakeClock set to each
+changed parameters, with the **logged times as the clock** (a ManualClock set to each
 row's time).  The output is a new run directory whose manifest records
 ``replay_of`` (the source run) and ``replay`` (the overrides, the keys that changed
 and how identity was reproduced).
@@ -54,7 +54,7 @@ from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import Config, load_config
 from igate.errors import UserError
 
@@ -253,7 +253,7 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
             if row.get("channel") == "sdk":
                 out.write("commands", row)
 
-        clock = FakeClock(start_s=t_start)
+        clock = ManualClock(start_s=t_start)
         gate = SchmittGate.from_config(cfg.identity)
         identity: IdentityStepper
         if mode == "recorded":
@@ -324,12 +324,12 @@ def replay_run(run_dir: str | Path, overrides: Sequence[str] = (), *, runs_dir: 
             shutil.rmtree(out.path, ignore_errors=True)
 
 
-def _set(clock: FakeClock, t: float) -> None:
+def _set(clock: ManualClock, t: float) -> None:
     if t > clock.now():
         clock.set(t)
 
 
-def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_start: float, clock: FakeClock,
+def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_start: float, clock: ManualClock,
                       gate: Any, say: Callable[[str], None]):
     from igate.identity.embedder import EmbedderSpec
     from igate.identity.enrol import enrol_from_config
@@ -341,7 +341,7 @@ def _reembed_identity(cfg: Config, src: Any, recording: Mapping[str, Any], t_sta
     detector = FaceDetector.from_config(cfg.perception)
     try:
         template = enrol_from_config(_enrol_frames(src, recording, t_start), detector,
-                                     EmbedderSpec.from_config(cfg.identity).build(), cfg.identity, clock=FakeClock(0.0))
+                                     EmbedderSpec.from_config(cfg.identity).build(), cfg.identity, clock=ManualClock(0.0))
     except UserError as e:
         raise ReplayError(f"re-embedding needs a re-enrolment from the recording, which failed: {e}") from None
     finally:
