@@ -58,6 +58,7 @@ is idempotent.  Nothing happens in ``__del__``.
 
 from __future__ import annotations
 
+from igate.config import Config
 from igate.errors import UserError
 
 import collections
@@ -329,7 +330,7 @@ class TelloLink:
         self.completed_by_evidence = 0
 
     @classmethod
-    def from_config(cls, cfg: Any, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> "TelloLink":
+    def from_config(cls, cfg: Config, *, clock: Clock = SYSTEM_CLOCK, **overrides: Any) -> "TelloLink":
         """Build from the top-level ``Config`` (link section + control.rc_rate_hz)."""
         lc = cfg.link
         kw: dict[str, Any] = dict(
@@ -721,7 +722,7 @@ class TelloLink:
         if not self._connected:
             raise NotConnected("streamon: the link is not connected")
         if self.video is None:
-            # A FakeClock cannot be shared with a child process: tests on one get the thread.
+            # A ManualClock cannot be shared with a child process: tests on one get the thread.
             cls: Any = VideoReceiver
             if self.video_receiver == "process" and is_real_time(self._clock):
                 from igate.drone.video_process import ProcessVideoReceiver as cls
