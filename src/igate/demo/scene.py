@@ -427,17 +427,17 @@ class _PinnedAircraft:
 def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarray]:
     """One rendered frame (BGR, 960x720, the emulator's own renderer) per step of the
     demo script, without the UDP server or a flight: the real :class:`DemoScript`
-    runs on a :class:`~igate.clock.FakeClock` in 0.1 s ticks while the aircraft is
+    runs on a :class:`~igate.clock.ManualClock` in 0.1 s ticks while the aircraft is
     pinned where the follow controller holds it (grounded at the take-off point for
     ``enrol``, at the standoff in front of the operator's face once airborne).  Each
     trial's frame is taken at fraction ``at`` of its window; ``enrol`` and the
     ``side-rest`` moment (both people at rest, before the bystander gestures) are
     added.  For tests and for checking a restaged scene with MediaPipe."""
-    from igate.clock import FakeClock
+    from igate.clock import ManualClock
     from igate.emulator.camera import CAMERA_ABOVE_BODY_M, CameraPose, Renderer
     from igate.emulator.flight import Pose
 
-    clock = FakeClock()
+    clock = ManualClock()
     rend = renderer or Renderer()
     steps: list[Step] = []
     scene, script = build_scene(clock=clock, on_step=steps.append)

@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from igate.clock import SYSTEM_CLOCK, Clock, FakeClock
+from igate.clock import SYSTEM_CLOCK, Clock, ManualClock
 from igate.config import Config
 from igate.errors import UserError
 
@@ -264,7 +264,7 @@ def preflight(cfg: Config, opts: FlyOptions) -> Preflight:
     if kind == "drone" and opts.drone == "none":
         raise FlyError("--camera drone needs a drone: use --drone tello|emulator, or --camera webcam/FILE")
     deterministic = kind == "file" and not opts.realtime and opts.drone == "none"
-    clock: Clock = FakeClock(start_s=0.0) if deterministic else (opts.clock or SYSTEM_CLOCK)
+    clock: Clock = ManualClock(start_s=0.0) if deterministic else (opts.clock or SYSTEM_CLOCK)
     if opts.protocol not in (None, "cued-holds"):
         raise FlyError(f"--protocol {opts.protocol!r}: expected 'cued-holds' (other trial scripts: --trials FILE)")
     if opts.protocol == "cued-holds" and opts.drone != "none" and not opts.hover_lock:
@@ -440,7 +440,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
             if kind == "file":
                 from igate.camera.file import VideoFileSource
 
-                enrol_clock = FakeClock(start_s=0.0)
+                enrol_clock = ManualClock(start_s=0.0)
                 with VideoFileSource(opts.enrol_from or cam, clock=enrol_clock) as enrol_src:
                     frames = iter_frames(enrol_src, clock=enrol_clock)
                     template = enrol_from_config(frames, face_detector, embedder, cfg.identity, clock=enrol_clock)
@@ -720,7 +720,9 @@ def _land_at_shutdown(run: Any, parts: _Parts, cfg: Config, clock: Clock) -> Non
         if not link.connected:
             return
         if session is not None and not session.landing_done(timeout_s=0.0):
-            session.landing_done(timeout_s=25.0)  # a failsafe landing under way finishes first
+            # A failsafe landing under way finishes first: it retries up to the same bound as
+            # ours (link.land_retry_bound_s), plus one command's reply timeout.
+            session.landing_done(timeout_s=session.cfg.link.land_retry_bound_s + session.cfg.link.command_timeout_s)
         # A takeoff sent (maybe still in progress: h <= 10 cm for its first second),
         # height in telemetry, or an interrupt: land, retried until down (bounded).
         if parts.interrupted or link.last_motion is not None or _airborne(link):
