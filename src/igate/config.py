@@ -275,7 +275,7 @@ class LinkConfig:
     # from sendto(); with the pipeline running, sends waited up to a 5 ms switch
     # interval for it (p99 jitter 4.5-5.8 ms, single sends 20 ms late, bench/e2e.py).
     # 'process' (igate/drone/rc_process.py) has its own GIL.  Real-time clocks only;
-    # a FakeClock keeps the thread.
+    # a ManualClock keeps the thread.
     rc_sender: str = _f("process", str, "where the 10 Hz RC sender runs (process | thread)",
                         choices=("process", "thread"))
     # Issue 18 item 2: a hung host (SIGSTOP, deadlock) must not keep the aircraft hovering
@@ -295,8 +295,8 @@ class LinkConfig:
     # Landing on an interrupt / at shutdown (igate.drone.landing, issue 18.1): a takeoff in
     # progress (~2.7 s on the emulator, up to ~6 s on a Tello) refuses 'land', so it is
     # retried; 30 s covers a full takeoff plus a 0.8 m descent at 0.5 m/s with room for loss.
-    land_retry_bound_s: float = _f(30.0, float, "interrupt/shutdown landing: retry land for at most this long", lo=0.0, lo_open=True)
-    land_retry_interval_s: float = _f(0.5, float, "interrupt/shutdown landing: wait between refused land attempts", lo=0.0, lo_open=True)
+    land_retry_bound_s: float = _f(30.0, float, "every landing (failsafe, interrupt, shutdown): retry land for at most this long", lo=0.0, lo_open=True)
+    land_retry_interval_s: float = _f(0.5, float, "every landing (failsafe, interrupt, shutdown): wait between refused land attempts", lo=0.0, lo_open=True)
     # > 1 s: the Tello's motor time counts whole seconds, so running motors change it within any longer window.
     land_ground_settle_s: float = _f(1.5, float, "telemetry on the ground with motor time unchanged this long = landed", lo=1.0, lo_open=True)
     # emergency (motors off) is a landing only this close to the ground: a 20 cm drop on the skids.

@@ -5,9 +5,8 @@ from __future__ import annotations
 import threading
 from pathlib import Path
 
-import pytest
 
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import load_config
 from igate.drone.rc import RcSender
 from igate.runlog import load_run
@@ -31,6 +30,15 @@ class StandInLink:
         self.command_tap = None
         self.state = None  # a _Telemetry (set by _session)
 
+    connected = True
+    takeoff_timeout_s = 20.0
+    last_motion = None
+
+    def send_command(self, name: str, *args, timeout_s: float | None = None):
+        """Only ``land`` (a failsafe landing sends it through the link's one command path)."""
+        assert name == "land", name
+        self.land()
+
     def land(self) -> None:
         self.calls.append("land")
         self.release.wait(10.0)
@@ -45,7 +53,7 @@ class StandInLink:
 class _Telemetry:
     """The aircraft's telemetry, airborne at 0.8 m, with the test's battery value."""
 
-    def __init__(self, battery: list[float], clock: FakeClock) -> None:
+    def __init__(self, battery: list[float], clock: ManualClock) -> None:
         self.battery, self.clock = battery, clock
 
     def latest(self) -> StateSample:
@@ -56,7 +64,7 @@ class _Telemetry:
 
 def _session(tmp_path: Path, battery: list[float]):
     cfg = load_config()
-    clock = FakeClock(start_s=100.0)
+    clock = ManualClock(start_s=100.0)
     run = RunWriter.create(tmp_path, name="keys")
     run.write_manifest(build_manifest(config=cfg.to_dict(), command_line=["test"]))
     link = StandInLink()
