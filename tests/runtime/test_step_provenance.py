@@ -16,7 +16,7 @@ import pytest
 from shared_testdata import golden_rows
 
 from igate.binding import PoseEvidence
-from igate.clock import FakeClock
+from igate.clock import ManualClock
 from igate.config import Config
 from igate.frames import Frame, FrameRead
 from igate.gesture.labels import GESTURES
@@ -102,7 +102,7 @@ def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
                              "det_cx": c[0] / W, "det_cy": c[1] / H, "det_area_frac": None, "compute_ms": 90.0})
     ident = RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity))
     wrists = {c: w for k in range(n) for (c, _), w in zip(people(k), hands_of(k))}
-    step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
+    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
                       classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=ident,
                       t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose(wrists),
                       recheck=lambda image_bgr, face: [])  # nobody else close up: no face the tracks miss
@@ -199,7 +199,7 @@ def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> N
     perception = _Perception()
     rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
              "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(1, 200, 4)]
-    step = FlightStep(cfg, clock=FakeClock(start_s=0.0), perception=perception,
+    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
                       classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
                       identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
                       expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
