@@ -378,6 +378,10 @@ class BindingConfig:
     # face the detector missed): by default every new binding needs body evidence.
     require_body_evidence: bool = _f(True, bool, "a new binding needs MediaPipe Pose evidence even with one face in reach")
     # Pose runs once per hand track that is not yet bound; an unbound track is re-probed at most this often.
+    # Live flights run Pose on a worker thread (runtime/body_evidence.py); a positive nice puts
+    # it below the flight loop.  Default 0: at +10 beside other busy processes (load 3-4) the
+    # evidence took 1.9 s and the demo's side-by-side gesture ended unbound.
+    pose_worker_nice: int = _f(0, int, "nice increment of the body-evidence thread (Pose) in a live flight; 0 = the loop's priority", lo=0, hi=19)
     pose_retry_s: float = _f(0.5, float, "re-run Pose for a hand track that is still unbound at most this often", lo=0.0)
     # Body evidence (MediaPipe Pose, full model, on a region around each candidate face).
     # Nose to face centre was <= 0.32 fw for 19 of 21 right poses on real composites; the

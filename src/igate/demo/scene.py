@@ -106,9 +106,11 @@ BYSTANDER_POSES: dict[str, ArmPose] = {
     "rest": ArmPose(elbow_deg=167.0, mirror=True),
     "UP": ArmPose(elbow_deg=40.0, wrist_deg=-40.0, mirror=True),
 }
-#: Side by side: the bystander's face relative to the operator's (m, world east/north/up):
-#: 0.19 m to the image's left (west), 0.15 m behind her, 0.12 m taller.
-SIDE_BY_SIDE_OFFSET_M = (-0.19, 0.15, 0.12)
+#: Side by side: the bystander's face relative to the operator's (m, in the aircraft camera's
+#: frame: right, forward, up): 0.18 m to the image's left, 0.15 m behind her, 0.12 m taller
+#: (her raised hand ~75 px inside the picture's left edge; 0.19 m left it at ~50 px, where
+#: live Hands missed it on some runs).
+SIDE_BY_SIDE_OFFSET_M = (-0.18, 0.15, 0.12)
 #: After the gestures the operator steps back this far so the aircraft (low after
 #: DOWN) sees her again; the side-by-side step starts once it holds the standoff within
 #: these tolerances for 1 s (true pose), or after REGAIN_MAX_S.
@@ -347,15 +349,38 @@ class DemoScript:
         self._t_item = 0.0
         self._enter("regain", "  she steps back until the aircraft sees her again and holds the standoff")
 
+    def _face_the_aircraft(self) -> None:
+        """After LEFT or RIGHT she steps back in front of the aircraft, as a user would.
+
+        A lateral gesture moves the aircraft until her hand leaves the 39 deg field (0.5-0.65 m
+        in 1 s at rc 65, measured on the emulator): her face is then at the picture's edge or
+        beyond it, and whether the follow's hold (2 s towards her last box) finds her again
+        varied from run to run.  She walks to the standoff on the aircraft's camera axis
+        (forward = (sin yaw, cos yaw)), her face at the height it had, when she is more than
+        REGAIN_DISTANCE_TOL_M off it."""
+        op = self.operator_person
+        p = self._pose()
+        f = op.face_world()
+        yaw = math.radians(p.yaw_deg)
+        want = (p.x_m + STANDOFF_M * math.sin(yaw), p.y_m + STANDOFF_M * math.cos(yaw))
+        if math.hypot(want[0] - f[0], want[1] - f[1]) > REGAIN_DISTANCE_TOL_M:
+            op.set_face((want[0], want[1], f[2]))
+
     def _start_side(self) -> None:
         """The bystander walks in beside the operator (both in the field of view)."""
         op, by = self.operator_person, self.bystander_person
         self._close()
         f = op.face_world()
-        dx, dy, dz = SIDE_BY_SIDE_OFFSET_M
+        # The offset is in the camera's frame (right, forward, up), so she stands where the
+        # aircraft sees her whatever its heading: the follow centres the operator by yaw, and at
+        # 7 deg of yaw a world-frame offset put the bystander's raised hand past the picture's
+        # left edge (2026-12-18 demo: her hand not detected).
+        dr, dfw, dz = SIDE_BY_SIDE_OFFSET_M
+        yaw = math.radians(self._pose().yaw_deg)
+        right, fwd = (math.cos(yaw), -math.sin(yaw)), (math.sin(yaw), math.cos(yaw))
         by.set_pose("rest")
         by.board.facing_deg = op.board.facing_deg
-        by.set_face((f[0] + dx, f[1] + dy, f[2] + dz))
+        by.set_face((f[0] + dr * right[0] + dfw * fwd[0], f[1] + dr * right[1] + dfw * fwd[1], f[2] + dz))
         by.visible = True
         self._enter("side", "step 4: a bystander beside the operator; she gestures (ignored), then the operator (obeyed)")
         # 3 s for both to be seen at rest, then each gestures for 2 s, with 4 s rests.
@@ -381,7 +406,10 @@ class DemoScript:
     def _next_gesture(self) -> None:
         self._t_item = self.clock.now()
         _dur, who, pose, label, expected = self._queue[0]
+        prev = self._pose_of(who).pose
         self._pose_of(who).set_pose(pose)
+        if self.phase in ("gestures", "side") and who == "operator" and pose == "rest" and prev in ("LEFT", "RIGHT"):
+            self._face_the_aircraft()
         if not label:
             self._close()
         else:

@@ -113,6 +113,7 @@ class BodyEvidenceWorker:
     def _run(self) -> None:
         pose: Any = None
         fd: Any = None
+        _lower_priority(self.cfg.binding.pose_worker_nice)
         try:
             while True:
                 with self._cv:
@@ -154,3 +155,18 @@ class BodyEvidenceWorker:
         kw = {"recheck": found} if found is not None else {}
         res = bind_hands(job.hands, faces, cfg=self.cfg, previous={}, pose=ev, **kw)
         return BodyResult(job=job, result=res, pose=ev, pose_calls=len(ev), recheck_calls=len(found or {}))
+
+
+def _lower_priority(nice: int) -> None:
+    """Raise this thread's nice value (Linux: per thread, inherited by the threads MediaPipe
+    starts from it), so that on a loaded 2-core host the flight loop wins the CPU and the
+    evidence waits: in the 2026-12-18 demo at load 3-4, Pose every 0.5 s for a bystander's
+    hand slowed face detection to one update per 0.6 s and face tracks ended on the gap."""
+    import os  # noqa: PLC0415
+
+    if nice <= 0 or not hasattr(os, "setpriority"):
+        return
+    try:
+        os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), os.getpriority(os.PRIO_PROCESS, 0) + int(nice))
+    except OSError:
+        pass  # not permitted here: the evidence competes at the loop's priority
