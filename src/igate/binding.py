@@ -33,12 +33,18 @@ track (centre c, width f):
    person's wrists.  A pose counts for a face only if its head is that face: its nose and
    the mean of nose, eyes and mouth corners within ``pose_nose_match_fw`` (0.3) of the face
    centre and each of them within twice that (a pose blended across two people's heads
-   fails this).  The hand is bound to the candidate
-   whose pose wrist (visibility >= 0.5) lies within ``pose_wrist_match_fw`` (0.6) of the
-   hand's wrist, when every other candidate's pose wrists are all at least
-   ``pose_wrist_reject_fw`` (1.5) away (a candidate without a pose counts as 0 fw away:
-   unknown is not evidence against it).  Score ``1 - d / match``, margin = (next
-   distance, or the reject radius when alone) - d, in fw.  Without pose evidence:
+   fails this).  Each person's Pose runs on her own cell of the picture (pixels nearer, in
+   face widths, to another face are blanked: ``pose_split_cells``).  The hand is bound to the
+   candidate whose pose wrist (visibility >= 0.5, on the hand's side, its forearm pointing the
+   hand's way within ``pose_max_forearm_angle_deg`` 60, or folded: a hand pointing down from a
+   rising forearm, bent back >= ``pose_folded_wrist_min_deg`` 120, matched on the back of Pose's
+   hand too) lies within ``pose_wrist_match_fw`` (0.6) of the hand's wrist, when every other
+   candidate's pose wrist on the hand's side is at least ``pose_wrist_reject_fw`` (1.5) away
+   (a candidate without a pose, with someone else's, or with that wrist unseen inside the
+   frame counts as 0 fw away: unknown is not evidence against her; a wrist Pose places
+   outside the frame is accounted for: ``pose_outside_is_absent``).  Score ``1 - d / match``,
+   margin = (next distance, or the reject radius when alone) - d, in fw.  Each of these was
+   measured with ``igate eval binding`` (docs/binding.md).  Without pose evidence:
    ``hand_not_bound`` (``ambiguous_geometry`` / ``needs_body_evidence``);
    :attr:`BindResult.pose_needed` names the faces to run Pose on, so Pose runs only for
    hands not yet bound (once per hand track while the binding holds, rule 2).
