@@ -15,7 +15,7 @@ def test_defaults_are_the_papers_values() -> None:
     # Table II and §III of the paper, plus the issue's detector settings.
     assert c.perception.hands_every_n == 2
     assert c.perception.faces_every_n == 4
-    assert c.perception.max_num_hands == 1
+    assert c.perception.max_num_hands == 2  # the paper ran 1; issue 16 tracks up to two hands (binding decides whose)
     assert c.perception.hand_model_complexity == 1
     assert c.perception.face_model_selection == 1
     assert c.gesture.ema_alpha == 0.35
