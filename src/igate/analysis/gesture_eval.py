@@ -900,6 +900,24 @@ def resolve_variants(variant: str | Sequence[str], sessions: Sequence[EvalSessio
     return tuple(variant)
 
 
+def _row_keys(session: Any) -> set[bytes]:
+    xy = np.round(np.asarray(session.landmarks, dtype=np.float64)[:, :, :2], 4)
+    return {r.tobytes() for r in xy}
+
+
+def _check_disjoint(train: Sequence[Any], evaluation: Sequence[Any]) -> None:
+    """A landmark row (x, y to 1e-4) in both an auxiliary training and an evaluation session is an error."""
+    ev = {}
+    for s in evaluation:
+        for k in _row_keys(s):
+            ev[k] = s.name
+    for s in train:
+        both = _row_keys(s) & ev.keys()
+        if both:
+            raise GestureEvalError(f"--other-train session {s.name!r} shares {len(both)} landmark rows with --nonvocab "
+                                   f"session {ev[next(iter(both))]!r}: the false-command rate needs hands never trained on")
+
+
 def run_gesture_eval(
     session_paths: Sequence[str | Path],
     *,
@@ -912,6 +930,7 @@ def run_gesture_eval(
     gesture_cfg: Any = None,
     blocks: int | None = None,
     nonvocab: Sequence[str | Path] = (),
+    other_train: Sequence[str | Path] = (),
 ) -> dict[str, Any]:
     """``igate eval gesture SESSION... --out DIR [--variant V] [--holds CSV...]``.
 
@@ -929,7 +948,10 @@ def run_gesture_eval(
     ``nonvocab`` session files (hands that are not gestures, e.g.
     ``tests/gesture/data/nonvocab_hands.npz``) add the ``intent`` section: each
     classifier's vocabulary acceptance beside its false-command rate
-    (``igate.analysis.intent_eval``).
+    (``igate.analysis.intent_eval``).  ``other_train`` session files (auxiliary training
+    rows: public non-vocabulary hands as OTHER, e.g. ``tests/gesture/data/other_train_*.npz``)
+    join every SVM fold's training; a landmark row that is also in a ``nonvocab`` file is
+    an error (the false-command rate must be measured on hands the SVM never saw).
     """
     from igate.analysis import gesture_eval_report as report
 
@@ -959,6 +981,9 @@ def run_gesture_eval(
         if blocks is not None:
             result["blocks"] = {"k": int(blocks), "parent": str(session_paths[0]),
                                 "note": "protocol 2's 'sessions' are contiguous per-class blocks of one file"}
+    if other_train and not nonvocab:
+        raise GestureEvalError("--other-train adds OTHER rows to the SVM's training for the false-command rate: "
+                               "give --nonvocab too")
     if nonvocab:
         import tempfile
 
@@ -969,11 +994,13 @@ def run_gesture_eval(
         try:
             vocab_s = [load_session(Path(p)) for p in session_paths]
             nonvocab_s = [load_session(Path(p)) for p in nonvocab]
+            other_s = [load_session(Path(p)) for p in other_train]
         except DatasetError as e:
             raise GestureEvalError(str(e)) from None
+        _check_disjoint(other_s, nonvocab_s)
         with tempfile.TemporaryDirectory() as work:
             result["intent"] = evaluate_intent(vocab_s, nonvocab_s, gesture_cfg=gesture_cfg or GestureConfig(),
-                                               blocks=int(blocks or 4), work_dir=work)
+                                               blocks=int(blocks or 4), work_dir=work, other_train_sessions=other_s)
     if hold_records:
         scored = {}
         recs = []

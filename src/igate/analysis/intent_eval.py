@@ -122,7 +122,7 @@ def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any
 
 
 def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
-                 work_dir: Any) -> dict[str, Any]:
+                 work_dir: Any, other_train_sessions: Sequence[Any] = ()) -> dict[str, Any]:
     from pathlib import Path  # noqa: PLC0415
 
     from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
@@ -135,9 +135,9 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
         variant = "kinivi2d"
     true_all, pred_all, nv_all, costs, thresholds = [], [], [], [], []
     for i, test in enumerate(folds):
-        train = [f for j, f in enumerate(folds) if j != i]
+        train = [f for j, f in enumerate(folds) if j != i] + list(other_train_sessions)
         path = Path(work_dir) / f"intent-fold{i}.npz"
-        res = train_from_sessions(train if len(train) > 1 else train, path, feature_variant=variant,
+        res = train_from_sessions(train, path, feature_variant=variant,
                                   mirror_left=gesture_cfg.mirror_left, C=gesture_cfg.svm_C, gamma=gesture_cfg.svm_gamma,
                                   reject_keep_quantile=gesture_cfg.svm_reject_keep_quantile or None,
                                   reject_blocks=gesture_cfg.svm_reject_blocks)
@@ -156,6 +156,7 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
         "protocol": (f"leave-one-session-out over {len(folds)} sessions" if len(vocab_sessions) >= 2 else
                      f"blocked leave-one-out over {blocks} contiguous per-class blocks of {vocab_sessions[0].name!r}"),
         "feature_variant": variant,
+        "other_train_sessions": [s.name for s in other_train_sessions],
         "reject_min_kernel_per_fold": thresholds,
         "acceptance": acceptance(np.concatenate(true_all), np.concatenate(pred_all), vocab=vocab),
         "false_command": false_command_rate(np.concatenate(nv_all)) if nv_all else None,
@@ -164,12 +165,13 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
 
 
 def evaluate_intent(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
-                    work_dir: Any) -> dict[str, Any]:
+                    work_dir: Any, other_train_sessions: Sequence[Any] = ()) -> dict[str, Any]:
     """Both classifiers (module docstring); dataset ``Session`` objects in, a JSON-ready dict out."""
     return {
         "targets": {"false_command_rate_max": 0.01, "acceptance_min": 0.95, "us_per_reading_max": 100.0},
         "nonvocab_sessions": [s.name for s in nonvocab_sessions],
         "rule": evaluate_rule(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg),
-        "svm": evaluate_svm(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg, blocks=blocks, work_dir=work_dir)
+        "svm": evaluate_svm(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg, blocks=blocks, work_dir=work_dir,
+                            other_train_sessions=other_train_sessions)
         if vocab_sessions else None,
     }

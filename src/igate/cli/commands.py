@@ -128,6 +128,7 @@ def eval_gesture(
     set_: SetOpt = None,
     blocks: Annotated[Optional[int], typer.Option("--blocks", help="split ONE session file into K contiguous per-class blocks: a blocked leave-one-session-out")] = None,
     nonvocab: Annotated[Optional[list[str]], typer.Option("--nonvocab", help="session file of hands that are not gestures (repeatable): report the false-command rate beside vocabulary acceptance")] = None,
+    other_train: Annotated[Optional[list[str]], typer.Option("--other-train", help="session file of public non-vocabulary hands (OTHER) added to every SVM fold's training (repeatable; must be disjoint from --nonvocab)")] = None,
 ) -> None:
     """The paper's three protocols: within-session, leave-one-session-out/transfer, cued holds."""
     from igate.analysis.gesture_eval import run_gesture_eval
@@ -141,7 +142,8 @@ def eval_gesture(
     check_number("--blocks", blocks, lo=2, what="a number of blocks (at least 2)")
     check_out_dir("--out", out)
     res = run_gesture_eval(sessions or [], out_dir=out, variant=variant, seed=seed, hold_records=holds or [],
-                           gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [])
+                           gesture_cfg=cfg.gesture, blocks=blocks, nonvocab=nonvocab or [],
+                           other_train=other_train or [])
     intent = res.get("intent")
     if intent:
         for name in ("rule", "svm"):

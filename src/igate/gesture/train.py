@@ -10,7 +10,8 @@ Open-set reject (issue 17, :func:`choose_reject_threshold`): the threshold on ``
 (see ``igate.gesture.svm``) is chosen on **held-out sessions**, never on rows whose
 near-duplicate neighbours were trained on: leave-one-session-out over the sessions
 given, or, for a single session, over ``reject_blocks`` contiguous per-class blocks
-(:meth:`Session.block_ids`).  Each fold is fitted without its held-out part; the
+(:meth:`Session.block_ids`); sessions of OTHER rows only are in every fold's training, never
+held out.  Each fold is fitted without its held-out part; the
 threshold is the ``1 − reject_keep_quantile`` quantile of ``k_max`` over the held-out
 vocabulary rows (rows labelled OTHER excluded), i.e. it keeps ``reject_keep_quantile``
 (99% by default) of unseen vocabulary rows.  It is stored in the artifact's metadata
@@ -142,6 +143,10 @@ def train_from_sessions(
     )
 
 
+def _is_auxiliary(session: Session) -> bool:
+    return bool(session.meta.get("auxiliary")) or not np.any(np.asarray(session.labels) != OTHER)
+
+
 def choose_reject_threshold(
     sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
     gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4,
@@ -149,22 +154,35 @@ def choose_reject_threshold(
     """The open-set reject threshold on held-out sessions (module docstring); the artifact's ``reject``."""
     if not 0.0 < keep_quantile <= 1.0:
         raise TrainError(f"reject keep quantile: expected 0 < q <= 1, got {keep_quantile!r}")
-    if len(sessions) >= 2:
-        folds = list(sessions)
+    # Auxiliary sessions — OTHER rows only, or marked ``meta["auxiliary"]`` (public photos
+    # of non-vocabulary hands, maybe with a few palms as CENTER) — are never held out: they
+    # are not a user's session to calibrate on, and a fold without them would be a model
+    # that never saw OTHER.  They join every fold's training.
+    aux = [_is_auxiliary(s) for s in sessions]
+    vocab_sessions = [s for s, a in zip(sessions, aux) if not a]
+    other_only = [s for s, a in zip(sessions, aux) if a]
+    if not vocab_sessions:
+        raise TrainError("reject threshold: every session is auxiliary (OTHER rows only or meta 'auxiliary'): "
+                         "no user session to calibrate on")
+    if len(vocab_sessions) >= 2:
+        folds = list(vocab_sessions)
         how = f"leave-one-session-out over {len(folds)} sessions"
     else:
         from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
 
         try:
-            folds = split_contiguous(sessions[0], blocks)
+            folds = split_contiguous(vocab_sessions[0], blocks)
         except DatasetError as e:
             raise TrainError(f"reject threshold: {e}") from None
-        how = f"leave-one-block-out over {blocks} contiguous per-class blocks of session {sessions[0].name!r}"
+        how = f"leave-one-block-out over {blocks} contiguous per-class blocks of session {vocab_sessions[0].name!r}"
+    if other_only:
+        how += " (auxiliary sessions " + ", ".join(repr(s.name) for s in other_only) + " in every fold's training)"
     feats = [session_features(f, feature_variant=feature_variant, mirror_left=mirror_left) for f in folds]
+    extra = [session_features(s, feature_variant=feature_variant, mirror_left=mirror_left) for s in other_only]
     kept: list[np.ndarray] = []
     for i, (Xh, yh) in enumerate(feats):
-        X_tr = np.concatenate([X for j, (X, _) in enumerate(feats) if j != i])
-        y_tr = np.concatenate([y for j, (_, y) in enumerate(feats) if j != i])
+        X_tr = np.concatenate([X for j, (X, _) in enumerate(feats) if j != i] + [X for X, _ in extra])
+        y_tr = np.concatenate([y for j, (_, y) in enumerate(feats) if j != i] + [y for _, y in extra])
         if len(np.unique(y_tr)) < 2:
             continue
         try:

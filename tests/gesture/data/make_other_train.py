@@ -1,0 +1,101 @@
+"""Builds the auxiliary training sets of hands that are NOT gestures (issue 17: an SVM's OTHER class).
+
+Run ``IGATE_SHARED_DATA=/work/shared/data python tests/gesture/data/make_other_train.py``.
+Writes two sessions, both marked ``meta["auxiliary"] = True`` (``igate.gesture.train``: in
+every fold's training, never held out when the reject threshold is calibrated):
+
+``other_train_photos.npz`` (3-D, 960x720 canvas)
+    MediaPipe Hands (legacy, static mode) landmarks of real photos, each in 4 base
+    rotations (0/90/180/270) x jitter (-12/0/+12 deg) x 2 scales x 2 positions, like the
+    demo's training views (``igate.demo.training``):
+
+    * ``thumbs_down.jpg`` (bundled, Apache-2.0: so also thumbs-up and sideways thumbs),
+      Google's ``thumbs_up.jpg`` and ``google_sample_woman_hands.jpg`` (two relaxed open
+      hands; MediaPipe returns one) from ``../shared/data/images/google_samples``
+      (WasmEdge/mediapipe-rs ``assets/testdata/img/``, Apache-2.0) -> ``OTHER``;
+    * the three bundled HaGRID ``call`` crops (CC BY-SA 4.0) -> ``OTHER``;
+    * the three bundled HaGRID ``four`` crops (open palms, CC BY-SA 4.0): upright (0 deg
+      base) -> ``CENTER`` (an upright open palm is notbowen's Stop), tilted 90/180/270 ->
+      ``OTHER`` (notbowen's vocabulary is orientation-dependent: a palm pointing down is
+      not Stop).  Only for SVMs of the notbowen vocabulary; the demo keeps its own
+      convention (a palm is CENTER at any tilt).
+
+``other_train_fists_kazuhito00.npz`` (2-D kinivi rows)
+    The ``Close`` (fist) rows of the Kazuhito00 subset shipped beside this file
+    (``kazuhito00/``, Apache-2.0) -> ``OTHER``.
+
+Disjoint from the evaluation set ``nonvocab_hands.npz`` (``make_nonvocab.py``: other HaGRID
+photos, the mediapipe-samples photos, MediaPipe's expected fist): no photo is in both.
+Only landmarks are stored, no pixels.  Not used for the rule (its constants are angles).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parents[1]))  # tests/ for shared_testdata
+
+from shared_testdata import data_path  # noqa: E402
+
+APACHE_GOOGLE = "Google MediaPipe sample image via WasmEdge/mediapipe-rs assets/testdata/img, Apache-2.0"
+CC_BY_SA = "HaGRID sample crop, CC BY-SA 4.0 (hukenovs/hagrid via google-ai-edge/mediapipe testdata; bundled in igate/assets/hands)"
+JITTER_DEG = (-12.0, 0.0, 12.0)
+SCALES = (0.45, 0.55)
+POSITIONS = ((0.35, 0.5), (0.65, 0.5))
+
+
+def main() -> None:
+    import cv2
+
+    from igate.gesture.dataset import Session, save_session
+    from igate.gesture.importers import import_kinivi_csv
+    from igate.gesture.photos import bundled_hand_photos, landmarks_from_images
+
+    photos = bundled_hand_photos()
+    all_rot = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
+    palm = {0.0: "CENTER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
+    items = [(photos["thumbs_down"], all_rot, "thumbs-down", APACHE_GOOGLE),
+             (data_path("images", "google_samples", "thumbs_up.jpg"), all_rot, "thumbs-up", APACHE_GOOGLE),
+             (data_path("images", "google_samples", "google_sample_woman_hands.jpg"), all_rot, "relaxed open hand",
+              APACHE_GOOGLE)]
+    items += [(photos[n], all_rot, "call", CC_BY_SA) for n in sorted(photos) if n.startswith("hagrid_call_")]
+    items += [(photos[n], palm, "four (open palm)", CC_BY_SA) for n in sorted(photos) if n.startswith("hagrid_four_")]
+    lms, labels, rows = [], [], []
+    for path, table, pose, lic in items:
+        img = cv2.imread(str(path))
+        for base, label in table.items():
+            for v in landmarks_from_images([img], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
+                                           canvas_wh_px=(960, 720), positions_norm=POSITIONS):
+                lms.append(v.landmarks_norm)
+                labels.append(label)
+                rows.append({"source": Path(path).name, "rotation_deg": v.rotation_deg, "scale": v.scale, "pose": pose,
+                             "licence": lic, "handedness": v.handedness})
+    n = len(rows)
+    sess = Session(landmarks=np.asarray(lms), labels=np.asarray(labels), seq=np.arange(n), t_s=np.arange(n) / 15.0,
+                   image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
+                   meta={"session_id": "other-train-photos", "source": "public photos (see make_other_train.py)",
+                         "background": "plain canvas", "illumination": "photo", "rows": rows, "auxiliary": True,
+                         "pose": sorted({r["pose"] for r in rows}),
+                         "notes": "auxiliary training rows: hands that are not notbowen-vocabulary gestures "
+                                  "(OTHER) and upright open palms (CENTER); disjoint from nonvocab_hands.npz"})
+    out = save_session(HERE / "other_train_photos.npz", sess)
+    counts: dict[str, int] = {}
+    for r, lab in zip(rows, labels):
+        counts[f"{r['pose']}->{lab}"] = counts.get(f"{r['pose']}->{lab}", 0) + 1
+    print(out, n, json.dumps(counts))
+
+    kz = import_kinivi_csv(HERE / "kazuhito00" / "keypoint.csv", label_names=HERE / "kazuhito00" / "keypoint_classifier_label.csv",
+                           label_map="kazuhito00")
+    fists = kz.subset(np.flatnonzero(kz.labels == "OTHER"), session_id="other-train-fists-kazuhito00")
+    fists.meta.update({"auxiliary": True, "notes": "Close (fist) rows of the shipped Kazuhito00 subset (Apache-2.0): OTHER"})
+    out = save_session(HERE / "other_train_fists_kazuhito00.npz", fists)
+    print(out, fists.n)
+
+
+if __name__ == "__main__":
+    main()
