@@ -125,10 +125,17 @@ class GestureConfig:
     # flexion = sum of the 3 joint angles, degrees.  Chosen on the bundled pointing photo
     # (index 23-32 deg, other fingers 179-199 deg at the demo's distances and 4 rotations)
     # and Google's victory/thumbs samples; see igate.gesture.pose for the table.
-    pose_extended_max_deg: float = _f(60.0, float, "rule: a digit is extended when its flexion is <= this (deg)", lo=0.0, hi=360.0, lo_open=True)
-    pose_extended_hold_max_deg: float = _f(75.0, float, "rule: an entered pose keeps a digit extended up to this flexion (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_extended_max_deg: float = _f(60.0, float, "rule: open palm: a finger is extended when its flexion is <= this (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_extended_hold_max_deg: float = _f(75.0, float, "rule: an entered open palm keeps a finger extended up to this flexion (deg)", lo=0.0, hi=360.0, lo_open=True)
     pose_flexed_min_deg: float = _f(120.0, float, "rule: a finger is flexed when its flexion is >= this (deg)", lo=0.0, hi=360.0)
     pose_flexed_hold_min_deg: float = _f(100.0, float, "rule: an entered pose keeps a finger flexed down to this flexion (deg)", lo=0.0, hi=360.0)
+    # The index of a pointing hand is judged at its knuckle (MCP) and along the finger (PIP +
+    # DIP) apart: chosen on the full public Kazuhito00 keypoint.csv (Pointer vs Close rows),
+    # see igate.gesture.pose; the photo's pointing hand has MCP 16-24 deg, PIP+DIP 6-11 deg.
+    pose_index_mcp_max_deg: float = _f(75.0, float, "rule: a pointing index bends at most this at its knuckle (MCP angle, deg)", lo=0.0, hi=180.0, lo_open=True)
+    pose_index_mcp_hold_max_deg: float = _f(90.0, float, "rule: an entered pointing pose keeps the index MCP angle up to this (deg)", lo=0.0, hi=180.0, lo_open=True)
+    pose_index_distal_max_deg: float = _f(30.0, float, "rule: a pointing index is straight: PIP + DIP flexion at most this (deg)", lo=0.0, hi=360.0, lo_open=True)
+    pose_index_distal_hold_max_deg: float = _f(45.0, float, "rule: an entered pointing pose keeps the index PIP + DIP flexion up to this (deg)", lo=0.0, hi=360.0, lo_open=True)
     # 2 readings = 133 ms at the deployed 15 Hz hand rate: one transitional frame never commands.
     pose_enter_readings: int = _f(2, int, "rule: consecutive readings a pose needs before it commands", lo=1, hi=100)
     # False reproduces the paper's rule as deployed (a direction from ANY hand): figures only.

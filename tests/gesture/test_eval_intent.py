@@ -55,11 +55,21 @@ def test_false_command_rate_beside_acceptance(result):
     rule, svm = intent["rule"], intent["svm"]
     # The rule: no non-vocabulary hand frame of the shipped public set gives a motion command.
     assert rule["false_command"]["n_frames"] == 3 * 46 and rule["false_command"]["rate"] == 0.0
-    acc = rule["acceptance"][next(iter(rule["acceptance"]))]
-    # notbowen's open palms read CENTER; its Left/Right rows (index AND little finger out) are
-    # not the pointing pose, so the rule reads them OTHER; FORWARD/BACK are excluded (depth).
-    assert acc["per_class"]["CENTER"]["accepted"] > 0.9
-    assert acc["per_class"]["LEFT"]["accepted"] == 0.0 and acc["excluded"] == {"BACK": 231, "FORWARD": 142}
+    name = next(iter(rule["acceptance"]))
+    acc = rule["acceptance"][name]
+    # The defined set: notbowen's Left/Right rows (index AND little finger out: horns-like) are
+    # not pointing hands by the tip test, so they are outside it (counted); the rule reads them
+    # OTHER, as it must.  FORWARD/BACK are excluded (depth); kinivi rows read with depth off.
+    out = acc["not_in_defined_set"]
+    assert out["LEFT"] >= 140 and out["RIGHT"] >= 170 and max(out["UP"], out["DOWN"], out["CENTER"]) <= 5
+    assert rule["depth_channel"][name].startswith("off")
+    for c in ("UP", "DOWN", "CENTER"):  # pointing up/down and open palms: the target
+        assert acc["per_class"][c]["accepted"] >= 0.95, (c, acc["per_class"][c])
+    assert acc["rate"] >= 0.95 and acc["excluded"] == {"BACK": 231, "FORWARD": 142}
+    every = rule["acceptance_all_cued_rows"][name]["per_class"]
+    assert every["LEFT"]["answers"] == {"OTHER": 147} and every["RIGHT"]["answers"] == {"OTHER": 176}
+    # As deployed (depth on) the rows' recording cuts read FORWARD/BACK: reported beside it.
+    assert rule["acceptance_depth_on"][name]["rate"] < acc["rate"]
     # The SVM trained on notbowen alone: high acceptance on held-out blocks, and its false-command
     # rate is reported, not hidden (no OTHER class in that data; see docs/reliability.md).
     assert svm["acceptance"]["rate"] > 0.95 and svm["acceptance"]["n"] == 1201
@@ -67,6 +77,53 @@ def test_false_command_rate_beside_acceptance(result):
     assert fc["n_frames"] == 4 * 3 * 46 and fc["motion_frames"] == sum(
         c for a, c in fc["answers"].items() if a not in ("CENTER", "OTHER"))
     assert rule["us_per_reading_median"] < 1000 and svm["us_per_reading_median"] < 1000  # sanity; bench in docs
+
+
+OTHER_TRAIN = [Path(__file__).resolve().parent / "data" / n for n in ("other_train_photos.npz",
+                                                                        "other_train_fists_kazuhito00.npz")]
+
+
+@slow
+def test_svm_with_public_other_rows_meets_the_false_command_target(notbowen_file, tmp_path):
+    """notbowen's SVM with OTHER rows from public photos/fists (disjoint from the non-vocabulary
+    set) and the reject kept at 97% of held-out rows: <= 1% false commands, >= 95% acceptance."""
+    import dataclasses
+
+    from igate.config import GestureConfig
+
+    cfg = dataclasses.replace(GestureConfig(), svm_reject_keep_quantile=0.97)
+    res = run_gesture_eval([notbowen_file], out_dir=tmp_path, variant="kinivi2d", blocks=4, nonvocab=[NONVOCAB],
+                           other_train=OTHER_TRAIN, gesture_cfg=cfg, plots=False)
+    svm = res["intent"]["svm"]
+    assert svm["other_train_sessions"] == ["other-train-photos", "other-train-fists-kazuhito00"]
+    assert svm["false_command"]["n_frames"] == 4 * 3 * 46 and svm["false_command"]["rate"] <= 0.01
+    assert svm["acceptance"]["rate"] >= 0.95 and svm["acceptance"]["n"] == 1201
+
+
+def test_other_train_must_be_disjoint_from_nonvocab(tmp_path):
+    kz = Path(__file__).resolve().parent / "data" / "kazuhito00"
+    vocab = tmp_path / "kz.npz"
+    save_session(vocab, import_kinivi_csv(kz / "keypoint.csv", label_names=kz / "keypoint_classifier_label.csv",
+                                          label_map="kazuhito00"))
+    with pytest.raises(GestureEvalError, match="shares 46 landmark rows"):
+        run_gesture_eval([vocab], out_dir=tmp_path / "o", variant="kinivi2d", nonvocab=[NONVOCAB],
+                         other_train=[NONVOCAB], plots=False)
+    with pytest.raises(GestureEvalError, match="give --nonvocab too"):
+        run_gesture_eval([vocab], out_dir=tmp_path / "o", variant="kinivi2d", other_train=OTHER_TRAIN, plots=False)
+
+
+def test_tip_pose_agrees_with_public_labels():
+    """The defined set's landmark test, checked against labelled rows it was not tuned on:
+    the shipped Kazuhito00 subset (Open = palm, Close = fist, Pointer = pointing)."""
+    from igate.analysis.intent_eval import tip_pose
+
+    kz = Path(__file__).resolve().parent / "data" / "kazuhito00"
+    s = import_kinivi_csv(kz / "keypoint.csv", label_names=kz / "keypoint_classifier_label.csv",
+                          label_map={"Open": "CENTER", "Close": "OTHER", "Pointer": "UP"}, mirrored_labels=False)
+    poses = np.array([tip_pose(lm) for lm in s.landmarks])
+    assert np.mean(poses[s.labels == "CENTER"] == "palm") >= 0.95
+    assert np.mean(poses[s.labels == "UP"] == "pointing") >= 0.7
+    assert np.mean(poses[s.labels == "OTHER"] == "palm") <= 0.05 and np.mean(poses[s.labels == "OTHER"] == "pointing") <= 0.2
 
 
 @slow

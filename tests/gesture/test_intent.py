@@ -142,48 +142,62 @@ def test_pointing_hand_growing_reads_forward(pointing_views):
 # --------------------------------------------------------------------------- hysteresis
 
 
-def _flex(index, others):
-    return np.array([60.0, index, others, others, others])
+def _flex(index, others, *, mcp=None):
+    """Joint angles (5, 3): the index's ``index`` flexion split MCP / PIP / DIP (MCP ``mcp``, or
+    half of it; the rest on PIP and DIP), the other fingers ``others`` in thirds."""
+    m = index / 2 if mcp is None else mcp
+    rest = (index - m) / 2
+    return np.array([[20.0, 20.0, 20.0], [m, rest, rest]] + [[others / 3] * 3] * 3)
 
 
 def test_hysteresis_enter_needs_consecutive_readings_leave_is_immediate():
     h = PoseHysteresis(PoseThresholds(enter_readings=2))
-    assert h.update_flexion(_flex(20, 180)) == NO_POSE and h.candidate == POINTING
-    assert h.update_flexion(_flex(20, 180)) == POINTING
+    assert h.update_angles(_flex(20, 180)) == NO_POSE and h.candidate == POINTING
+    assert h.update_angles(_flex(20, 180)) == POINTING
     # Between the strict and the hold thresholds: held.
-    assert h.update_flexion(_flex(70, 105)) == POINTING
+    assert h.update_angles(_flex(70, 105)) == POINTING
     # Outside the hold thresholds: left at once, and re-entering needs 2 readings again.
-    assert h.update_flexion(_flex(80, 180)) == NO_POSE
-    assert h.update_flexion(_flex(20, 180)) == NO_POSE
-    assert h.update_flexion(_flex(20, 180)) == POINTING
+    assert h.update_angles(_flex(100, 180)) == NO_POSE  # PIP + DIP 50 deg > the 45 deg hold
+    assert h.update_angles(_flex(20, 180)) == NO_POSE
+    assert h.update_angles(_flex(20, 180)) == POINTING
     # Reaching the band from outside is not entering it.
     h.reset()
-    assert h.update_flexion(_flex(70, 105)) == NO_POSE and h.update_flexion(_flex(70, 105)) == NO_POSE
+    assert h.update_angles(_flex(70, 105)) == NO_POSE and h.update_angles(_flex(70, 105)) == NO_POSE
     # One transitional frame between two other poses never commands.
     h.reset()
     seq = [_flex(150, 180), _flex(20, 180), _flex(150, 180), _flex(20, 180)]
-    assert [h.update_flexion(f) for f in seq] == [NO_POSE] * 4
+    assert [h.update_angles(f) for f in seq] == [NO_POSE] * 4
 
 
 def test_one_hysteresis_per_track_hands_do_not_blend():
     """Two hands, interleaved: each track's own object keeps its own history."""
     a, b = PoseHysteresis(), PoseHysteresis()
     for _ in range(3):
-        pa = a.update_flexion(_flex(20, 180))
-        pb = b.update_flexion(_flex(150, 180))
+        pa = a.update_angles(_flex(20, 180))
+        pb = b.update_angles(_flex(150, 180))
     assert (pa, pb) == (POINTING, NO_POSE)
     # One shared object fed both hands would never enter: the reason it lives per track.
     shared = PoseHysteresis()
-    got = [shared.update_flexion(f) for f in [_flex(20, 180), _flex(150, 180)] * 3]
+    got = [shared.update_angles(f) for f in [_flex(20, 180), _flex(150, 180)] * 3]
     assert set(got) == {NO_POSE}
 
 
 def test_classify_pose_and_threshold_validation():
     th = PoseThresholds()
     assert classify_pose(_flex(20, 180), th) == POINTING
-    assert classify_pose(np.array([90.0, 10, 10, 10, 10]), th) == PALM
-    assert classify_pose(np.array([90.0, 10, 10, 150, 150]), th) == NO_POSE  # V-sign
-    assert classify_pose(np.array([90.0, 10, 150, 150, 10]), th) == NO_POSE  # horns
+    digits = lambda *t: np.array([[x / 3] * 3 for x in t])  # noqa: E731  (totals in thirds)
+    assert classify_pose(digits(90, 10, 10, 10, 10), th) == PALM
+    assert classify_pose(digits(90, 10, 10, 150, 150), th) == NO_POSE  # V-sign
+    assert classify_pose(digits(90, 10, 150, 150, 10), th) == NO_POSE  # horns
+    # The index is judged at the knuckle and along the finger apart: a straight finger bent
+    # 70 deg at the MCP points (notbowen's Down rows); the same 70 deg at PIP/DIP is curling.
+    assert classify_pose(_flex(74, 180, mcp=70), th) == POINTING
+    assert classify_pose(_flex(74, 180, mcp=4), th) == NO_POSE
+    assert classify_pose(_flex(80, 180, mcp=78), th) == NO_POSE  # knuckle past 75 deg
+    with pytest.raises(PoseError, match="shape"):
+        classify_pose(np.zeros(5), th)
+    with pytest.raises(PoseError, match="index_mcp_max_deg"):
+        PoseThresholds(index_mcp_max_deg=100.0, index_mcp_hold_max_deg=90.0)
     with pytest.raises(PoseError, match="enter_readings"):
         PoseThresholds(enter_readings=0)
     with pytest.raises(PoseError, match="extended"):
@@ -192,6 +206,8 @@ def test_classify_pose_and_threshold_validation():
     t = PoseThresholds.from_config(cfg)
     assert (t.extended_max_deg, t.extended_hold_max_deg, t.flexed_min_deg, t.flexed_hold_min_deg,
             t.enter_readings) == (60.0, 75.0, 120.0, 100.0, 2)
+    assert (t.index_mcp_max_deg, t.index_mcp_hold_max_deg, t.index_distal_max_deg,
+            t.index_distal_hold_max_deg) == (75.0, 90.0, 30.0, 45.0)
 
 
 @settings(max_examples=60, deadline=None)

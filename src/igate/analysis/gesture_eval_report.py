@@ -218,11 +218,21 @@ def _intent_markdown(result: Mapping[str, Any]) -> list[str]:
                 continue
             accs = r["acceptance"] if "rate" not in r["acceptance"] else {"held-out blocks": r["acceptance"]}
             for sname, a in accs.items():
-                lines += [f"{name} acceptance per class ({sname})" + (f"; excluded: {a['excluded']}" if a.get("excluded") else ""),
-                          "", "| Class | Accepted | Rows | Answers |", "|---|---:|---:|---|"]
+                lines += [f"{name} acceptance per class ({sname})" + (f"; excluded: {a['excluded']}" if a.get("excluded") else "")
+                          + (f"; depth channel {r['depth_channel'][sname]}" if sname in (r.get("depth_channel") or {}) else "")]
+                if a.get("not_in_defined_set"):
+                    lines += [f"Defined set: {r.get('defined_set')}; cued rows outside it: {a['not_in_defined_set']}"]
+                lines += ["", "| Class | Accepted | Rows | Answers |", "|---|---:|---:|---|"]
                 for c, d in a["per_class"].items():
                     lines.append(f"| {c} | {d['accepted']:.3f} | {d['n']} | {d['answers']} |")
                 lines.append("")
+                for key, what in (("acceptance_all_cued_rows", "every cued row"), ("acceptance_depth_on", "defined set, depth channel on")):
+                    b = (r.get(key) or {}).get(sname)
+                    if b:
+                        per = ", ".join(f"{c} {d['accepted']:.3f} ({d['n']})" for c, d in b["per_class"].items())
+                        lines += [f"{name} acceptance, {what}: {_f3(b['rate'])} of {b['n']} — {per}", ""]
+            if r.get("other_train_sessions"):
+                lines += [f"SVM auxiliary OTHER training sessions (every fold): {', '.join(r['other_train_sessions'])}", ""]
             if r.get("protocol"):
                 lines += [f"SVM protocol: {r['protocol']}; reject k_max thresholds per fold "
                           f"{[round(x, 4) for x in r['reject_min_kernel_per_fold'] if x is not None]}", ""]

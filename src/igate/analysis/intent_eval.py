@@ -18,6 +18,25 @@ pose constants and the SVM's reject threshold were chosen on:
   chosen on that fold's own training blocks only — without the held-out block, scored
   on it, and every fold's model reads every non-vocabulary frame.
 
+The rule's **defined acceptance set** (issue 17): a row cued UP/DOWN/LEFT/RIGHT counts only
+if its hand is a pointing hand, a row cued CENTER only if it is an open palm, judged by
+:func:`tip_pose` — a landmark test independent of the rule's joint angles (a finger is
+extended when its tip lies farther from the wrist than its PIP joint, in 2-D), checked
+against labelled public rows (the full Kazuhito00 file: the little finger reads extended on
+98.9% of its Open rows and on 4.9% / 4.2% of its Pointer / Close rows; middle and ring read
+curled on 86% / 95% of Pointer / Close rows, extended on 99% of Open rows).  A pointing
+rule must not accept a hand with its little finger out (horns), so rows cued as a
+direction whose hand is not pointing by this test are excluded and counted.  Acceptance
+on every cued row is reported beside it.
+
+Depth channel on static rows: rows imported from the kinivi format carry no absolute hand
+size (each row is divided by its own max |value|), and their row order crosses recording
+cuts; the rule's Δs between such rows is not a depth change (on notbowen's Up rows 15 of
+the 16 |Δs| > θ_scale readings fall within 5 rows after a jump of > 5x the median
+row-to-row landmark change).  So their acceptance is read with the depth channel off
+(``acceptance``), and as deployed beside it (``acceptance_depth_on``).  Stills (below)
+repeat one reading, so their Δs is 0 either way.
+
 Rows are fed in order to one classifier per session (the rule's pose hysteresis and
 smoothing run as live), reset at class changes (a new cue).  A session whose metadata
 says its rows are independent stills (``meta["rows"]``, the shipped non-vocabulary set)
@@ -96,6 +115,39 @@ def acceptance(true: np.ndarray, pred: np.ndarray, *, vocab: Sequence[str]) -> d
             "per_class": per, "excluded": {c: int(np.sum(true == c)) for c in sorted(set(true.tolist()) - set(vocab))}}
 
 
+# MediaPipe landmark indices: (tip, PIP) per finger, index to little finger.
+_TIP_PIP = ((8, 6), (12, 10), (16, 14), (20, 18))
+_POSE_OF_LABEL = {"UP": "pointing", "DOWN": "pointing", "LEFT": "pointing", "RIGHT": "pointing", "CENTER": "palm"}
+
+
+def tip_pose(landmarks: np.ndarray, *, image_wh_px: tuple[int, int] | None = None) -> str:
+    """"pointing" (index extended, the other three curled), "palm" (all four extended) or "other".
+
+    A finger is extended when its tip is farther from the wrist than its PIP joint (2-D,
+    pixel units): the common finger-counting test, independent of the rule's joint angles.
+    """
+    w, h = image_wh_px or (1, 1)
+    p = np.asarray(landmarks, dtype=np.float64)[:, :2] * np.array([float(w), float(h)])
+    d = np.hypot(*(p - p[0]).T)
+    ext = [bool(d[t] > d[j]) for t, j in _TIP_PIP]
+    if ext[0] and not any(ext[1:]):
+        return "pointing"
+    if all(ext):
+        return "palm"
+    return "other"
+
+
+def defined_set_mask(session: Any) -> np.ndarray:
+    """Rows whose :func:`tip_pose` is the pose their label names (UP/DOWN/LEFT/RIGHT: pointing; CENTER: palm)."""
+    wh = session.image_wh_px
+    return np.array([_POSE_OF_LABEL.get(str(lab)) == tip_pose(lm, image_wh_px=wh)
+                     for lm, lab in zip(session.landmarks, session.labels)], dtype=bool)
+
+
+def _has_no_scale(session: Any) -> bool:
+    return str(session.meta.get("source", "")) == "kinivi_keypoint_csv"
+
+
 def _median(xs: list[float]) -> float | None:
     return float(np.median(xs)) if xs else None
 
@@ -103,14 +155,36 @@ def _median(xs: list[float]) -> float | None:
 def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any) -> dict[str, Any]:
     from igate.gesture.rule import RuleClassifier  # noqa: PLC0415
 
-    out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples (igate.gesture.pose)"}
+    import dataclasses  # noqa: PLC0415
+
+    out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples; the index's "
+                                        "MCP / PIP+DIP split on the full Kazuhito00 keypoint.csv (igate.gesture.pose)"}
     costs: list[float] = []
-    acc = {}
+    acc, acc_all, acc_on, depth = {}, {}, {}, {}
     for s in vocab_sessions:
-        t, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
+        t_on, p_on, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
         costs += c
-        acc[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
+        if _has_no_scale(s):
+            off = dataclasses.replace(gesture_cfg, theta_scale=float("inf"))
+            t, p, c = read_session(RuleClassifier.from_config(off), s)
+            costs += c
+            depth[s.name] = "off (kinivi rows carry no hand size; module docstring)"
+        else:
+            t, p = t_on, p_on
+            depth[s.name] = "on"
+        # One reading per row here (rows are not stills), so the mask indexes readings.
+        # Rows cued outside the static vocabulary (FORWARD/BACK) stay in, to be counted as excluded.
+        m = (defined_set_mask(s) | ~np.isin(t, RULE_STATIC_VOCAB)) if not _is_stills(s) else np.ones(len(t), dtype=bool)
+        acc[s.name] = acceptance(t[m], p[m], vocab=RULE_STATIC_VOCAB)
+        acc[s.name]["not_in_defined_set"] = {c: int(np.sum((t == c) & ~m)) for c in RULE_STATIC_VOCAB if np.any(t == c)}
+        acc_all[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
+        acc_on[s.name] = acceptance(t_on[m], p_on[m], vocab=RULE_STATIC_VOCAB)
+    out["defined_set"] = ("rows whose tip_pose is the pose their label names (UP/DOWN/LEFT/RIGHT pointing, CENTER "
+                          "open palm); igate.analysis.intent_eval")
     out["acceptance"] = acc
+    out["acceptance_all_cued_rows"] = acc_all
+    out["acceptance_depth_on"] = acc_on
+    out["depth_channel"] = depth
     preds = []
     for s in nonvocab_sessions:
         _, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)

@@ -119,17 +119,11 @@ _DIGITS = tuple(DIGIT_CHAINS)
 _CHAIN_IDX = np.array([DIGIT_CHAINS[d] for d in _DIGITS], dtype=np.int64)  # (5, 5)
 
 
-def digit_flexion_deg(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None) -> np.ndarray:
-    """Total flexion of each digit, degrees, shape (5,): thumb, index, middle, ring, pinky.
-
-    A digit is the chain wrist → MCP → PIP → DIP → tip (thumb: wrist → CMC → MCP → IP →
-    tip); its flexion is the sum of the three angles between consecutive segments
-    (0° = a straight digit in line with its metacarpal, ~180°+ = curled into the palm).
-    Angles are invariant to scale and to in-plane rotation, so the same pose reads the
-    same at any distance and tilt.  Points are taken in pixel units (x·W, y·H, z·W:
-    MediaPipe's z has x's scale) because normalised x and y differ in unit unless the
-    frame is square; ``image_wh_px=None`` treats the frame as square.  Without a finite
-    z (2-D imports) the angles are taken in the image plane.
+def digit_joint_angles_deg(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None) -> np.ndarray:
+    """The three joint angles of each digit, degrees, shape (5, 3): rows thumb, index, middle,
+    ring, pinky; columns the MCP, PIP and DIP joints (thumb: CMC→MCP, MCP, IP), each the angle
+    between consecutive segments of the chain (0° = straight).  See :func:`digit_flexion_deg`
+    (their row sums) for the units and the invariances.
     """
     arr = _check_landmarks(landmarks_norm)
     w, h = (1.0, 1.0) if image_wh_px is None else (float(image_wh_px[0]), float(image_wh_px[1]))
@@ -144,7 +138,22 @@ def digit_flexion_deg(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int
     na = np.sqrt(np.einsum("dsk,dsk->ds", a, a))
     nb = np.sqrt(np.einsum("dsk,dsk->ds", b, b))
     cos = np.einsum("dsk,dsk->ds", a, b) / np.maximum(na * nb, 1e-12)
-    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).sum(axis=1)
+    return np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def digit_flexion_deg(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None) -> np.ndarray:
+    """Total flexion of each digit, degrees, shape (5,): thumb, index, middle, ring, pinky.
+
+    A digit is the chain wrist → MCP → PIP → DIP → tip (thumb: wrist → CMC → MCP → IP →
+    tip); its flexion is the sum of the three angles between consecutive segments
+    (0° = a straight digit in line with its metacarpal, ~180°+ = curled into the palm).
+    Angles are invariant to scale and to in-plane rotation, so the same pose reads the
+    same at any distance and tilt.  Points are taken in pixel units (x·W, y·H, z·W:
+    MediaPipe's z has x's scale) because normalised x and y differ in unit unless the
+    frame is square; ``image_wh_px=None`` treats the frame as square.  Without a finite
+    z (2-D imports) the angles are taken in the image plane.
+    """
+    return digit_joint_angles_deg(landmarks_norm, image_wh_px=image_wh_px).sum(axis=1)
 
 
 def features_for(
