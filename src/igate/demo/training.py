@@ -10,10 +10,16 @@ scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbo
 convention), three open palms (HaGRID "four" crops, four rotations: a palm is a palm
 at any tilt) give CENTER, and OTHER — hands that are not gestures — comes from the
 thumbs-down photo in four rotations (so also thumbs-up and sideways thumbs) and three
-HaGRID "call" crops in four rotations (see the assets' ATTRIBUTION.md).  On the shipped
-non-vocabulary set (other photos) 6 of 138 hand frames give a motion (4.3%; upright-only
-palms and calls gave 9, 6.5%): docs/reliability.md.  Eight classes; the open-set reject threshold is chosen by
+HaGRID "call" crops in four rotations (see the assets' ATTRIBUTION.md).  Issue 17 adds
+real landmark rows of two more public photos, stored as landmarks only
+(``assets/hands/demo_extra_hands.npz``, built by ``tests/gesture/data/make_other_train.py``
+with the same views), both OTHER: Google's thumbs-up and the relaxed hands of
+``google_sample_woman_hands.jpg``.  The false-command rate on the shipped non-vocabulary
+set, and the alternatives tried, are in docs/reliability.md.  Eight classes; the open-set reject threshold is chosen by
 ``igate train``'s leave-one-block-out over these views.
+
+``python -m igate.demo.training OUT.npz`` writes this training session (for
+``igate eval gesture OUT.npz --blocks 4 --nonvocab ...``).
 """
 
 from __future__ import annotations
@@ -55,12 +61,30 @@ def demo_training_session():
                 lms.append(v.landmarks_norm)
                 labels.append(label)
                 hands.append(v.handedness)
+    extra = _extra_rows()
+    lms += list(extra.landmarks)
+    labels += [str(x) for x in extra.labels]
+    hands += [str(x) for x in extra.handedness]
     n = len(labels)
     return Session(landmarks=np.asarray(lms, dtype=float), labels=np.asarray(labels), seq=np.arange(n),
                    t_s=np.arange(n, dtype=float), image_w_px=960, image_h_px=720, handedness=np.asarray(hands),
                    meta={"background": "plain canvas", "illumination": "photo", "session_id": "demo-photos",
                          "notes": "MediaPipe landmarks of the bundled real hand photos (rotations, scales, "
-                                  "positions); CENTER = open palms, OTHER = thumbs and 'call' hands"})
+                                  "positions); CENTER = open palms, OTHER = thumbs and 'call' hands; plus "
+                                  "assets/hands/demo_extra_hands.npz (landmarks of two public photos)"})
+
+
+EXTRA_ROWS = Path(__file__).resolve().parent.parent / "assets" / "hands" / "demo_extra_hands.npz"
+
+
+def _extra_rows():
+    """The bundled landmark rows of public photos the demo does not ship as images (labels inside)."""
+    from igate.gesture.dataset import load_session
+
+    s = load_session(EXTRA_ROWS)
+    if s.image_wh_px != (960, 720) or not s.has_depth:
+        raise ValueError(f"{EXTRA_ROWS}: expected 3-D landmarks on a 960x720 canvas, got {s.image_wh_px}")
+    return s
 
 
 def train_demo_svm(out_path: str | Path):
@@ -69,3 +93,13 @@ def train_demo_svm(out_path: str | Path):
 
     res = train_from_sessions([demo_training_session()], out_path, feature_variant="image")
     return res.path
+
+
+if __name__ == "__main__":
+    import sys
+
+    from igate.gesture.dataset import save_session
+
+    if len(sys.argv) != 2:
+        raise SystemExit("usage: python -m igate.demo.training OUT.npz")
+    print(save_session(sys.argv[1], demo_training_session()))

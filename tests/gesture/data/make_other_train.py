@@ -1,7 +1,7 @@
 """Builds the auxiliary training sets of hands that are NOT gestures (issue 17: an SVM's OTHER class).
 
 Run ``IGATE_SHARED_DATA=/work/shared/data python tests/gesture/data/make_other_train.py``.
-Writes two sessions, both marked ``meta["auxiliary"] = True`` (``igate.gesture.train``: in
+Writes two test sessions, both marked ``meta["auxiliary"] = True`` (``igate.gesture.train``: in
 every fold's training, never held out when the reject threshold is calibrated):
 
 ``other_train_photos.npz`` (3-D, 960x720 canvas)
@@ -11,8 +11,9 @@ every fold's training, never held out when the reject threshold is calibrated):
 
     * ``thumbs_down.jpg`` (bundled, Apache-2.0: so also thumbs-up and sideways thumbs),
       Google's ``thumbs_up.jpg`` and ``google_sample_woman_hands.jpg`` (two relaxed open
-      hands; MediaPipe returns one) from ``../shared/data/images/google_samples``
-      (WasmEdge/mediapipe-rs ``assets/testdata/img/``, Apache-2.0) -> ``OTHER``;
+      hands held sideways, fingers to the upper left, not upright; MediaPipe returns one)
+      from ``../shared/data/images/google_samples`` (WasmEdge/mediapipe-rs
+      ``assets/testdata/img/``, Apache-2.0) -> ``OTHER`` (notbowen's Stop is an upright palm);
     * the three bundled HaGRID ``call`` crops (CC BY-SA 4.0) -> ``OTHER``;
     * the three bundled HaGRID ``four`` crops (open palms, CC BY-SA 4.0): upright (0 deg
       base) -> ``CENTER`` (an upright open palm is notbowen's Stop), tilted 90/180/270 ->
@@ -23,6 +24,13 @@ every fold's training, never held out when the reject threshold is calibrated):
 ``other_train_fists_kazuhito00.npz`` (2-D kinivi rows)
     The ``Close`` (fist) rows of the Kazuhito00 subset shipped beside this file
     (``kazuhito00/``, Apache-2.0) -> ``OTHER``.
+
+``src/igate/assets/hands/demo_extra_hands.npz`` (3-D, 960x720; for the demo's SVM)
+    The same views of the two photos the demo does not bundle as images, both ``OTHER``:
+    Google's ``thumbs_up.jpg`` and the relaxed hands of ``google_sample_woman_hands.jpg``.
+    Chosen over three alternatives (none; thumbs-up only; the woman's hands as CENTER) by
+    leave-one-photo-out on the demo's own training photos and the blocked protocol of
+    ``igate eval gesture``; docs/reliability.md gives every alternative's numbers.
 
 Disjoint from the evaluation set ``nonvocab_hands.npz`` (``make_nonvocab.py``: other HaGRID
 photos, the mediapipe-samples photos, MediaPipe's expected fist): no photo is in both.
@@ -88,6 +96,19 @@ def main() -> None:
     for r, lab in zip(rows, labels):
         counts[f"{r['pose']}->{lab}"] = counts.get(f"{r['pose']}->{lab}", 0) + 1
     print(out, n, json.dumps(counts))
+
+    demo_labels = {"thumbs_up.jpg": "OTHER", "google_sample_woman_hands.jpg": "OTHER"}
+    keep = [i for i, r in enumerate(rows) if r["source"] in demo_labels]
+    drows = [dict(rows[i], label=demo_labels[rows[i]["source"]]) for i in keep]
+    demo = Session(landmarks=np.asarray(lms)[keep], labels=np.array([r["label"] for r in drows]), seq=np.arange(len(keep)),
+                   t_s=np.arange(len(keep)) / 15.0, image_w_px=960, image_h_px=720,
+                   handedness=np.array([r["handedness"] for r in drows]),
+                   meta={"session_id": "demo-extra-hands", "source": "public photos (tests/gesture/data/make_other_train.py)",
+                         "background": "plain canvas", "illumination": "photo", "rows": drows,
+                         "notes": "MediaPipe landmarks (no pixels) of Google's thumbs_up.jpg and "
+                                  "google_sample_woman_hands.jpg, both OTHER, for the demo SVM; Apache-2.0"})
+    out = save_session(HERE.parents[2] / "src" / "igate" / "assets" / "hands" / "demo_extra_hands.npz", demo)
+    print(out, demo.n, json.dumps({k: int(v) for k, v in zip(*np.unique(demo.labels, return_counts=True))}))
 
     kz = import_kinivi_csv(HERE / "kazuhito00" / "keypoint.csv", label_names=HERE / "kazuhito00" / "keypoint_classifier_label.csv",
                            label_map="kazuhito00")
