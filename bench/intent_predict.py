@@ -3,8 +3,9 @@
 Interleaved in one run, the same real readings for every condition (round-robin, so
 load drifts hit all conditions alike): the rule as deployed in the paper
 (``intent=False``), the rule with the pointing-pose gate (joint angles + hysteresis),
-the demo SVM (63-D image features, 8 classes incl. OTHER, open-set reject) and the
-notbowen SVM (42-D kinivi2d) — each through ``update(reading)``, the call the runtime
+the demo SVM (63-D image features, 8 classes incl. OTHER, open-set reject), the
+notbowen SVM (42-D kinivi2d) and the same with the public OTHER rows of
+``tests/gesture/data/other_train_*.npz`` (more support vectors) — each through ``update(reading)``, the call the runtime
 makes.  Readings: the shipped non-vocabulary landmarks (tests/gesture/data) and
 notbowen's rows.  Reports medians and p99 in µs, the ratio to the paper's rule, CPU and
 load average.
@@ -49,12 +50,19 @@ def main(argv: list[str] | None = None) -> int:
         demo = SvmClassifier.from_artifact(str(train_demo_svm(Path(d) / "demo.npz")))
         res = train_from_sessions([nb], Path(d) / "nb.npz", feature_variant="kinivi2d")
         nbsvm = SvmClassifier.from_artifact(str(res.path))
+        # Issue 17: with OTHER rows of public non-vocabulary hands and the reject at 97%.
+        aux = [load_session(ROOT / "tests" / "gesture" / "data" / n)
+               for n in ("other_train_photos.npz", "other_train_fists_kazuhito00.npz")]
+        res = train_from_sessions([nb, *aux], Path(d) / "nb-other.npz", feature_variant="kinivi2d",
+                                  reject_keep_quantile=0.97)
+        nbother = SvmClassifier.from_artifact(str(res.path))
     cfg = GestureConfig()
     conds = {
         "rule (paper, intent=False)": RuleClassifier(intent=False),
         "rule (pointing-pose gate)": RuleClassifier.from_config(cfg),
         "svm demo (63-D, 8 classes, reject)": demo,
         "svm notbowen (42-D kinivi2d, reject)": nbsvm,
+        "svm notbowen + public OTHER rows (reject 97%)": nbother,
     }
     samples: dict[str, list[float]] = {k: [] for k in conds}
     for k in range(a.repeats + 50):
