@@ -30,3 +30,20 @@ def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     # issue 17: the open-set reject was chosen on held-out blocks and is in the artifact
     rej = meta["reject"]
     assert 0.0 < rej["min_kernel"] < 1.0 and "block" in rej["chosen_on"] and rej["keep_quantile"] == 0.99
+
+
+def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:
+    """Issue 17: the demo's OTHER class gains landmark rows of two public photos (bundled as
+    landmarks only, with their source and licence per row)."""
+    from igate.demo.training import _extra_rows
+
+    s = _extra_rows()
+    assert s.image_wh_px == (960, 720) and s.has_depth and set(s.labels.tolist()) == {"OTHER"}
+    sources = Counter(r["source"] for r in s.meta["rows"])
+    assert set(sources) == {"thumbs_up.jpg", "google_sample_woman_hands.jpg"} and min(sources.values()) >= 24
+    assert all("Apache-2.0" in r["licence"] for r in s.meta["rows"])
+    # MediaPipe output on real views: every point inside the frame, a hand of >= 48 px (0.05 x 960).
+    xy = s.landmarks[:, :, :2]
+    assert np.all((xy > -0.05) & (xy < 1.05))
+    span = xy.max(axis=1) - xy.min(axis=1)
+    assert np.all(span.max(axis=1) > 0.05)

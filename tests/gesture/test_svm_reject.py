@@ -130,3 +130,21 @@ def test_hand_detector_readings_carry_the_frame_size(static_hands):
     view = cv2.resize(img, (640, 360))
     (h,) = static_hands.detect_image(view)
     assert h.image_wh_px == (640, 360)
+
+
+def test_auxiliary_other_sessions_are_trained_on_in_every_fold_never_held_out(photo_session, tmp_path):
+    """A session of OTHER rows only (public non-vocabulary hands) beside a user's session: the
+    reject is still calibrated on the user's held-out blocks, the OTHER rows in every fold."""
+    aux = load_session(Path(__file__).resolve().parent / "data" / "other_train_photos.npz")
+    assert aux.meta["auxiliary"] is True
+    other_only = aux.subset(aux.labels == "OTHER", session_id="other-only")
+    other_only.meta.pop("auxiliary")  # all-OTHER is auxiliary by itself
+    res = train_from_sessions([photo_session, other_only], tmp_path / "m.npz", feature_variant="image")
+    rej = res.metadata["reject"]
+    assert "blocks of session" in rej["chosen_on"] and "'other-only' in every fold's training" in rej["chosen_on"]
+    assert rej["n_heldout_rows"] == photo_session.n and res.class_counts["OTHER"] >= other_only.n
+    # Marked auxiliary (it holds CENTER rows too): the same.
+    res = train_from_sessions([photo_session, aux], tmp_path / "m2.npz", feature_variant="image")
+    assert res.metadata["reject"]["n_heldout_rows"] == photo_session.n
+    with pytest.raises(TrainError, match="every session is auxiliary"):
+        choose_reject_threshold([other_only, aux], feature_variant="image")
