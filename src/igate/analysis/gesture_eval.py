@@ -957,7 +957,8 @@ def run_gesture_eval(
 
     if not session_paths and not hold_records:
         raise GestureEvalError("nothing to evaluate: give session files and/or --holds record files"
-                               + (f" (--blocks {blocks} and --nonvocab need session files)" if blocks or nonvocab else ""))
+                               + (" (--blocks, --nonvocab and --other-train need session files)"
+                                  if blocks or nonvocab or other_train else ""))
     result: dict[str, Any] = {"schema": SCHEMA, "seed": int(seed)}
     if blocks is not None and len(session_paths) != 1:
         raise GestureEvalError(f"--blocks splits ONE session file into contiguous blocks; got {len(session_paths)} files")
