@@ -6,8 +6,8 @@ is "not a gesture", neither moves the aircraft).  ``acceptance`` = the share of
 vocabulary frames read as their own label.  Both on data disjoint from what the rule's
 pose constants and the SVM's reject threshold were chosen on:
 
-* **rule**: the constants were chosen on the bundled pointing photo and Google's victory /
-  thumbs samples (``igate.gesture.pose``); it is scored on the sessions given (e.g.
+* **rule**: the constants were chosen on the bundled pointing photo, Google's victory /
+  thumbs samples and the full Kazuhito00 file (``igate.gesture.pose``); it is scored on the sessions given (e.g.
   notbowen's rows) and the non-vocabulary sessions.  The rule's vocabulary in a static
   dataset is UP, DOWN, LEFT, RIGHT and CENTER: its FORWARD/BACK are depth changes over
   time, which a labelled still pose cannot show, so rows cued FORWARD/BACK are excluded
@@ -16,7 +16,9 @@ pose constants and the SVM's reject threshold were chosen on:
   contiguous per-class blocks (``split_contiguous``; with several sessions, the sessions
   themselves are the folds); each fold's model is trained — reject threshold included,
   chosen on that fold's own training blocks only — without the held-out block, scored
-  on it, and every fold's model reads every non-vocabulary frame.
+  on it, and every fold's model reads every non-vocabulary frame.  Auxiliary training
+  sessions (``other_train_sessions``: public non-vocabulary hands as OTHER, disjoint from
+  the non-vocabulary sessions) join every fold's training.
 
 The rule's **defined acceptance set** (issue 17): a row cued UP/DOWN/LEFT/RIGHT counts only
 if its hand is a pointing hand, a row cued CENTER only if it is an open palm, judged by
