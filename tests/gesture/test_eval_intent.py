@@ -68,6 +68,10 @@ def test_false_command_rate_beside_acceptance(result):
     assert acc["rate"] >= 0.95 and acc["excluded"] == {"BACK": 231, "FORWARD": 142}
     every = rule["acceptance_all_cued_rows"][name]["per_class"]
     assert every["LEFT"]["answers"] == {"OTHER": 147} and every["RIGHT"]["answers"] == {"OTHER": 176}
+    # Lateral reading on real pointing hands: the UP/DOWN rows rotated +-90 deg in-plane.
+    lat = rule["lateral_from_rotated_rows"][name]
+    assert lat["n"] == 2 * (acc["per_class"]["UP"]["n"] + acc["per_class"]["DOWN"]["n"]) and lat["rate"] >= 0.95
+    assert set(lat["per_class"]["LEFT"]["answers"]) <= {"LEFT", "OTHER"}  # never the wrong direction
     # As deployed (depth on) the rows' recording cuts read FORWARD/BACK: reported beside it.
     assert rule["acceptance_depth_on"][name]["rate"] < acc["rate"]
     # The SVM trained on notbowen alone: high acceptance on held-out blocks, and its false-command

@@ -231,6 +231,9 @@ def _intent_markdown(result: Mapping[str, Any]) -> list[str]:
                     if b:
                         per = ", ".join(f"{c} {d['accepted']:.3f} ({d['n']})" for c, d in b["per_class"].items())
                         lines += [f"{name} acceptance, {what}: {_f3(b['rate'])} of {b['n']} — {per}", ""]
+            for sname, b in (r.get("lateral_from_rotated_rows") or {}).items():
+                per = ", ".join(f"{c} {d['accepted']:.3f} ({d['n']})" for c, d in b["per_class"].items())
+                lines += [f"{name} lateral acceptance ({sname}; {r.get('lateral_note')}): {_f3(b['rate'])} of {b['n']} — {per}", ""]
             if r.get("other_train_sessions"):
                 lines += [f"SVM auxiliary OTHER training sessions (every fold): {', '.join(r['other_train_sessions'])}", ""]
             if r.get("protocol"):

@@ -150,6 +150,29 @@ def _has_no_scale(session: Any) -> bool:
     return str(session.meta.get("source", "")) == "kinivi_keypoint_csv"
 
 
+def rotated_lateral_session(session: Any, deg: float) -> Any:
+    """UP/DOWN rows of a 2-D session rotated in-plane by ``deg`` (counter-clockwise on screen),
+    relabelled by where the finger then points (+90: UP -> LEFT, DOWN -> RIGHT; -90 the reverse).
+
+    An exact transform of 2-D rows (what rotating the camera image does to x, y), used because
+    notbowen's own Left/Right rows are not pointing hands: it tests the rule's lateral reading
+    on real pointing hands.  The joint angles are invariant to it, so it does not re-test the
+    pose gate.
+    """
+    import dataclasses  # noqa: PLC0415
+
+    maps = {90.0: {"UP": "LEFT", "DOWN": "RIGHT"}, -90.0: {"UP": "RIGHT", "DOWN": "LEFT"}}
+    if float(deg) not in maps:
+        raise ValueError(f"rotated_lateral_session: deg must be +90 or -90, got {deg!r}")
+    idx = np.flatnonzero(np.isin(session.labels, ["UP", "DOWN"]))
+    sub = session.subset(idx)
+    a = np.radians(float(deg))
+    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # y points down
+    lms = sub.landmarks.copy()
+    lms[:, :, :2] = lms[:, :, :2] @ rot.T
+    return dataclasses.replace(sub, landmarks=lms, labels=np.array([maps[float(deg)][str(x)] for x in sub.labels]))
+
+
 def _median(xs: list[float]) -> float | None:
     return float(np.median(xs)) if xs else None
 
@@ -162,7 +185,7 @@ def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any
     out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples; the index's "
                                         "MCP / PIP+DIP split on the full Kazuhito00 keypoint.csv (igate.gesture.pose)"}
     costs: list[float] = []
-    acc, acc_all, acc_on, depth = {}, {}, {}, {}
+    acc, acc_all, acc_on, depth, lateral = {}, {}, {}, {}, {}
     for s in vocab_sessions:
         t_on, p_on, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
         costs += c
@@ -181,12 +204,28 @@ def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any
         acc[s.name]["not_in_defined_set"] = {c: int(np.sum((t == c) & ~m)) for c in RULE_STATIC_VOCAB if np.any(t == c)}
         acc_all[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
         acc_on[s.name] = acceptance(t_on[m], p_on[m], vocab=RULE_STATIC_VOCAB)
+        if _has_no_scale(s) and np.isin(s.labels, ["UP", "DOWN"]).any():
+            off = dataclasses.replace(gesture_cfg, theta_scale=float("inf"))
+            ts, ps = [], []
+            for deg in (90.0, -90.0):
+                r = rotated_lateral_session(s, deg)
+                tr, pr, c = read_session(RuleClassifier.from_config(off), r)
+                costs += c
+                keep = defined_set_mask(dataclasses.replace(r, labels=np.where(np.isin(r.labels, ["LEFT", "RIGHT"]), "UP",
+                                                                              r.labels)))
+                ts.append(tr[keep])
+                ps.append(pr[keep])
+            lateral[s.name] = acceptance(np.concatenate(ts), np.concatenate(ps), vocab=("LEFT", "RIGHT"))
     out["defined_set"] = ("rows whose tip_pose is the pose their label names (UP/DOWN/LEFT/RIGHT pointing, CENTER "
                           "open palm); igate.analysis.intent_eval")
     out["acceptance"] = acc
     out["acceptance_all_cued_rows"] = acc_all
     out["acceptance_depth_on"] = acc_on
     out["depth_channel"] = depth
+    if lateral:
+        out["lateral_from_rotated_rows"] = lateral
+        out["lateral_note"] = ("the session's pointing UP/DOWN rows (defined set) rotated +-90 deg in-plane, read with the "
+                               "depth channel off: the rule's lateral reading on real pointing hands (rotated_lateral_session)")
     preds = []
     for s in nonvocab_sessions:
         _, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
