@@ -6,8 +6,8 @@ is "not a gesture", neither moves the aircraft).  ``acceptance`` = the share of
 vocabulary frames read as their own label.  Both on data disjoint from what the rule's
 pose constants and the SVM's reject threshold were chosen on:
 
-* **rule**: the constants were chosen on the bundled pointing photo and Google's victory /
-  thumbs samples (``igate.gesture.pose``); it is scored on the sessions given (e.g.
+* **rule**: the constants were chosen on the bundled pointing photo, Google's victory /
+  thumbs samples and the full Kazuhito00 file (``igate.gesture.pose``); it is scored on the sessions given (e.g.
   notbowen's rows) and the non-vocabulary sessions.  The rule's vocabulary in a static
   dataset is UP, DOWN, LEFT, RIGHT and CENTER: its FORWARD/BACK are depth changes over
   time, which a labelled still pose cannot show, so rows cued FORWARD/BACK are excluded
@@ -16,7 +16,28 @@ pose constants and the SVM's reject threshold were chosen on:
   contiguous per-class blocks (``split_contiguous``; with several sessions, the sessions
   themselves are the folds); each fold's model is trained — reject threshold included,
   chosen on that fold's own training blocks only — without the held-out block, scored
-  on it, and every fold's model reads every non-vocabulary frame.
+  on it, and every fold's model reads every non-vocabulary frame.  Auxiliary training
+  sessions (``other_train_sessions``: public non-vocabulary hands as OTHER, disjoint from
+  the non-vocabulary sessions) join every fold's training.
+
+The rule's **defined acceptance set** (issue 17): a row cued UP/DOWN/LEFT/RIGHT counts only
+if its hand is a pointing hand, a row cued CENTER only if it is an open palm, judged by
+:func:`tip_pose` — a landmark test independent of the rule's joint angles (a finger is
+extended when its tip lies farther from the wrist than its PIP joint, in 2-D), checked
+against labelled public rows (the full Kazuhito00 file: the little finger reads extended on
+98.9% of its Open rows and on 4.9% / 4.2% of its Pointer / Close rows; middle and ring read
+curled on 86% / 95% of Pointer / Close rows, extended on 99% of Open rows).  A pointing
+rule must not accept a hand with its little finger out (horns), so rows cued as a
+direction whose hand is not pointing by this test are excluded and counted.  Acceptance
+on every cued row is reported beside it.
+
+Depth channel on static rows: rows imported from the kinivi format carry no absolute hand
+size (each row is divided by its own max |value|), and their row order crosses recording
+cuts; the rule's Δs between such rows is not a depth change (on notbowen's Up rows 15 of
+the 16 |Δs| > θ_scale readings fall within 5 rows after a jump of > 5x the median
+row-to-row landmark change).  So their acceptance is read with the depth channel off
+(``acceptance``), and as deployed beside it (``acceptance_depth_on``).  Stills (below)
+repeat one reading, so their Δs is 0 either way.
 
 Rows are fed in order to one classifier per session (the rule's pose hysteresis and
 smoothing run as live), reset at class changes (a new cue).  A session whose metadata
@@ -96,6 +117,62 @@ def acceptance(true: np.ndarray, pred: np.ndarray, *, vocab: Sequence[str]) -> d
             "per_class": per, "excluded": {c: int(np.sum(true == c)) for c in sorted(set(true.tolist()) - set(vocab))}}
 
 
+# MediaPipe landmark indices: (tip, PIP) per finger, index to little finger.
+_TIP_PIP = ((8, 6), (12, 10), (16, 14), (20, 18))
+_POSE_OF_LABEL = {"UP": "pointing", "DOWN": "pointing", "LEFT": "pointing", "RIGHT": "pointing", "CENTER": "palm"}
+
+
+def tip_pose(landmarks: np.ndarray, *, image_wh_px: tuple[int, int] | None = None) -> str:
+    """"pointing" (index extended, the other three curled), "palm" (all four extended) or "other".
+
+    A finger is extended when its tip is farther from the wrist than its PIP joint (2-D,
+    pixel units): the common finger-counting test, independent of the rule's joint angles.
+    """
+    w, h = image_wh_px or (1, 1)
+    p = np.asarray(landmarks, dtype=np.float64)[:, :2] * np.array([float(w), float(h)])
+    d = np.hypot(*(p - p[0]).T)
+    ext = [bool(d[t] > d[j]) for t, j in _TIP_PIP]
+    if ext[0] and not any(ext[1:]):
+        return "pointing"
+    if all(ext):
+        return "palm"
+    return "other"
+
+
+def defined_set_mask(session: Any) -> np.ndarray:
+    """Rows whose :func:`tip_pose` is the pose their label names (UP/DOWN/LEFT/RIGHT: pointing; CENTER: palm)."""
+    wh = session.image_wh_px
+    return np.array([_POSE_OF_LABEL.get(str(lab)) == tip_pose(lm, image_wh_px=wh)
+                     for lm, lab in zip(session.landmarks, session.labels)], dtype=bool)
+
+
+def _has_no_scale(session: Any) -> bool:
+    return str(session.meta.get("source", "")) == "kinivi_keypoint_csv"
+
+
+def rotated_lateral_session(session: Any, deg: float) -> Any:
+    """UP/DOWN rows of a 2-D session rotated in-plane by ``deg`` (counter-clockwise on screen),
+    relabelled by where the finger then points (+90: UP -> LEFT, DOWN -> RIGHT; -90 the reverse).
+
+    An exact transform of 2-D rows (what rotating the camera image does to x, y), used because
+    notbowen's own Left/Right rows are not pointing hands: it tests the rule's lateral reading
+    on real pointing hands.  The joint angles are invariant to it, so it does not re-test the
+    pose gate.
+    """
+    import dataclasses  # noqa: PLC0415
+
+    maps = {90.0: {"UP": "LEFT", "DOWN": "RIGHT"}, -90.0: {"UP": "RIGHT", "DOWN": "LEFT"}}
+    if float(deg) not in maps:
+        raise ValueError(f"rotated_lateral_session: deg must be +90 or -90, got {deg!r}")
+    idx = np.flatnonzero(np.isin(session.labels, ["UP", "DOWN"]))
+    sub = session.subset(idx)
+    a = np.radians(float(deg))
+    rot = np.array([[np.cos(a), np.sin(a)], [-np.sin(a), np.cos(a)]])  # y points down
+    lms = sub.landmarks.copy()
+    lms[:, :, :2] = lms[:, :, :2] @ rot.T
+    return dataclasses.replace(sub, landmarks=lms, labels=np.array([maps[float(deg)][str(x)] for x in sub.labels]))
+
+
 def _median(xs: list[float]) -> float | None:
     return float(np.median(xs)) if xs else None
 
@@ -103,14 +180,52 @@ def _median(xs: list[float]) -> float | None:
 def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any) -> dict[str, Any]:
     from igate.gesture.rule import RuleClassifier  # noqa: PLC0415
 
-    out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples (igate.gesture.pose)"}
+    import dataclasses  # noqa: PLC0415
+
+    out: dict[str, Any] = {"chosen_on": "bundled pointing_up photo + Google victory/thumbs samples; the index's "
+                                        "MCP / PIP+DIP split on the full Kazuhito00 keypoint.csv (igate.gesture.pose)"}
     costs: list[float] = []
-    acc = {}
+    acc, acc_all, acc_on, depth, lateral = {}, {}, {}, {}, {}
     for s in vocab_sessions:
-        t, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
+        t_on, p_on, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
         costs += c
-        acc[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
+        if _has_no_scale(s):
+            off = dataclasses.replace(gesture_cfg, theta_scale=float("inf"))
+            t, p, c = read_session(RuleClassifier.from_config(off), s)
+            costs += c
+            depth[s.name] = "off (kinivi rows carry no hand size; module docstring)"
+        else:
+            t, p = t_on, p_on
+            depth[s.name] = "on"
+        # One reading per row here (rows are not stills), so the mask indexes readings.
+        # Rows cued outside the static vocabulary (FORWARD/BACK) stay in, to be counted as excluded.
+        m = (defined_set_mask(s) | ~np.isin(t, RULE_STATIC_VOCAB)) if not _is_stills(s) else np.ones(len(t), dtype=bool)
+        acc[s.name] = acceptance(t[m], p[m], vocab=RULE_STATIC_VOCAB)
+        acc[s.name]["not_in_defined_set"] = {c: int(np.sum((t == c) & ~m)) for c in RULE_STATIC_VOCAB if np.any(t == c)}
+        acc_all[s.name] = acceptance(t, p, vocab=RULE_STATIC_VOCAB)
+        acc_on[s.name] = acceptance(t_on[m], p_on[m], vocab=RULE_STATIC_VOCAB)
+        if _has_no_scale(s) and np.isin(s.labels, ["UP", "DOWN"]).any():
+            off = dataclasses.replace(gesture_cfg, theta_scale=float("inf"))
+            ts, ps = [], []
+            for deg in (90.0, -90.0):
+                r = rotated_lateral_session(s, deg)
+                tr, pr, c = read_session(RuleClassifier.from_config(off), r)
+                costs += c
+                keep = defined_set_mask(dataclasses.replace(r, labels=np.where(np.isin(r.labels, ["LEFT", "RIGHT"]), "UP",
+                                                                              r.labels)))
+                ts.append(tr[keep])
+                ps.append(pr[keep])
+            lateral[s.name] = acceptance(np.concatenate(ts), np.concatenate(ps), vocab=("LEFT", "RIGHT"))
+    out["defined_set"] = ("rows whose tip_pose is the pose their label names (UP/DOWN/LEFT/RIGHT pointing, CENTER "
+                          "open palm); igate.analysis.intent_eval")
     out["acceptance"] = acc
+    out["acceptance_all_cued_rows"] = acc_all
+    out["acceptance_depth_on"] = acc_on
+    out["depth_channel"] = depth
+    if lateral:
+        out["lateral_from_rotated_rows"] = lateral
+        out["lateral_note"] = ("the session's pointing UP/DOWN rows (defined set) rotated +-90 deg in-plane, read with the "
+                               "depth channel off: the rule's lateral reading on real pointing hands (rotated_lateral_session)")
     preds = []
     for s in nonvocab_sessions:
         _, p, c = read_session(RuleClassifier.from_config(gesture_cfg), s)
@@ -122,7 +237,7 @@ def evaluate_rule(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any
 
 
 def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
-                 work_dir: Any) -> dict[str, Any]:
+                 work_dir: Any, other_train_sessions: Sequence[Any] = ()) -> dict[str, Any]:
     from pathlib import Path  # noqa: PLC0415
 
     from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
@@ -135,9 +250,9 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
         variant = "kinivi2d"
     true_all, pred_all, nv_all, costs, thresholds = [], [], [], [], []
     for i, test in enumerate(folds):
-        train = [f for j, f in enumerate(folds) if j != i]
+        train = [f for j, f in enumerate(folds) if j != i] + list(other_train_sessions)
         path = Path(work_dir) / f"intent-fold{i}.npz"
-        res = train_from_sessions(train if len(train) > 1 else train, path, feature_variant=variant,
+        res = train_from_sessions(train, path, feature_variant=variant,
                                   mirror_left=gesture_cfg.mirror_left, C=gesture_cfg.svm_C, gamma=gesture_cfg.svm_gamma,
                                   reject_keep_quantile=gesture_cfg.svm_reject_keep_quantile or None,
                                   reject_blocks=gesture_cfg.svm_reject_blocks)
@@ -156,6 +271,7 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
         "protocol": (f"leave-one-session-out over {len(folds)} sessions" if len(vocab_sessions) >= 2 else
                      f"blocked leave-one-out over {blocks} contiguous per-class blocks of {vocab_sessions[0].name!r}"),
         "feature_variant": variant,
+        "other_train_sessions": [s.name for s in other_train_sessions],
         "reject_min_kernel_per_fold": thresholds,
         "acceptance": acceptance(np.concatenate(true_all), np.concatenate(pred_all), vocab=vocab),
         "false_command": false_command_rate(np.concatenate(nv_all)) if nv_all else None,
@@ -164,12 +280,13 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
 
 
 def evaluate_intent(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any], *, gesture_cfg: Any, blocks: int,
-                    work_dir: Any) -> dict[str, Any]:
+                    work_dir: Any, other_train_sessions: Sequence[Any] = ()) -> dict[str, Any]:
     """Both classifiers (module docstring); dataset ``Session`` objects in, a JSON-ready dict out."""
     return {
         "targets": {"false_command_rate_max": 0.01, "acceptance_min": 0.95, "us_per_reading_max": 100.0},
         "nonvocab_sessions": [s.name for s in nonvocab_sessions],
         "rule": evaluate_rule(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg),
-        "svm": evaluate_svm(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg, blocks=blocks, work_dir=work_dir)
+        "svm": evaluate_svm(vocab_sessions, nonvocab_sessions, gesture_cfg=gesture_cfg, blocks=blocks, work_dir=work_dir,
+                            other_train_sessions=other_train_sessions)
         if vocab_sessions else None,
     }
