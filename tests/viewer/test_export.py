@@ -43,6 +43,23 @@ def test_golden_run_converts_with_every_table_row(tmp_path: Path) -> None:
     for tr in t["trials"]:
         assert rows[f"/trials/{tr['trial_id']}"] == 2
     assert res.video_samples == 0  # the golden run was not flown with --record-video
+    # command provenance (schema 3): a binding line per hand frame with a hand track, and the
+    # face tracks per face frame (the golden runs were migrated from schema 2: no tracks, none
+    # logged; a flight with tracks is checked in test_fly_rerun_records_the_flight_live)
+    hand_rows = [f for f in t["frames"] if f.get("hand_tracks")]
+    assert rows.get("/binding", 0) == len(hand_rows) == rows.get("/binding/hands_operator", 0)
+    assert rows.get("/identity/tracks", 0) == sum(1 for f in t["frames"] if f.get("face_tracks"))
+
+
+def test_binding_and_track_text() -> None:
+    from igate.viewer.rerun_log import binding_text, face_tracks_text
+
+    row = {"hand_tracks": "7;9", "hand_face_tracks": "4;", "hand_binding_details": "pose;pose_ambiguous",
+           "hand_gestures": "DOWN;CENTER", "operator_track": 4, "face_tracks": "4;5",
+           "face_track_similarity": "0.9990;0.8974", "face_track_authorized": "1;0"}
+    assert binding_text(row) == "hand 7 DOWN -> face 4 (operator), pose; hand 9 CENTER -> not bound, pose_ambiguous"
+    assert face_tracks_text(row) == "track 4 S=0.9990 authorized (operator); track 5 S=0.8974"
+    assert binding_text({"hand_tracks": ""}) == "" and face_tracks_text({}) == ""
 
 
 def test_bad_inputs_are_one_line_errors(tmp_path: Path) -> None:
@@ -141,5 +158,8 @@ def test_fly_rerun_records_the_flight_live(tmp_path: Path) -> None:
     assert rows["/camera/video"] >= 100  # one sample per access unit that decoded to a frame
     assert rows.get("/camera/faces", 0) >= sum(1 for f in run.tables["frames"] if f["faces_ran"]) > 5
     assert rows["/telemetry/battery_pct"] == len(run.tables["telemetry"])
+    # the face tracks of every face frame that had one (command provenance, issue 16)
+    n_tracked = sum(1 for f in run.tables["frames"] if f.get("face_tracks"))
+    assert n_tracked > 5 and rows.get("/identity/tracks", 0) == n_tracked
     m = json.loads((run_dir / "manifest.json").read_text())
     assert m["biometric_data"]["rerun_recording"] == str(rrd)

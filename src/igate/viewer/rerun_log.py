@@ -25,6 +25,12 @@ Entities:
 ``gate/{similarity,tau_on,tau_off}``  S_t where a score was applied, with the embedder's
                                 thresholds as lines (config of the run)
 ``gate/authorized``             a_t per frame (1/0)
+``binding``                     per hand frame, each hand track: its gesture, the face track
+                                it is bound to (marked when it is the operator's) or why not
+                                (issue 16), as a text log; ``binding/hands_operator`` the
+                                count bound to the operator
+``identity/tracks``             per face frame, each face track with its similarity and
+                                authorization, the operator's marked, as a text log
 ``trials/<id>``                 1 inside the trial's window, 0 at its end (a span), with the
                                 cue as a text log at its start
 ``events``                      the run's events as a text log
@@ -68,6 +74,46 @@ def scored_face_labels(faces: Sequence[Any], *, similarity: float | None, author
         auth = "authorized" if authorized else "not authorized"
         labels[big] = f"S={similarity:.3f} {auth}" if isinstance(similarity, float) else auth
     return labels
+
+
+def _split(v: Any) -> list[str]:
+    return [] if v is None or v == "" else str(v).split(";")
+
+
+def binding_text(row: Mapping[str, Any]) -> str:
+    """One line per hand track of a hand frame: its gesture, the face track it is bound to (and
+    whether that is the operator's), or why it is not: "hand 7 DOWN -> face 4 (operator), pose"."""
+    hands = _split(row.get("hand_tracks"))
+    if not hands:
+        return ""
+    faces, details, gestures = (_split(row.get(k)) for k in ("hand_face_tracks", "hand_binding_details", "hand_gestures"))
+    op = row.get("operator_track")
+    op = None if op in (None, "") else str(op)
+    out = []
+    for i, h in enumerate(hands):
+        f = faces[i] if i < len(faces) else ""
+        g = gestures[i] if i < len(gestures) else ""
+        d = details[i] if i < len(details) else ""
+        who = f"face {f} (operator)" if f and f == op else (f"face {f}" if f else "not bound")
+        out.append(f"hand {h} {g} -> {who}, {d}".replace("  ", " "))
+    return "; ".join(out)
+
+
+def face_tracks_text(row: Mapping[str, Any]) -> str:
+    """The face tracks of a face frame: "track 4 S=0.9990 authorized (operator); track 5 S=0.8974"."""
+    tracks = _split(row.get("face_tracks"))
+    if not tracks:
+        return ""
+    sims, auth = _split(row.get("face_track_similarity")), _split(row.get("face_track_authorized"))
+    op = row.get("operator_track")
+    op = None if op in (None, "") else str(op)
+    out = []
+    for i, t in enumerate(tracks):
+        s = sims[i] if i < len(sims) else ""
+        a = auth[i] if i < len(auth) else ""
+        out.append(f"track {t}" + (f" S={s}" if s else "") + (" authorized" if a in ("1", "True", "true") else "")
+                   + (" (operator)" if t == op else ""))
+    return "; ".join(out)
 
 
 def blueprint() -> Any:
@@ -201,6 +247,14 @@ class RerunLog:
                 self.rec.log("gate/tau_on", rr.Scalars(float(self.tau_on)))
             if self.tau_off is not None:
                 self.rec.log("gate/tau_off", rr.Scalars(float(self.tau_off)))
+        # Command provenance (schema 3, issue 16): whose hand each one is, who the operator is.
+        text = binding_text(row)
+        if text:
+            self.rec.log("binding", rr.TextLog(text))
+            self.rec.log("binding/hands_operator", rr.Scalars(float(row.get("hands_operator") or 0)))
+        ident = face_tracks_text(row)
+        if ident:
+            self.rec.log("identity/tracks", rr.TextLog(ident))
 
     def decision(self, row: Mapping[str, Any]) -> None:
         """A ``decisions`` row: mode and reason as text, the setpoint as scalars."""
