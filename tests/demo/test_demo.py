@@ -29,14 +29,43 @@ pytestmark = pytest.mark.slow
 def demo_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess[str], Path]:
     from load_scale import load_time_scale
 
+    import time
+
     out = tmp_path_factory.mktemp("demo")
     speed = load_time_scale()
+    t0 = time.monotonic()
     proc = subprocess.run([sys.executable, "-m", "igate", "demo", "--headless", "--out", str(out),
                            "--speed", str(speed), "--rerun", str(out / "demo.rrd")],
                           capture_output=True, text=True, timeout=600 / speed)
+    _WALL_S[0] = time.monotonic() - t0
     runs = [p for p in out.iterdir() if p.is_dir()]  # (demo.rrd is a file beside the run)
     assert len(runs) == 1, (proc.stdout[-2000:], proc.stderr[-4000:])
     return proc, runs[0]
+
+
+_WALL_S = [0.0]  # the demo's real duration (the fixture's), for the time-scale check
+
+
+def test_time_constants_keep_their_scenario_values(demo_run) -> None:
+    """At whatever time scale the run had (1 idle, below under load): the scenario's durations
+    are scenario seconds and the wall time divides by the speed.  (This was a second demo run
+    at --speed 0.5, test_demo_speed.py, ~4 min; folded here for the suite's budget: the
+    ScaledClock host path is flown at half speed by tests/faults/test_faults_people.py.)"""
+    import numpy as np
+
+    _, run = demo_run
+    manifest = json.loads((run / "manifest.json").read_text())
+    speed = float(manifest["fly"]["time_scale"])
+    trials = pd.read_csv(run / "trials.csv").set_index("trial_id")
+    scenario_s = float(trials.t_end.max() - trials.t_start.min())
+    assert trials.loc["follow", "t_end"] - trials.loc["follow", "t_start"] == pytest.approx(15.0, abs=0.3)
+    assert _WALL_S[0] >= 0.9 * scenario_s / speed  # a structural check on the ratio, not a speed test
+    d = pd.read_csv(run / "decisions.csv")
+    search = d[d["mode"] == "SEARCH"]
+    after = d[d.t > search.t.max()]
+    assert after.t.min() - search.t.min() == pytest.approx(28.0, abs=0.5)  # the sweep, 28 scenario s
+    enc = sorted(json.loads(x)["t_encode_start"] for x in (run / "emulator" / "frames.jsonl").read_text().splitlines())
+    assert float(np.median(np.diff(enc))) == pytest.approx(1 / 30, rel=0.1)  # 30 fps of scenario time
 
 
 def _t0(run: Path) -> float:

@@ -127,40 +127,32 @@ def test_people_are_life_size_at_their_depth(detections) -> None:
     assert 0.12 <= length_m <= 0.21, length_m
 
 
-def _pose_wrists(pose, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:
-    """MediaPipe Pose on a region around face ``i`` of ``faces`` (sorted left to right):
-    2.5 face widths either side but never past the midpoint to a neighbour's face, 1
-    above, 5 below (shoulders to waist).  The legacy Pose model sees one person per
-    image, so with people this close (faces ~0.1 face widths apart in the image) a
-    wider region makes it blend the two.  A result counts as hers only if its nose
-    lies on her face box; landmarks it extrapolates outside the region, or with
-    visibility < 0.5, are ignored.  Returns her visible wrists (px, full frame)."""
+def _pose_wrists(probe, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:
+    """The product's body evidence (:class:`igate.perception.pose.PoseProbe`: the face's reach
+    envelope, her own cell of the picture, other faces greyed) for face ``i`` of ``faces``.  A
+    result counts as hers only if its nose lies on her face box; wrists with visibility < 0.5
+    or outside the frame are ignored.  Returns her visible wrists (px, full frame)."""
+    from igate.binding import FaceRef
+
     h, w = img.shape[:2]
-    cxs = [(f.box_norm[0] + f.box_norm[2] / 2) * w for f in faces]
+    refs = [FaceRef(track_id=k, centre_px=((f.box_norm[0] + f.box_norm[2] / 2) * w, (f.box_norm[1] + f.box_norm[3] / 2) * h),
+                    width_px=f.box_norm[2] * w) for k, f in enumerate(faces)]
+    ev = probe.probe(img, refs[i], load_config(), other_faces=refs)
+    if ev.nose_px is None:
+        return []
     f = faces[i]
-    fw, fh, y = f.box_norm[2] * w, f.box_norm[3] * h, f.box_norm[1] * h
-    lo = 0.0 if i == 0 else (cxs[i - 1] + cxs[i]) / 2
-    hi = float(w) if i == len(faces) - 1 else (cxs[i + 1] + cxs[i]) / 2
-    x0, x1 = int(max(lo, cxs[i] - 2.5 * fw)), int(min(hi, cxs[i] + 2.5 * fw))
-    y0, y1 = int(max(0, y - fh)), int(min(h, y + 5 * fh))
-    res = pose.process(cv2.cvtColor(np.ascontiguousarray(img[y0:y1, x0:x1]), cv2.COLOR_BGR2RGB))
-    if res.pose_landmarks is None:
+    bx, by, bw, bh = f.box_norm[0] * w, f.box_norm[1] * h, f.box_norm[2] * w, f.box_norm[3] * h
+    if not (bx <= ev.nose_px[0] <= bx + bw and by <= ev.nose_px[1] <= by + bh):
         return []
-    lm = res.pose_landmarks.landmark
-    nose = (x0 + lm[0].x * (x1 - x0), y0 + lm[0].y * (y1 - y0))
-    bx, by = f.box_norm[0] * w, f.box_norm[1] * h
-    if not (bx <= nose[0] <= bx + fw and by <= nose[1] <= by + fh):
-        return []
-    return [(x0 + lm[j].x * (x1 - x0), y0 + lm[j].y * (y1 - y0)) for j in (15, 16)
-            if lm[j].visibility >= 0.5 and 0.0 <= lm[j].x <= 1.0 and 0.0 <= lm[j].y <= 1.0]
+    return [(x, y) for x, y, vis in ev.wrists if vis >= 0.5 and 0.0 <= x < w and 0.0 <= y < h]
 
 
 @pytest.fixture(scope="module")
 def pose_model():
-    from igate.perception._mp import solutions
+    from igate.perception.pose import PoseProbe
 
-    with solutions().pose.Pose(static_image_mode=True, model_complexity=1) as pose:
-        yield pose
+    with PoseProbe() as probe:
+        yield probe
 
 
 @pytest.mark.slow  # Pose on 7 frames and their regions: ~10 s idle, ~30 s at load 14

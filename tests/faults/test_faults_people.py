@@ -19,9 +19,10 @@ emulator/people.py) through:
 
 This replaces the test that asserted the leak (the operator's face plus another person's
 hand was admitted).  Verdicts come from the emulator's own rc log and the run's tables.
-Runs at quarter speed (a ScaledClock shared by the emulator, the host and the cast, as
-``igate demo --speed 0.25``): at full speed on the shared 2-core host the embedder's crops
-arrive later than Δmax = 0.35 s and the gate fails closed (measured at load 9-14: 0.4-5 s; at half speed face tracks still lapsed).  Cost: ~5 min (slow).
+Runs at half speed or slower under load (a ScaledClock shared by the emulator, the host and
+the cast, as ``igate demo --speed 0.5``): at full speed on the shared 2-core host the
+embedder's crops arrive later than Δmax = 0.35 s and the gate fails closed (measured at load
+9-14 in session 4, with Pose still inline).  Cost: ~1.5 min idle (slow).
 """
 
 from __future__ import annotations
@@ -40,13 +41,18 @@ from faults_rig import (
     wait_until,
 )
 
+from load_scale import load_time_scale
+
 from igate.config import Config
 from igate.control.commands import gesture_command
 from igate.gesture.labels import GESTURES
 
 pytestmark = pytest.mark.slow
 
-SPEED = 0.25
+# Half speed, lower under load (tests/load_scale.py): body evidence runs off the loop since
+# session 5, but two faces plus Pose on the 2-core host still leave the embedder's crops late
+# at full speed under load; at quarter speed the test cost ~160 s, at half ~85 s.
+SPEED = min(0.5, load_time_scale())
 MOVE = ("cmd_lr", "cmd_fb", "cmd_ud", "cmd_yaw")
 
 
@@ -201,9 +207,6 @@ def test_with_both_hands_in_view_only_the_operators_commands(people) -> None:
         assert vals != up, f"UP on the wire at {w['t']:.3f}"
 
 
-@pytest.mark.xfail(strict=False, reason="issue 16 open: beside the bystander the operator's hand is often "
-                   "pose_ambiguous (Pose evidence for both candidates), so it is not bound and her RIGHT is not "
-                   "obeyed (fail closed); obeyed in 1 of 2 runs on 2026-12-18")
 def test_with_both_hands_in_view_the_operators_hand_is_obeyed(people) -> None:
     rig, m, t = people
     dec = _window(t["decisions"], m["both"], m["both_end"])
