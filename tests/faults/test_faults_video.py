@@ -4,11 +4,18 @@ One session: burst loss, fps capped at 4, an encoder restart WITHOUT SPS/PPS
 (the receiver's cached parameter sets must carry it), then a 6 s stall — beyond
 control.link_lost_land_s = 5 s: hover (VIDEO_STALE, zeros on the wire) then land
 (LINK_LOST), and nothing takes off after.
+
+Every bound here is in scenario seconds (4 s windows at 30 fps and at the 4 fps cap, the
+1 s stale verdict, the 5 s LINK_LOST limit), and the pipeline's CPU cost is not: beside a
+CPU hog the decoder and MediaPipe fell behind real time and the windows came up short.
+So, as the people timeline does (tests/load_scale.py), the whole session runs on one
+ScaledClock below real time when the machine is contended: the test's pauses are
+scenario seconds on that clock (``clock.sleep``), its polling bounds are converted with
+``rig.real_s``, and each scenario second gets 1/speed real seconds of CPU.  What is
+asserted does not change.  Cost: ~40 s at speed 1; x2, x4 or x10 under load.
 """
 
 from __future__ import annotations
-
-import time
 
 import pytest
 
@@ -20,29 +27,48 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def video_run(tmp_path_factory):
-    rig = SessionRig(tmp_path_factory.mktemp("video"), max_duration_s=120.0).start()
+    from load_scale import load_time_scale
+
+    from igate.clock import SYSTEM_CLOCK, ScaledClock
+
+    speed = load_time_scale()
+    clock = SYSTEM_CLOCK if speed == 1.0 else ScaledClock(speed)
+    rig = SessionRig(tmp_path_factory.mktemp("video"), max_duration_s=120.0, clock=clock).start(
+        timeout_s=120.0 / speed)
     emu = rig.emu
     now = emu.clock.now
+    sleep = clock.sleep  # scenario seconds
     m: dict[str, float] = {}
     try:
         rig.wait_airborne()
         rig.stand_operator()
-        assert wait_until(lambda: rig.session.counters.frames > 0, 20.0)
+        assert wait_until(lambda: rig.session.counters.frames > 0, rig.real_s(20.0))
         m["burst"] = now()
         emu.set_faults(seed=4, video_burst=0.02)
-        time.sleep(4.0)
-        emu.set_faults(video_burst=0.0, fps_cap=4.0)
+        sleep(4.0)
+        emu.set_faults(video_burst=0.0)
+        # The last burst may have cut the reference chain.  At 30 fps the next IDR
+        # (idr_interval_s = 1 s, a GOP of 30 encoded frames) repairs it within 1 s; at the
+        # 4 fps cap that GOP lasts 7.5 s, past the 2 s watchdog and the 5 s LINK_LOST limit.
+        # Where the last burst falls depends on how many datagrams were sent (a frame
+        # skipped on a loaded host shifts the seeded loss pattern: beside load the capped
+        # window came up empty and the session landed early), so the cap starts only once
+        # the decoder is producing frames again.
+        n_decoded = rig.session.counters.frames
+        assert wait_until(lambda: rig.session.counters.frames >= n_decoded + 3, rig.real_s(3.0)), \
+            "video did not recover within 3 s of the burst loss ending"
+        emu.set_faults(fps_cap=4.0)
         m["fps4"] = now()
-        time.sleep(4.0)
+        sleep(4.0)
         emu.set_faults(fps_cap=None)
         m["restart_nosps"] = now()
         emu.restart_encoder(send_parameter_sets=False)
-        time.sleep(4.0)
+        sleep(4.0)
         m["stall"] = now()
         emu.stall_video(6.0)
-        assert wait_until(lambda: emu.log.commands(name="land"), 12.0), "no land after the 6 s stall"
-        assert wait_until(lambda: emu.flight.phase.value == "ground", 10.0)
-        time.sleep(2.0)
+        assert wait_until(lambda: emu.log.commands(name="land"), rig.real_s(12.0)), "no land after the 6 s stall"
+        assert wait_until(lambda: emu.flight.phase.value == "ground", rig.real_s(10.0))
+        sleep(2.0)
         m["end"] = now()
     finally:
         run_dir = rig.finish()
