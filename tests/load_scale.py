@@ -30,3 +30,28 @@ def load_time_scale(*, load_1min: float | None = None, n_cpu: int | None = None)
     if ratio <= 2.0:
         return 0.5
     return 0.25 if ratio <= 4.0 else 0.1
+
+
+def fast_time_scale(fast: float, *, load_1min: float | None = None, n_cpu: int | None = None) -> float:
+    """A speed above real time for a test that mostly waits on the emulator's real-time
+    manoeuvres (a takeoff is ~3.1 s, a landing ~2.1 s of flight-model time) and judges
+    only what happened in scenario seconds: ``fast`` on an idle machine, stepped down with
+    the load like :func:`load_time_scale` (``fast * load_time_scale()``), never below 1
+    (real time, what these tests ran at before, beside load averages of 3-5 on 2 cores)
+    nor above ScaledClock's 4.  At 4x a reply timeout of 1 s leaves 250 real ms, hundreds
+    of times a loopback round trip.  With ``fast`` = 4: 4x idle, 2x up to a load of 2 per
+    CPU, 1x beyond; with ``fast`` = 2 (video: 60 encoded and decoded frames per real
+    second): 2x idle, 1x beyond."""
+    from igate.clock import ScaledClock
+
+    speed = fast * load_time_scale(load_1min=load_1min, n_cpu=n_cpu)
+    return min(ScaledClock.MAX_SPEED, max(1.0, speed))
+
+
+def scaled_clock_for(fast: float):
+    """The clock for such a test: SYSTEM_CLOCK at speed 1, else a ScaledClock shared by the
+    emulator, the link and the test's own waits (``clock.sleep``, ``real_seconds``)."""
+    from igate.clock import SYSTEM_CLOCK, ScaledClock
+
+    speed = fast_time_scale(fast)
+    return SYSTEM_CLOCK if speed == 1.0 else ScaledClock(speed)

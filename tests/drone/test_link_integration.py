@@ -1,7 +1,11 @@
 """The real link against A1's protocol-faithful emulator over loopback UDP.
 
-Link on 127.0.0.1, emulator on 127.0.0.2, distinct ports per test.  Real time is
-used (bounded waits); nothing asserts a duration.
+Link on 127.0.0.1, emulator on 127.0.0.2, distinct ports per test.  The first flight
+runs on the real clock (the path a real Tello takes); the others share one ScaledClock
+with the emulator (``load_scale.scaled_clock_for``: up to 4x idle without video, 2x with
+it, stepped down with the load), since they spend most of their time waiting on the
+flight model's takeoff (~3.1 s) and landing (~2.1 s).  Every wait and bound is in that
+clock's seconds; nothing asserts a real-time duration.
 """
 
 from __future__ import annotations
@@ -12,17 +16,22 @@ import time
 import pytest
 
 from drone_stub import free_udp_port
-from igate.clock import SYSTEM_CLOCK
+from load_scale import scaled_clock_for
+
+from igate.clock import SYSTEM_CLOCK, Clock, real_seconds
 from igate.drone.link import TelloLink
 from igate.emulator import Emulator, FaultConfig, read_counter
 
 
 @contextlib.contextmanager
-def flight_rig(*, faults: FaultConfig | None = None, link_kw: dict | None = None, **emu_kw):
+def flight_rig(*, faults: FaultConfig | None = None, link_kw: dict | None = None, clock: Clock = SYSTEM_CLOCK,
+               **emu_kw):
+    """An emulator and a connected link on one ``clock``."""
     sp, vp = free_udp_port("127.0.0.1"), free_udp_port("127.0.0.1")
-    with Emulator(ip="127.0.0.2", command_port=0, state_port=sp, video_port=vp, faults=faults, **emu_kw) as emu:
+    with Emulator(ip="127.0.0.2", command_port=0, state_port=sp, video_port=vp, faults=faults, clock=clock,
+                  **emu_kw) as emu:
         link = TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", command_port=emu.command_address[1],
-                         state_port=sp, video_port=vp, **(link_kw or {}))
+                         state_port=sp, video_port=vp, clock=clock, **(link_kw or {}))
         try:
             link.connect()
             yield emu, link
@@ -30,8 +39,9 @@ def flight_rig(*, faults: FaultConfig | None = None, link_kw: dict | None = None
             link.close()
 
 
-def wait_until(pred, timeout_s: float, step_s: float = 0.02):
-    end = time.monotonic() + timeout_s
+def wait_until(pred, timeout_s: float, step_s: float = 0.02, *, clock: Clock = SYSTEM_CLOCK):
+    """Poll ``pred`` for ``timeout_s`` of ``clock`` time."""
+    end = time.monotonic() + real_seconds(clock, timeout_s)
     while time.monotonic() < end:
         v = pred()
         if v:
@@ -40,20 +50,21 @@ def wait_until(pred, timeout_s: float, step_s: float = 0.02):
     return pred()
 
 
-def fly_rc(link: TelloLink, duration_s: float, **axes) -> None:
-    """A producer that refreshes its setpoint at 20 Hz (like the control loop)."""
-    end = time.monotonic() + duration_s
+def fly_rc(link: TelloLink, duration_s: float, *, clock: Clock = SYSTEM_CLOCK, **axes) -> None:
+    """A producer that refreshes its setpoint at 20 Hz (like the control loop), on ``clock``."""
+    end = clock.now() + duration_s
     vals = dict(roll=0, pitch=0, throttle=0, yaw=0)
     vals.update(axes)
-    while time.monotonic() < end:
-        link.set_rc(**vals, t_setpoint=SYSTEM_CLOCK.now())
-        time.sleep(0.05)
+    while clock.now() < end:
+        link.set_rc(**vals, t_setpoint=clock.now())
+        clock.sleep(0.05)
     link.rc.hover()
 
 
-def collect_frames(link: TelloLink, n: int, timeout_s: float, *, after_seq: int | None = None):
+def collect_frames(link: TelloLink, n: int, timeout_s: float, *, after_seq: int | None = None,
+                   clock: Clock = SYSTEM_CLOCK):
     got, last = [], after_seq
-    end = time.monotonic() + timeout_s
+    end = time.monotonic() + real_seconds(clock, timeout_s)
     while len(got) < n and time.monotonic() < end:
         fr = link.get_frame(newer_than_seq=last, timeout_s=0.5)
         if fr is not None:
@@ -101,12 +112,13 @@ def test_connect_battery_video_takeoff_rc_land():
 @pytest.mark.parametrize("seed", [3])
 def test_30pct_reply_loss_takeoff_and_land_complete_without_double_execution(seed):
     faults = FaultConfig(seed=seed, reply_loss=0.3)
-    with flight_rig(faults=faults, link_kw=dict(read_timeout_s=0.5)) as (emu, link):
+    clock = scaled_clock_for(4.0)
+    with flight_rig(faults=faults, link_kw=dict(read_timeout_s=0.5), clock=clock) as (emu, link):
         for _ in range(3):
             assert 0 < link.battery_pct() <= 100
         link.takeoff()
         assert link.state.latest().state.h >= 20
-        fly_rc(link, 0.5, yaw=20)
+        fly_rc(link, 0.5, yaw=20, clock=clock)
         link.land()
         assert link.state.latest().state.h == 0
         # the emulator saw each motion command once: nothing was re-sent blindly
@@ -119,30 +131,32 @@ def test_30pct_reply_loss_takeoff_and_land_complete_without_double_execution(see
 
 
 def test_video_stall_trips_the_watchdog_and_frames_resume():
-    with flight_rig(link_kw=dict(video_watchdog_s=2.0)) as (emu, link):
+    clock = scaled_clock_for(2.0)
+    with flight_rig(link_kw=dict(video_watchdog_s=2.0), clock=clock) as (emu, link):
         link.streamon()
-        before = collect_frames(link, 10, timeout_s=10.0)
+        before = collect_frames(link, 10, timeout_s=10.0, clock=clock)
         assert len(before) == 10
         last_seq, last_counter = before[-1][0], before[-1][1]
         emu.stall_video(6.0)
-        assert wait_until(lambda: link.video_reconnects >= 1, 5.0)
-        after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq)
+        assert wait_until(lambda: link.video_reconnects >= 1, 5.0, clock=clock)
+        after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq, clock=clock)
         # frames resume: newer seqs, newer pictures (counter advanced past the stall)
         assert len(after) == 10
         assert after[0][0] > last_seq and after[-1][1] > last_counter
         assert link.video_reconnects >= 2  # 6 s stall / 2 s watchdog
-        assert wait_until(lambda: link.link_rehandshakes >= 1, 3.0)
+        assert wait_until(lambda: link.link_rehandshakes >= 1, 3.0, clock=clock)
         assert link.counters()["video_decode_errors"] == 0
 
 
 def test_stalled_setpoint_producer_yields_zeros_on_the_wire_after_ttl():
     # The heartbeat bound (link.rc_heartbeat_timeout_s, 1 s) would silence the sender
     # before 1.2 s; this test is about the TTL, so it is set out of the way.
-    with flight_rig(link_kw=dict(rc_ttl_s=0.3, rc_heartbeat_timeout_s=30.0)) as (emu, link):
+    clock = scaled_clock_for(4.0)
+    with flight_rig(link_kw=dict(rc_ttl_s=0.3, rc_heartbeat_timeout_s=30.0), clock=clock) as (emu, link):
         link.takeoff()
-        t_sp = SYSTEM_CLOCK.now()
+        t_sp = clock.now()
         link.set_rc(roll=0, pitch=0, throttle=0, yaw=30, t_setpoint=t_sp)  # then the producer stalls
-        time.sleep(1.2)
+        clock.sleep(1.2)
         rows = [r for r in emu.log.rc_commands() if r["t"] >= t_sp]
         moving = [r for r in rows if (r["a"], r["b"], r["c"], r["d"]) != (0, 0, 0, 0)]
         assert moving and all(r["d"] == 30 for r in moving)
@@ -163,7 +177,7 @@ def test_emulator_and_link_share_a_scaled_clock():
     from igate.clock import ScaledClock
 
     clock = ScaledClock(2.0)
-    with flight_rig(clock=clock, link_kw={"clock": clock}) as (emu, link):
+    with flight_rig(clock=clock) as (emu, link):
         link.streamon()
         frames = collect_frames(link, 40, timeout_s=20.0)
         assert len(frames) == 40
