@@ -3,18 +3,21 @@
 Judged on the emulator's own log (commands executed/rejected, the true pose).  The
 interrupt is a real SIGALRM raising KeyboardInterrupt inside ``link.takeoff()`` —
 where ``igate fly``'s Ctrl-C used to fire, outside the loop's handler.  Each case
-flies a real takeoff (~2.7 s) and landing (~1.6 s) in real time: ~6 s each.
+flies a takeoff (~3.1 s) and landing (~2.1 s) of the flight model, on one ScaledClock
+shared by emulator, link, landing policy and the alarm (``load_scale.scaled_clock_for``:
+4x idle, never below real time): ~6 s each at 1x, ~2 s at 4x.
 """
 
 from __future__ import annotations
 
 import signal
 import socket
-import time
 
 import pytest
 
-from igate.clock import SYSTEM_CLOCK, FakeClock
+from load_scale import scaled_clock_for
+
+from igate.clock import FakeClock, real_seconds
 from igate.drone.landing import (
     ACKNOWLEDGED,
     EMERGENCY_LOW,
@@ -63,10 +66,11 @@ def test_ground_needs_the_motors_off_for_the_settle_window() -> None:
 class _Rig:
     def __init__(self) -> None:
         sp, vp = _free_port(), _free_port()
-        self.emu = Emulator(ip="127.0.0.2", command_port=0, state_port=sp, video_port=vp)
+        self.clock = scaled_clock_for(4.0)
+        self.emu = Emulator(ip="127.0.0.2", command_port=0, state_port=sp, video_port=vp, clock=self.clock)
         self.emu.start()
         self.link = TelloLink(drone_ip="127.0.0.2", local_ip="127.0.0.1", command_port=self.emu.command_address[1],
-                              state_port=sp, video_port=vp, rc_sender="thread")
+                              state_port=sp, video_port=vp, rc_sender="thread", clock=self.clock)
         self.link.connect()
         self.events: list[tuple[str, str]] = []
 
@@ -75,7 +79,7 @@ class _Rig:
         self.emu.stop()
 
     def land(self, *, watch_first: bool, policy: LandingPolicy = POLICY):
-        return land_until_down(self.link, policy=policy, clock=SYSTEM_CLOCK, watch_first=watch_first,
+        return land_until_down(self.link, policy=policy, clock=self.clock, watch_first=watch_first,
                                event=lambda k, d: self.events.append((k, d)))
 
     def executed(self, name: str) -> list[dict]:
@@ -89,12 +93,13 @@ def rig():
     r.close()
 
 
-def _interrupt_takeoff_after(link: TelloLink, delay_s: float) -> None:
+def _interrupt_takeoff_after(link: TelloLink, delay_s: float, clock) -> None:
+    """SIGALRM ``delay_s`` seconds of ``clock`` (the link's) into ``link.takeoff()``."""
     def boom(signum, frame):
         raise KeyboardInterrupt("test: SIGALRM")
 
     old = signal.signal(signal.SIGALRM, boom)
-    signal.setitimer(signal.ITIMER_REAL, delay_s)
+    signal.setitimer(signal.ITIMER_REAL, real_seconds(clock, delay_s))
     try:
         with pytest.raises(KeyboardInterrupt):
             link.takeoff()
@@ -105,7 +110,7 @@ def _interrupt_takeoff_after(link: TelloLink, delay_s: float) -> None:
 
 @pytest.mark.parametrize("delay_s", [0.2, 1.5])
 def test_an_interrupt_inside_takeoff_still_lands(rig: _Rig, delay_s: float) -> None:
-    _interrupt_takeoff_after(rig.link, delay_s)
+    _interrupt_takeoff_after(rig.link, delay_s, rig.clock)
     assert rig.emu.flight.busy, "the takeoff must still be in progress when the landing starts"
     out = rig.land(watch_first=rig.link.last_motion[0] != "takeoff")
     assert out.outcome == ACKNOWLEDGED and out.landed

@@ -18,6 +18,8 @@ import time
 import pytest
 
 from drone_stub import free_udp_port
+from load_scale import scaled_clock_for
+
 from igate.clock import FakeClock, ScaledClock
 from igate.drone.link import TelloLink
 from igate.drone.rc import RcSender
@@ -256,16 +258,19 @@ def test_link_picks_the_process_sender_for_real_time_clocks_and_the_thread_other
 
 @pytest.mark.parametrize("rc_sender", ["process", "thread"])
 def test_emulator_flies_on_either_sender_from_the_links_port(rc_sender):
-    with flight_rig(link_kw={"rc_sender": rc_sender}) as (emu, link):
+    # Mostly the flight model's takeoff and landing: on a shared ScaledClock (4x idle,
+    # never below real time; the child sender rebuilds the same clock from its spec).
+    clock = scaled_clock_for(4.0)
+    with flight_rig(link_kw={"rc_sender": rc_sender}, clock=clock) as (emu, link):
         assert isinstance(link.rc, ProcessRcSender if rc_sender == "process" else RcSender)
         link.takeoff()
         yaw0 = link.state.latest().state.yaw
-        t_end = time.monotonic() + 1.0
-        while time.monotonic() < t_end:  # 1 s of yaw, the setpoint refreshed at ~20 Hz
-            link.set_rc(roll=0, pitch=0, throttle=0, yaw=60, t_setpoint=time.monotonic())
-            time.sleep(0.05)
+        t_end = clock.now() + 1.0
+        while clock.now() < t_end:  # 1 s of yaw, the setpoint refreshed at ~20 Hz
+            link.set_rc(roll=0, pitch=0, throttle=0, yaw=60, t_setpoint=clock.now())
+            clock.sleep(0.05)
         link.rc.hover()
-        assert wait_until(lambda: link.state.latest().state.yaw - yaw0 >= 10, 2.0)
+        assert wait_until(lambda: link.state.latest().state.yaw - yaw0 >= 10, 2.0, clock=clock)
         rcs = emu.log.rc_commands()
         assert sum(1 for r in rcs if r["d"] == 60) >= 5
         assert {r["source"] for r in rcs} == {f"127.0.0.1:{link._sock.getsockname()[1]}"}
