@@ -12,6 +12,8 @@ import socket
 import pytest
 
 from drone_stub import free_udp_port
+from load_scale import scaled_clock_for
+
 from igate.clock import SYSTEM_CLOCK, FakeClock, ScaledClock, clock_from_spec, clock_spec
 from igate.drone.link import TelloLink
 from igate.drone.video import VideoError, VideoReceiver
@@ -20,8 +22,8 @@ from igate.emulator import Emulator
 from test_link_integration import collect_frames, flight_rig, wait_until
 
 
-def _process_rig(**link_kw):
-    return flight_rig(link_kw={"video_receiver": "process", **link_kw})
+def _process_rig(*, clock=SYSTEM_CLOCK, **link_kw):
+    return flight_rig(link_kw={"video_receiver": "process", **link_kw}, clock=clock)
 
 
 def test_frames_counters_and_cleanup():
@@ -49,16 +51,19 @@ def test_frames_counters_and_cleanup():
 
 
 def test_watchdog_in_the_child_reopens_and_asks_for_a_rehandshake():
-    with _process_rig(video_watchdog_s=2.0) as (emu, link):
+    # Mostly the 6 s stall: on a ScaledClock shared with the child (2x idle with video,
+    # never below real time; load_scale.scaled_clock_for), every wait in its seconds.
+    clock = scaled_clock_for(2.0)
+    with _process_rig(video_watchdog_s=2.0, clock=clock) as (emu, link):
         link.streamon()
-        before = collect_frames(link, 10, timeout_s=20.0)
+        before = collect_frames(link, 10, timeout_s=20.0, clock=clock)
         assert len(before) == 10
         emu.stall_video(6.0)
-        assert wait_until(lambda: link.video_reconnects >= 1, 6.0)
-        after = collect_frames(link, 10, timeout_s=15.0, after_seq=before[-1][0])
+        assert wait_until(lambda: link.video_reconnects >= 1, 6.0, clock=clock)
+        after = collect_frames(link, 10, timeout_s=15.0, after_seq=before[-1][0], clock=clock)
         assert len(after) == 10 and after[-1][1] > before[-1][1]
         assert link.video_reconnects >= 2
-        assert wait_until(lambda: link.link_rehandshakes >= 1, 3.0)
+        assert wait_until(lambda: link.link_rehandshakes >= 1, 3.0, clock=clock)
 
 
 def test_raw_video_tap_gets_every_access_unit_with_its_frame_seqs():

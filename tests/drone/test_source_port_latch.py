@@ -18,6 +18,7 @@ from igate.drone.protocol import TelloState, format_state
 from igate.drone.state import StateListener
 from igate.drone.video import VideoReceiver
 from igate.emulator.faults import FaultConfig
+from load_scale import scaled_clock_for
 from test_link_integration import collect_frames, flight_rig, wait_until
 
 
@@ -98,16 +99,20 @@ def test_a_spoofed_low_battery_from_another_port_is_never_telemetry():
 @pytest.mark.parametrize("receiver", ["thread", "process"])
 def test_video_survives_an_encoder_restart_from_a_new_source_port(receiver):
     faults = FaultConfig(encoder_restarts=(3.0,), new_port_after_restart=True)
-    with flight_rig(faults=faults, link_kw=dict(video_watchdog_s=2.0, video_receiver=receiver)) as (emu, link):
+    # Mostly waiting for the restart at 3 s and the 2 s watchdog: on a shared ScaledClock
+    # (2x idle with video, never below real time; load_scale.scaled_clock_for).
+    clock = scaled_clock_for(2.0)
+    with flight_rig(faults=faults, link_kw=dict(video_watchdog_s=2.0, video_receiver=receiver),
+                    clock=clock) as (emu, link):
         link.streamon()
-        before = collect_frames(link, 5, timeout_s=10.0)
+        before = collect_frames(link, 5, timeout_s=10.0, clock=clock)
         assert len(before) == 5
-        assert wait_until(lambda: emu.log.events("encoder_restart"), 10.0)
+        assert wait_until(lambda: emu.log.events("encoder_restart"), 10.0, clock=clock)
         ev = emu.log.events("encoder_restart")[0]
         assert ev["new_port"] is not None
-        last_seq = collect_frames(link, 1, timeout_s=1.0, after_seq=before[-1][0])
+        last_seq = collect_frames(link, 1, timeout_s=1.0, after_seq=before[-1][0], clock=clock)
         last_seq = last_seq[-1][0] if last_seq else before[-1][0]
-        after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq)
+        after = collect_frames(link, 10, timeout_s=15.0, after_seq=last_seq, clock=clock)
         assert len(after) == 10, link.counters()
         c = link.counters()
         if receiver == "thread":
