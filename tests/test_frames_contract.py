@@ -46,7 +46,11 @@ def _source(kind: str, shared_data: Path) -> Iterator[tuple[FrameSource, bool]]:
     elif kind == "file-realtime":
         from igate.camera.file import VideoFileSource
 
-        yield VideoFileSource(shared_data.joinpath(*VIDEO), clock=SYSTEM_CLOCK, realtime=True), True
+        from load_scale import scaled_clock_for
+
+        # paced in real time: the 195-frame file takes 6.5 s at 1x; a ScaledClock at 4x idle
+        # (never below real time) paces the same way in a quarter of that
+        yield VideoFileSource(shared_data.joinpath(*VIDEO), clock=scaled_clock_for(4.0), realtime=True), True
     elif kind == "drone":
         from igate.drone.link import TelloLink
         from igate.drone.source import DroneFrameSource

@@ -24,18 +24,22 @@ def test_help_lists_commands() -> None:
         assert cmd in r.stdout
 
 
-def test_every_command_has_help() -> None:
-    from igate.cli.main import _register_optional_commands, app
+def test_every_command_has_help(capsys: pytest.CaptureFixture[str]) -> None:
+    """In process, through the console script's own ``main`` (a fresh interpreter per
+    command cost ~0.3 s each, 6 s in all; the console script itself is run by
+    test_help_lists_commands and test_usage_errors_are_clean)."""
+    from igate.cli.main import _register_optional_commands, app, main
     import typer.main
 
     _register_optional_commands()
     group = typer.main.get_command(app)
     names = list(group.commands)  # type: ignore[attr-defined]
-    assert names
+    assert len(names) >= 10
     for name in names:
-        r = run(name, "--help")
-        assert r.returncode == 0, (name, r.stderr)
-        assert "Usage" in r.stdout
+        rc = main([name, "--help"])
+        out, err = capsys.readouterr()
+        assert rc == 0, (name, err)
+        assert "Usage" in out and name in out, name
 
 
 def test_usage_errors_are_clean() -> None:
