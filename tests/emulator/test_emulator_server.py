@@ -120,6 +120,11 @@ def test_grammar_errors_over_udp(client):
         assert ("hover", "rejected") in outcomes and ("forward", "rejected") in outcomes
 
 
+# slow: 5.3 s of real manoeuvres.  The quick set still covers it: the durations on the flight
+# model (test_emulator_flight.py::test_takeoff_climbs_to_80cm_in_about_3s) and a real-clock
+# takeoff and landing over UDP judged on height and pose
+# (test_link_integration.py::test_connect_battery_video_takeoff_rc_land).
+@pytest.mark.slow
 def test_takeoff_and_land_take_seconds_and_state_follows(client):
     with start(client) as emu:
         client.ask("command")
