@@ -35,16 +35,20 @@ def load_time_scale(*, load_1min: float | None = None, n_cpu: int | None = None)
 def fast_time_scale(fast: float, *, load_1min: float | None = None, n_cpu: int | None = None) -> float:
     """A speed above real time for a test that mostly waits on the emulator's real-time
     manoeuvres (a takeoff is ~3.1 s, a landing ~2.1 s of flight-model time) and judges
-    only what happened in scenario seconds: ``fast`` on an idle machine, stepped down with
-    the load like :func:`load_time_scale` (``fast * load_time_scale()``), never below 1
-    (real time, what these tests ran at before, beside load averages of 3-5 on 2 cores)
-    nor above ScaledClock's 4.  At 4x a reply timeout of 1 s leaves 250 real ms, hundreds
-    of times a loopback round trip.  With ``fast`` = 4: 4x idle, 2x up to a load of 2 per
-    CPU, 1x beyond; with ``fast`` = 2 (video: 60 encoded and decoded frames per real
-    second): 2x idle, 1x beyond."""
+    only what happened in scenario seconds.  Such a test is idle most of its run, so its
+    own CPU share matters little; what the speed shortens is every timeout in real time
+    (at 4x a 0.5 s reply timeout leaves 125 real ms, still ~100 times a loopback round
+    trip).  ``fast`` up to a load of 2 per CPU (the suite itself keeps ~2 of 2 CPUs
+    busy, so "idle" is never below 1 per CPU), half of it (at least 1) up to 4 per CPU,
+    real time beyond; never above ScaledClock's 4.  Measured on this 2-core host: the
+    link flights passed at 4x beside load averages of 4.4-6.7, the video ones (``fast`` =
+    2: 60 frames encoded and decoded per real second) at 2x beside 2.9."""
     from igate.clock import ScaledClock
 
-    speed = fast * load_time_scale(load_1min=load_1min, n_cpu=n_cpu)
+    load = os.getloadavg()[0] if load_1min is None else load_1min
+    cpus = (os.cpu_count() or 1) if n_cpu is None else n_cpu
+    ratio = load / cpus
+    speed = fast if ratio <= 2.0 else fast / 2.0 if ratio <= 4.0 else 1.0
     return min(ScaledClock.MAX_SPEED, max(1.0, speed))
 
 
