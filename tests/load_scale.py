@@ -30,3 +30,32 @@ def load_time_scale(*, load_1min: float | None = None, n_cpu: int | None = None)
     if ratio <= 2.0:
         return 0.5
     return 0.25 if ratio <= 4.0 else 0.1
+
+
+def fast_time_scale(fast: float, *, load_1min: float | None = None, n_cpu: int | None = None) -> float:
+    """A speed above real time for a test that mostly waits on the emulator's real-time
+    manoeuvres (a takeoff is ~3.1 s, a landing ~2.1 s of flight-model time) and judges
+    only what happened in scenario seconds.  Such a test is idle most of its run, so its
+    own CPU share matters little; what the speed shortens is every timeout in real time
+    (at 4x a 0.5 s reply timeout leaves 125 real ms, still ~100 times a loopback round
+    trip).  ``fast`` up to a load of 2 per CPU (the suite itself keeps ~2 of 2 CPUs
+    busy, so "idle" is never below 1 per CPU), half of it (at least 1) up to 4 per CPU,
+    real time beyond; never above ScaledClock's 4.  Measured on this 2-core host: the
+    link flights passed at 4x beside load averages of 4.4-6.7, the video ones (``fast`` =
+    2: 60 frames encoded and decoded per real second) at 2x beside 2.9."""
+    from igate.clock import ScaledClock
+
+    load = os.getloadavg()[0] if load_1min is None else load_1min
+    cpus = (os.cpu_count() or 1) if n_cpu is None else n_cpu
+    ratio = load / cpus
+    speed = fast if ratio <= 2.0 else fast / 2.0 if ratio <= 4.0 else 1.0
+    return min(ScaledClock.MAX_SPEED, max(1.0, speed))
+
+
+def scaled_clock_for(fast: float):
+    """The clock for such a test: SYSTEM_CLOCK at speed 1, else a ScaledClock shared by the
+    emulator, the link and the test's own waits (``clock.sleep``, ``real_seconds``)."""
+    from igate.clock import SYSTEM_CLOCK, ScaledClock
+
+    speed = fast_time_scale(fast)
+    return SYSTEM_CLOCK if speed == 1.0 else ScaledClock(speed)
