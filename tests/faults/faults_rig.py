@@ -236,8 +236,8 @@ def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
 
     Arbiter rows: a moving GESTURE only with a_t = 1; any non-zero command without a_t = 1
     is the SEARCH sweep.  Wire rows (the emulator's rc log): each non-zero rc must be
-    the command of one of the two decisions made just before it arrived (the sender
-    transmits the latest setpoint), and that decision must be authorized or SEARCH.
+    the command of one of the decisions made in the 0.3 s (3 RC periods) before it arrived
+    (the sender transmits the latest setpoint), and that decision must be authorized or SEARCH.
     Returns the number of non-zero wire commands checked.
     """
     dec = tables["decisions"]
@@ -259,7 +259,13 @@ def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
             continue
         n += 1
         i = bisect.bisect_left(ts, float(w["t"]))
-        cands = [dec[j] for j in (i - 1, i - 2, i - 3) if j >= 0]
+        # The decisions of the last 3 RC periods (0.3 s) before it arrived: the sender
+        # transmits the latest setpoint it read, and on the 2-core host beside Pose and the
+        # embedder a send was seen carrying a setpoint 134 ms old, 4 decisions back (session 5
+        # soak); what matters is that the value came from an authorized (or SEARCH) decision.
+        t_w = float(w["t"])
+        j0 = bisect.bisect_left(ts, t_w - 0.3)
+        cands = [dec[j] for j in range(max(0, min(j0, i - 3)), i)]
         match = [d for d in cands if (int(d["cmd_lr"]), int(d["cmd_fb"]), int(d["cmd_ud"]), int(d["cmd_yaw"])) == vals]
         assert match, f"wire rc {vals} at {w['t']:.3f} matches none of the decisions just before it"
         assert any(d["authorized"] in (True, 1, "True", "1") or d["mode"] == "SEARCH" for d in match), match
