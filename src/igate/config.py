@@ -77,7 +77,8 @@ class PerceptionConfig:
     # with the hands frames (even indexes), so no frame pays for both detectors (~15 + ~6 ms).
     faces_phase: int = _f(1, int, "face detection runs on consumed frames with index % faces_every_n == faces_phase", lo=0, hi=99)
     # The paper's single-hand path: the perception returns one hand, never bound to a face.
-    max_num_hands: int = _f(1, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
+    # Issue 16: 2 by default (the operator and one more hand in view); each hand is tracked and bound.
+    max_num_hands: int = _f(2, int, "MediaPipe Hands max_num_hands", lo=1, hi=4)
     hand_model_complexity: int = _f(1, int, "MediaPipe Hands model_complexity", choices=(0, 1))
     min_hand_detection_confidence: float = _f(0.5, float, "MediaPipe Hands min_detection_confidence", lo=0.0, hi=1.0)
     min_hand_tracking_confidence: float = _f(0.5, float, "MediaPipe Hands min_tracking_confidence", lo=0.0, hi=1.0)
@@ -384,6 +385,10 @@ class BindingConfig:
     # face the detector missed): by default every new binding needs body evidence.
     require_body_evidence: bool = _f(True, bool, "a new binding needs MediaPipe Pose evidence even with one face in reach")
     # Pose runs once per hand track that is not yet bound; an unbound track is re-probed at most this often.
+    # Live flights run Pose on a worker thread (runtime/body_evidence.py); a positive nice puts
+    # it below the flight loop.  Default 0: at +10 beside other busy processes (load 3-4) the
+    # evidence took 1.9 s and the demo's side-by-side gesture ended unbound.
+    pose_worker_nice: int = _f(0, int, "nice increment of the body-evidence thread (Pose) in a live flight; 0 = the loop's priority", lo=0, hi=19)
     pose_retry_s: float = _f(0.5, float, "re-run Pose for a hand track that is still unbound at most this often", lo=0.0)
     # Body evidence (MediaPipe Pose, full model, on a region around each candidate face).
     # Nose to face centre was <= 0.32 fw for 19 of 21 right poses on real composites; the
@@ -395,7 +400,17 @@ class BindingConfig:
     # Right matches on real composites bent the wrist by <= 33 deg (mostly <= 25); a third of
     # the wrong ones (another arm ending at the hand) pointed more than 60 deg away.
     pose_max_forearm_angle_deg: float = _f(60.0, float, "largest angle between the pose forearm (elbow to wrist) and the hand (wrist to middle MCP), degrees", lo=0.0, hi=180.0)
+    # DOWN at face height: the wrist flexed towards the camera folds the hand back over a rising
+    # forearm (the demo's operator: 150 deg); binding.py's _forearm_fits.  180 = off.
+    pose_folded_wrist_min_deg: float = _f(120.0, float, "a hand pointing down from a rising forearm counts as on it when bent back at least this, degrees (180 = off)", lo=90.0, hi=180.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
+    # Each person's pose sees only her own cell: pixels nearer (in face widths) to another face
+    # are blanked before Pose runs.  Without it BlazePose put the bystander's head on the
+    # operator's arm in the demo's side-by-side frames (her elbow 2.2 fw from the bystander's face).
+    pose_split_cells: bool = _f(True, bool, "blank the pose region's pixels nearer (in face widths) to another face than to this one")
+    # A wrist Pose places outside the frame is not the in-frame hand: evidence against that
+    # person, where an in-frame wrist of low visibility stays unknown (it could be the hand).
+    pose_outside_is_absent: bool = _f(True, bool, "a pose wrist estimated outside the frame counts as evidence the in-frame hand is not that person's")
     # The owner of a wrongly bound hand was, in every case looked at, a person whose face the
     # frame-wide detector missed: re-detect faces on a square around each candidate face (0 = off).
     face_recheck_fw: float = _f(3.0, float, "half-side of the square around a candidate face re-checked for faces no track has, face widths (0 = off)", lo=0.0)

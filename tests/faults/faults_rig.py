@@ -93,14 +93,20 @@ class SessionRig:
     """
 
     def __init__(self, tmp_path: Any, *, faults: FaultConfig | None = None, overrides: tuple[str, ...] = (),
-                 max_duration_s: float = 120.0, clock: Any = None, **emu_kw: Any) -> None:
-        from igate.clock import SYSTEM_CLOCK
+                 max_duration_s: float = 120.0, clock: Any = None, speed: float = 1.0, **emu_kw: Any) -> None:
+        from igate.clock import SYSTEM_CLOCK, ScaledClock
         from igate.config import load_config
         from igate.demo.scene import build_scene
         from igate.emulator.local import start_local_emulator
 
-        # one clock for the emulator, the scene and the host (a ScaledClock slows them together)
-        self.clock = clock if clock is not None else SYSTEM_CLOCK
+        # One clock for the emulator, the scene and the host: a ScaledClock (``clock=``, or
+        # ``speed`` < 1 as igate demo --speed) slows them together, so an overloaded host's
+        # embedder still delivers crops within Delta_max in scenario seconds; rig.sleep()
+        # waits scenario seconds.
+        if clock is None:
+            clock = SYSTEM_CLOCK if float(speed) == 1.0 else ScaledClock(float(speed))
+        self.clock = clock
+        self.speed = float(getattr(clock, "speed", 1.0))
         self.scene, self.script = build_scene(clock=self.clock)
         self.script.done = True  # no demo choreography: the test moves the cast
         self.emu = start_local_emulator(clock=self.clock, scene=self.scene, faults=faults, **emu_kw)
@@ -151,6 +157,10 @@ class SessionRig:
             self.finish()
             raise AssertionError(f"the session did not start: {self.error!r}; progress {self.progress[-5:]}")
         return self
+
+    def sleep(self, scenario_s: float) -> None:
+        """Wait ``scenario_s`` seconds of the rig's clock."""
+        time.sleep(scenario_s / self.speed)
 
     # -- the cast
     def real_s(self, scenario_s: float) -> float:
@@ -226,8 +236,8 @@ def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
 
     Arbiter rows: a moving GESTURE only with a_t = 1; any non-zero command without a_t = 1
     is the SEARCH sweep.  Wire rows (the emulator's rc log): each non-zero rc must be
-    the command of one of the two decisions made just before it arrived (the sender
-    transmits the latest setpoint), and that decision must be authorized or SEARCH.
+    the command of one of the decisions made in the 0.3 s (3 RC periods) before it arrived
+    (the sender transmits the latest setpoint), and that decision must be authorized or SEARCH.
     Returns the number of non-zero wire commands checked.
     """
     dec = tables["decisions"]
@@ -249,7 +259,13 @@ def assert_no_gesture_without_gate(rig: SessionRig, tables: dict) -> int:
             continue
         n += 1
         i = bisect.bisect_left(ts, float(w["t"]))
-        cands = [dec[j] for j in (i - 1, i - 2, i - 3) if j >= 0]
+        # The decisions of the last 3 RC periods (0.3 s) before it arrived: the sender
+        # transmits the latest setpoint it read, and on the 2-core host beside Pose and the
+        # embedder a send was seen carrying a setpoint 134 ms old, 4 decisions back (session 5
+        # soak); what matters is that the value came from an authorized (or SEARCH) decision.
+        t_w = float(w["t"])
+        j0 = bisect.bisect_left(ts, t_w - 0.3)
+        cands = [dec[j] for j in range(max(0, min(j0, i - 3)), i)]
         match = [d for d in cands if (int(d["cmd_lr"]), int(d["cmd_fb"]), int(d["cmd_ud"]), int(d["cmd_yaw"])) == vals]
         assert match, f"wire rc {vals} at {w['t']:.3f} matches none of the decisions just before it"
         assert any(d["authorized"] in (True, 1, "True", "1") or d["mode"] == "SEARCH" for d in match), match
