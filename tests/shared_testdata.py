@@ -67,3 +67,16 @@ def load_bgr(*parts: str) -> np.ndarray:
     img = cv2.imread(str(data_path(*parts)))
     assert img is not None
     return img
+
+
+def hand_at(lm0: np.ndarray, wrist_px, *, seq: int, t: float, palm_px: float = 40.0, w_px: int = 960, h_px: int = 720):
+    """MediaPipe's expected landmarks ``lm0`` (normalised) as a HandReading whose wrist is at
+    ``wrist_px`` with a palm of ``palm_px`` on a ``w_px`` x ``h_px`` frame."""
+    from igate.perception.hands import hand_reading_from_landmarks
+
+    lm = np.nan_to_num(np.array(lm0, dtype=float))
+    px = lm[:, :2] * [w_px, h_px]
+    palm = np.linalg.norm(px[9] - px[0])
+    px = (px - px[0]) * (palm_px / palm) + wrist_px
+    lm[:, 0], lm[:, 1] = px[:, 0] / w_px, px[:, 1] / h_px
+    return hand_reading_from_landmarks(lm, handedness="Right", score=0.98, seq=seq, t_rx=t)

@@ -15,10 +15,9 @@ import pytest
 from igate.binding import R_NOT_BOUND, R_NOT_OPERATOR, FaceRef, HandRef, PoseEvidence, admit, bind_hands
 from igate.config import Config
 from igate.identity.tracks import TrackIdentity, TrackScore
-from igate.perception.hands import hand_reading_from_landmarks
 from igate.perception.tracks import face_tracker, hand_tracker
 from igate.perception.types import FaceDetection
-from shared_testdata import golden_rows
+from shared_testdata import golden_rows, hand_at
 
 W, H = 960, 720
 FW = 80.0
@@ -35,15 +34,6 @@ def face_at(c, *, seq, t) -> FaceDetection:
     x, y = (c[0] - FW / 2) / W, (c[1] - FW / 2) / H
     return FaceDetection(box_norm=(x, y, FW / W, FW / H), keypoints_norm=np.full((6, 2), 0.5), score=0.9, seq=seq,
                          t_rx=t, image_w_px=W, image_h_px=H)
-
-
-def hand_at(lm0: np.ndarray, wrist_px, *, seq, t, palm_px=40.0):
-    lm = np.nan_to_num(np.array(lm0, dtype=float))
-    px = lm[:, :2] * [W, H]
-    palm = np.linalg.norm(px[9] - px[0])
-    px = (px - px[0]) * (palm_px / palm) + wrist_px
-    lm[:, 0], lm[:, 1] = px[:, 0] / W, px[:, 1] / H
-    return hand_reading_from_landmarks(lm, handedness="Right", score=0.98, seq=seq, t_rx=t)
 
 
 def pose_for(face: FaceRef, wrist_px) -> PoseEvidence:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from shared_testdata import golden_rows
+from shared_testdata import golden_rows, hand_at
 
 from igate.binding import PoseEvidence
 from igate.clock import ManualClock
@@ -23,7 +23,6 @@ from igate.gesture.labels import GESTURES
 from igate.gesture.rule import RuleClassifier
 from igate.identity.gate import SchmittGate
 from igate.identity.live import RecordedIdentityStep
-from igate.perception.hands import hand_reading_from_landmarks
 from igate.perception.pipeline import PerceptionResult
 from igate.perception.types import FaceDetection, StageResult
 from igate.runtime.step import FlightStep, Telemetry
@@ -46,15 +45,6 @@ def face_at(c, *, seq, t) -> FaceDetection:
         [[c[0] / W - 0.012, c[1] / H - 0.02], [c[0] / W + 0.012, c[1] / H - 0.02], [c[0] / W, c[1] / H],
          [c[0] / W, c[1] / H + 0.03], [c[0] / W - 0.035, c[1] / H], [c[0] / W + 0.035, c[1] / H]]),
         score=0.9, seq=seq, t_rx=t, image_w_px=W, image_h_px=H)
-
-
-def hand_at(lm0, wrist_px, *, seq, t, palm_px=40.0):
-    lm = np.nan_to_num(np.array(lm0, dtype=float))
-    px = lm[:, :2] * [W, H]
-    palm = np.linalg.norm(px[9] - px[0])
-    px = (px - px[0]) * (palm_px / palm) + wrist_px
-    lm[:, 0], lm[:, 1] = px[:, 0] / W, px[:, 1] / H
-    return hand_reading_from_landmarks(lm, handedness="Right", score=0.98, seq=seq, t_rx=t)
 
 
 class _Perception:

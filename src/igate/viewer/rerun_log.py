@@ -80,6 +80,15 @@ def _split(v: Any) -> list[str]:
     return [] if v is None or v == "" else str(v).split(";")
 
 
+def _at(items: list[str], i: int) -> str:
+    return items[i] if i < len(items) else ""
+
+
+def _operator(row: Mapping[str, Any]) -> str | None:
+    op = row.get("operator_track")
+    return None if op in (None, "") else str(op)
+
+
 def binding_text(row: Mapping[str, Any]) -> str:
     """One line per hand track of a hand frame: its gesture, the face track it is bound to (and
     whether that is the operator's), or why it is not: "hand 7 DOWN -> face 4 (operator), pose"."""
@@ -87,13 +96,10 @@ def binding_text(row: Mapping[str, Any]) -> str:
     if not hands:
         return ""
     faces, details, gestures = (_split(row.get(k)) for k in ("hand_face_tracks", "hand_binding_details", "hand_gestures"))
-    op = row.get("operator_track")
-    op = None if op in (None, "") else str(op)
+    op = _operator(row)
     out = []
     for i, h in enumerate(hands):
-        f = faces[i] if i < len(faces) else ""
-        g = gestures[i] if i < len(gestures) else ""
-        d = details[i] if i < len(details) else ""
+        f, g, d = _at(faces, i), _at(gestures, i), _at(details, i)
         who = f"face {f} (operator)" if f and f == op else (f"face {f}" if f else "not bound")
         out.append(f"hand {h} {g} -> {who}, {d}".replace("  ", " "))
     return "; ".join(out)
@@ -105,12 +111,10 @@ def face_tracks_text(row: Mapping[str, Any]) -> str:
     if not tracks:
         return ""
     sims, auth = _split(row.get("face_track_similarity")), _split(row.get("face_track_authorized"))
-    op = row.get("operator_track")
-    op = None if op in (None, "") else str(op)
+    op = _operator(row)
     out = []
     for i, t in enumerate(tracks):
-        s = sims[i] if i < len(sims) else ""
-        a = auth[i] if i < len(auth) else ""
+        s, a = _at(sims, i), _at(auth, i)
         out.append(f"track {t}" + (f" S={s}" if s else "") + (" authorized" if a in ("1", "True", "true") else "")
                    + (" (operator)" if t == op else ""))
     return "; ".join(out)
