@@ -82,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
     def controller(session: Any, emu: Any) -> None:
         from igate.perception.hands import HandDetector
 
-        full = session.perception.hand_detector
+        full = session.step.perception.hand_detector
         lite = HandDetector(model_complexity=0)
         lite.detect(_warmup_frame())  # the first call of a graph costs ~300 ms
         t = time.monotonic() + warmup_s
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
                 for label, interval, hands in (("gil_default", default_gil_s, full), ("gil_short", short_gil_s, full),
                                                ("hands_lite", default_gil_s, lite)):
                     sys.setswitchinterval(interval)
-                    session.perception.hand_detector = hands
+                    session.step.perception.hand_detector = hands
                     # 0.5 s settle after the switch so a window holds only its own condition
                     t0 = time.monotonic() + 0.5
                     t1 = t0 + window_s
@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
                     windows.append((label, t0, t1))
         finally:
             sys.setswitchinterval(default_gil_s)
-            session.perception.hand_detector = full
+            session.step.perception.hand_detector = full
 
     budget_s = warmup_s + pairs * 3 * (window_s + 0.5) + 20.0
     t_start = time.monotonic()
