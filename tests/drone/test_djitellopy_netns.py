@@ -19,6 +19,9 @@ import pytest
 HELPER = Path(__file__).with_name("netns_djitellopy_flight.py")
 
 
+# slow: 12.5 s, the longest quick test (suite budget: `-m "not slow"` <= 5 min measured 305 s
+# idle with it); a compatibility check of a third-party client, run by the full suite (CI).
+@pytest.mark.slow
 @pytest.mark.netns
 def test_unmodified_djitellopy_flies_the_emulator_in_a_private_netns():
     from importlib.metadata import version
