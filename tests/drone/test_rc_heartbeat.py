@@ -128,6 +128,10 @@ def test_a_sigstopped_host_stops_the_process_sender_and_the_tello_auto_lands(tmp
             proc.wait(10)
 
 
+# slow (5.3 s, suite budget): the thread sender's silence past the bound stays quick in
+# test_thread_sender_goes_silent_past_the_bound_and_resumes_on_the_next_heartbeat, and the
+# deployed process sender's end-to-end auto-land in the SIGSTOP test above.
+@pytest.mark.slow
 def test_a_blocked_control_loop_stops_the_thread_sender_and_the_tello_auto_lands():
     clock = ScaledClock(SPEED)
     emu, state_port = _emulator(clock)

@@ -41,6 +41,9 @@ def test_matches_mediapipe_golden_landmarks_on_ios_thumbs_up(static_hands):
     assert dxy.mean() < 0.015 and dxy.max() < 0.05
 
 
+# slow (6.2 s, suite budget): tracking mode stays in the quick set through
+# test_irregular_spacing_and_dropped_frames_do_not_break_tracking.
+@pytest.mark.slow
 def test_tracking_mode_on_video_finds_hands():
     with HandDetector.from_config(PerceptionConfig()) as det:
         found = [len(det.detect(f)) for f in small_video_frames()]
