@@ -70,3 +70,12 @@ def video_frames(shared_data) -> list[np.ndarray]:
                 out.append(fr.to_ndarray(format="bgr24"))
     assert len(out) >= 90
     return out
+
+
+@pytest.fixture(scope="session")
+def pointing_up() -> np.ndarray:
+    """MediaPipe's expected landmarks of its pointing_up sample (shared golden landmarks)."""
+    from shared_testdata import golden_rows
+
+    row = next(r for r in golden_rows() if r["gesture_label"] == "Pointing_Up" and "rotated" not in r["image"])
+    return row["landmarks"]

@@ -10,24 +10,17 @@ for the person whose wrist it is.  Cost: < 1 s.
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from igate.binding import R_NOT_BOUND, R_NOT_OPERATOR, FaceRef, HandRef, PoseEvidence, admit, bind_hands
 from igate.config import Config
 from igate.identity.tracks import TrackIdentity, TrackScore
 from igate.perception.tracks import face_tracker, hand_tracker
 from igate.perception.types import FaceDetection
-from shared_testdata import golden_rows, hand_at
+from shared_testdata import hand_at
 
 W, H = 960, 720
 FW = 80.0
 OPERATOR_FACE, BYSTANDER_FACE = (300.0, 200.0), (700.0, 200.0)
-
-
-@pytest.fixture(scope="module")
-def pointing_up() -> np.ndarray:
-    row = next(r for r in golden_rows() if r["gesture_label"] == "Pointing_Up" and "rotated" not in r["image"])
-    return row["landmarks"]
 
 
 def face_at(c, *, seq, t) -> FaceDetection:

@@ -12,8 +12,7 @@ tests/test_binding.py on real photos).  Time advances by hand.  Cost: < 2 s.
 from __future__ import annotations
 
 import numpy as np
-import pytest
-from shared_testdata import golden_rows, hand_at
+from shared_testdata import hand_at
 
 from igate.binding import PoseEvidence
 from igate.clock import ManualClock
@@ -31,12 +30,6 @@ W, H = 960, 720
 FW = 80.0
 OP, BY = (300.0, 200.0), (700.0, 200.0)
 TEL = Telemetry(battery_pct=90.0, t_rx=None, airborne=True)
-
-
-@pytest.fixture(scope="module")
-def pointing_up() -> np.ndarray:
-    row = next(r for r in golden_rows() if r["gesture_label"] == "Pointing_Up" and "rotated" not in r["image"])
-    return row["landmarks"]
 
 
 def face_at(c, *, seq, t) -> FaceDetection:
