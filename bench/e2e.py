@@ -70,11 +70,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window-s", type=float, default=None)
     ap.add_argument("--pairs", type=int, default=None, help="(default, short) window pairs")
     ap.add_argument("--short-gil-ms", type=float, default=1.0)
+    ap.add_argument("--no-takeoff", action="store_true", help="stay on the ground (smoke runs: the loop runs the same)")
+    ap.add_argument("--warmup-s", type=float, default=3.0, help="after takeoff, before the first window")
     ap.add_argument("--json-out", default=None)
     args = ap.parse_args(argv)
     window_s = args.window_s or (5.0 if args.quick else 12.0)
     pairs = args.pairs or (1 if args.quick else 3)
-    warmup_s = 3.0
+    warmup_s = args.warmup_s
     default_gil_s = sys.getswitchinterval()
     short_gil_s = args.short_gil_ms / 1000.0
     windows: list[tuple[str, float, float]] = []
@@ -105,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     budget_s = warmup_s + pairs * 3 * (window_s + 0.5) + 20.0
     t_start = time.monotonic()
     run_dir, emu = run_session(scene={"kind": "faces", "n": 1, "hand": True, "hand_on_s": 2.0, "hand_period_s": 6.0},
-                               controller=controller, max_duration_s=budget_s)
+                               controller=controller, max_duration_s=budget_s,
+                               takeoff=not args.no_takeoff)
     wall_s = time.monotonic() - t_start
     run = load(run_dir)
     emu_frames = emu.frame_log()
