@@ -116,7 +116,7 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
         for c, faces, hands, wh in dets:
             n_hands.append(len(hands))
             n_faces.append(len(faces))
-            ft, ht = face_tracker(cfg), hand_tracker(cfg, image_wh_px=wh)
+            ft, ht = face_tracker(cfg.tracking), hand_tracker(cfg.tracking, image_wh_px=wh)
             t0 = time.perf_counter()
             fu = ft.update(faces, now=0.0)
             hu = ht.update(hands, now=0.0)

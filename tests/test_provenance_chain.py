@@ -42,7 +42,7 @@ class Scene:
 
     def __init__(self) -> None:
         self.cfg = Config()
-        self.faces, self.hands = face_tracker(self.cfg), hand_tracker(self.cfg, image_wh_px=(W, H))
+        self.faces, self.hands = face_tracker(self.cfg.tracking), hand_tracker(self.cfg.tracking, image_wh_px=(W, H))
         self.ident = TrackIdentity.from_config(self.cfg)
         self.face_up = None
         self.bound: dict[int, int] = {}

@@ -132,7 +132,7 @@ def video_detections():
 
 
 def test_the_womans_face_is_one_track_through_the_video(video_detections) -> None:
-    tr = face_tracker(Config())
+    tr = face_tracker(Config().tracking)
     ids = set()
     for t, _, faces, _ in video_detections:
         up = tr.update(faces, now=t)
@@ -144,7 +144,7 @@ def test_the_womans_face_is_one_track_through_the_video(video_detections) -> Non
 
 def test_a_detection_gap_longer_than_the_limit_is_a_new_face_track(video_detections) -> None:
     cfg = Config()
-    tr = face_tracker(cfg)
+    tr = face_tracker(cfg.tracking)
     ids_before, ids_after, ended = set(), set(), []
     t_cut = video_detections[40][0]
     for t, _, faces, _ in video_detections:
@@ -161,7 +161,7 @@ def test_a_jump_of_the_face_is_a_new_track(video_detections) -> None:
     """Shift the detections by 1.5 face widths from the 50th frame on (another person taking her place)."""
     from dataclasses import replace
 
-    tr = face_tracker(Config())
+    tr = face_tracker(Config().tracking)
     ids = []
     for k, (t, _, faces, _) in enumerate(video_detections):
         if k >= 50:
@@ -175,7 +175,7 @@ def test_a_jump_of_the_face_is_a_new_track(video_detections) -> None:
 
 def test_the_hand_is_one_track_while_it_is_up(video_detections) -> None:
     wh = video_detections[0][1]
-    tr = hand_tracker(Config(), image_wh_px=wh)
+    tr = hand_tracker(Config().tracking, image_wh_px=wh)
     per_frame = []
     for t, _, _, hands in video_detections:
         up = tr.update(hands, now=t)
@@ -196,3 +196,10 @@ def test_per_track_state_lives_and_dies_with_its_track() -> None:
     assert up.tracks[0].state == {"ema": 42}
     up = tr.update([(12, 10, 20)], now=1.0)  # after the gap: a new track, a fresh slot
     assert up.tracks[0].state == {} and up.tracks[0].id == 2
+
+
+def test_trackers_take_the_typed_tracking_section_only() -> None:
+    with pytest.raises(TypeError, match="tracking section"):
+        face_tracker(Config())  # the whole config is not the section
+    with pytest.raises(TypeError, match="tracking section"):
+        hand_tracker(Config().binding, image_wh_px=(960, 720))  # nor is another section

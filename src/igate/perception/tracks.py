@@ -42,6 +42,7 @@ from typing import Any, Callable, Generic, Iterable, Sequence, TypeVar
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from igate.config import TrackingConfig
 from igate.perception.types import FaceDetection, HandReading
 
 __all__ = [
@@ -271,9 +272,14 @@ def hand_geometry(hand: HandReading, image_wh_px: tuple[int, int]) -> Geometry:
     )
 
 
-def face_tracker(cfg: Any) -> Tracker[FaceDetection]:
-    """Face tracks from a ``TrackingConfig`` (or a ``Config``)."""
-    tc = getattr(cfg, "tracking", cfg)
+def _require_section(tc: Any) -> None:
+    if not isinstance(tc, TrackingConfig):  # one source of truth: the typed section, never a look-alike
+        raise TypeError(f"expected the config's tracking section (TrackingConfig), got {type(tc).__name__}")
+
+
+def face_tracker(tc: TrackingConfig) -> Tracker[FaceDetection]:
+    """Face tracks from the ``tracking`` section of the config."""
+    _require_section(tc)
     return Tracker(
         kind="face",
         limits=TrackLimits(max_gap_s=tc.face_max_gap_s, max_jump_sizes=tc.face_max_jump_widths,
@@ -282,9 +288,9 @@ def face_tracker(cfg: Any) -> Tracker[FaceDetection]:
     )
 
 
-def hand_tracker(cfg: Any, *, image_wh_px: tuple[int, int]) -> Tracker[HandReading]:
-    """Hand tracks from a ``TrackingConfig`` (or a ``Config``); hands carry no image size, so give it."""
-    tc = getattr(cfg, "tracking", cfg)
+def hand_tracker(tc: TrackingConfig, *, image_wh_px: tuple[int, int]) -> Tracker[HandReading]:
+    """Hand tracks from the ``tracking`` section of the config; hands carry no image size, so give it."""
+    _require_section(tc)
     wh = (int(image_wh_px[0]), int(image_wh_px[1]))
     return Tracker(
         kind="hand",

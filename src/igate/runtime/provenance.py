@@ -93,7 +93,7 @@ class TrackProvenance:
                  recheck: Any | None = None, body: Any | None = None) -> None:
         self.cfg = cfg
         self._prototype = classifier
-        self.faces: Tracker[FaceDetection] = face_tracker(cfg)
+        self.faces: Tracker[FaceDetection] = face_tracker(cfg.tracking)
         self.hands: Tracker[HandReading] | None = None
         self._hands_wh: tuple[int, int] | None = None
         self.identity = TrackIdentity.from_config(cfg)
@@ -129,7 +129,7 @@ class TrackProvenance:
                  classify_ms: list[float]) -> None:
         """Update hand tracks and their classifiers on a frame where Hands ran."""
         if self.hands is None or self._hands_wh != image_wh_px:
-            self.hands, self._hands_wh = hand_tracker(self.cfg, image_wh_px=image_wh_px), image_wh_px
+            self.hands, self._hands_wh = hand_tracker(self.cfg.tracking, image_wh_px=image_wh_px), image_wh_px
             self._preds.clear()
         up = self.hands.update(list(hands), now=t_rx)
         for tid, _ in up.ended:
