@@ -345,10 +345,17 @@ class TrackingConfig:
     # 1 m/s sideways at 1.3 m in the emulator's 39 deg field is ~6 face widths/s: 0.8 fw per 133 ms.
     face_max_jump_widths: float = _f(1.0, float, "largest face-centre move between two matched detections, in face widths", lo=0.0, lo_open=True)
     face_max_scale_ratio: float = _f(1.5, float, "largest face-width ratio between two matched detections", lo=1.0, lo_open=True)
+    # Rule 3 of perception/tracks.py: a match with a rival (another track or detection within the
+    # limits) at <= this times its centre distance is a coin flip, so both start afresh.  2.0 keeps
+    # faces 1.2 fw apart on their ids and refused the demo's swap (runner-up at 1.27x the winner).
+    face_ambiguity_ratio: float = _f(2.0, float, "a face match is refused when a rival lies within this times its distance (0 = off)", lo=0.0)
     # Hands run every 2nd frame; 0.5 s = hand_retrack_gap_s = gesture_max_age_s (one missed inference at 8.4 fps).
     hand_max_gap_s: float = _f(0.5, float, "a hand track ends when unmatched for longer than this", lo=0.0, lo_open=True)
     # A palm (wrist to middle MCP) is ~0.09 m: 2 palms per 67 ms is ~2.7 m/s, faster than a gesture.
     hand_max_jump_sizes: float = _f(2.0, float, "largest wrist move between two matched readings, in palm lengths", lo=0.0, lo_open=True)
+    # Same rule for hands (distances in palm lengths): two people's hands side by side ~1.5 palms
+    # apart, each moving < 0.2 palms per 67 ms, keep their ids.
+    hand_ambiguity_ratio: float = _f(2.0, float, "a hand match is refused when a rival lies within this times its distance (0 = off)", lo=0.0)
     hand_max_scale_ratio: float = _f(1.6, float, "largest palm-length ratio between two matched readings", lo=1.0, lo_open=True)
     # Authorization rides on the track between embeddings but lapses when its last confirming
     # (>= tau_on) fresh score is older than this: a swap the tracker merges keeps her

@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from igate.config import Config
 from igate.perception.tracks import (
+    END_AMBIGUOUS,
     END_GAP,
     END_JUMP,
     END_RESET,
@@ -113,6 +114,61 @@ def test_two_crossing_tracks_keep_their_ids_by_assignment() -> None:
     for k in range(1, 4):
         up = tr.update([(160 - 8 * k, 100, 40), (100 + 8 * k, 100, 40)], now=0.1 * k)
         assert up.assignment == (b, a)
+
+
+AMBIG = TrackLimits(max_gap_s=0.6, max_jump_sizes=1.0, max_scale_ratio=1.5, ambiguity_ratio=2.0)
+
+
+def test_a_face_between_two_tracks_is_nobody_s_continuation() -> None:
+    """The demo's swap (session 6, 960x720): as the operator left the side-by-side step her face
+    moved 0.9 fw from her track and landed 0.71 fw from the bystander's; the assignment gave it to
+    the bystander's track, which inherited her authorization.  Now it is a new track and both end."""
+    tr: Tracker = Tracker(kind="face", limits=AMBIG, geometry=_geo)
+    op, by = tr.update([(0.376 * 960, 0.501 * 720, 220), (0.157 * 960, 0.298 * 720, 200)], now=0.0).assignment
+    up = tr.update([(0.166 * 960, 0.497 * 720, 220)], now=0.23)
+    (new,) = up.assignment
+    assert new not in (op, by) and new in up.started
+    assert dict(up.ended) == {op: END_JUMP, by: END_AMBIGUOUS} or dict(up.ended) == {op: END_AMBIGUOUS, by: END_JUMP}
+    off = Tracker(kind="face", limits=LIMITS, geometry=_geo)  # ambiguity_ratio 0: the old rule took a side
+    off.update([(0.376 * 960, 0.501 * 720, 220), (0.157 * 960, 0.298 * 720, 200)], now=0.0)
+    assert off.update([(0.166 * 960, 0.497 * 720, 220)], now=0.23).started == ()
+
+
+def test_people_side_by_side_keep_their_ids_under_the_ambiguity_rule() -> None:
+    # two faces 1.2 face widths apart, each jittering by 0.05 fw: nothing rivals either match
+    tr: Tracker = Tracker(kind="face", limits=AMBIG, geometry=_geo)
+    a, b = tr.update([(300, 300, 100), (420, 300, 100)], now=0.0).assignment
+    rng = np.random.default_rng(0)
+    for k in range(1, 30):
+        jx, jy = rng.uniform(-5, 5, 2)
+        up = tr.update([(300 + jx, 300 + jy, 100), (420 - jx, 300 - jy, 100)], now=0.13 * k)
+        assert up.assignment == (a, b) and not up.ended
+
+
+@settings(max_examples=150, deadline=None)
+@given(frames)
+def test_no_match_survives_a_rival_within_the_ambiguity_ratio(seq) -> None:
+    tr: Tracker = Tracker(kind="x", limits=AMBIG, geometry=_geo)
+    t = 0.0
+    for dt, dets in seq:
+        t += dt
+        prev = {tk.id: tk.geometry for tk in tr.tracks if t - tk.last_t <= AMBIG.max_gap_s}
+        up = tr.update(dets, now=t)
+        geos = [_geo(d) for d in dets]
+
+        def dist(g_prev: Geometry, g: Geometry) -> float:
+            return float(np.hypot(g.centre_px[0] - g_prev.centre_px[0], g.centre_px[1] - g_prev.centre_px[1]) / g_prev.size_px)
+
+        for j, tid in enumerate(up.assignment):
+            if tid in up.started:
+                continue
+            d = dist(prev[tid], geos[j])
+            for other, g_o in prev.items():  # no other track could have been this detection
+                if other != tid and AMBIG.allows(g_o, geos[j]):
+                    assert dist(g_o, geos[j]) > AMBIG.ambiguity_ratio * d
+            for k, g in enumerate(geos):  # no other detection could have been this track
+                if k != j and AMBIG.allows(prev[tid], g):
+                    assert dist(prev[tid], g) > AMBIG.ambiguity_ratio * d
 
 
 # --------------------------------------------------------------------------- real video

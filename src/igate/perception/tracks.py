@@ -18,10 +18,22 @@ for hands):
    (``jump``): the tracker cannot tell a jump or a swap from a newcomer, so the old id does
    not coast beside its possible successor (fail closed: at worst a real newcomer costs the
    operator one re-verification, tau_on again).
-3. **Gaps.**  A track unmatched for longer than ``max_gap_s`` ends (checked on every
+3. **Ambiguity (fail closed).**  A matched pair is refused when a rival could be it too: another
+   live track whose limits also allow the detection, or another detection its track's limits
+   allow, at a centre distance (in that track's sizes) no more than ``ambiguity_ratio`` times
+   the pair's own.  The detection then starts a new track and the track ends (``ambiguous``):
+   the assignment's pick between two near-equal explanations is a coin flip, and the loser's
+   id (and her authorization) must not ride on the winner's face.  Measured in the demo
+   (session 6): as the operator left the side-by-side step, her face (cosine 0.99) moved
+   0.9 fw from her track and landed 0.71 fw from the bystander's; the assignment gave it to
+   the bystander's track, which then held her authorization for 0.6 s.  With the default 2.0
+   two faces 1.2 fw apart still keep their ids (each detection ~0.05 fw from its own track,
+   the other outside the 1.0 fw limit), and crossing faces keep theirs while the runner-up is
+   more than twice as far.
+4. **Gaps.**  A track unmatched for longer than ``max_gap_s`` ends (checked on every
    :meth:`Tracker.update` and :meth:`Tracker.expire`).  Time running backwards (a new
    stream) ends every track.
-4. **Ids are never reused.**  Ended tracks never come back; a person who leaves and
+5. **Ids are never reused.**  Ended tracks never come back; a person who leaves and
    returns, or a detection the limits refuse, is a new id.  Ids count up from 1 per tracker.
 
 Per-track state (the gesture rule's EMA and hold timers, a binding) lives on its track in
@@ -46,6 +58,7 @@ from igate.config import TrackingConfig
 from igate.perception.types import FaceDetection, HandReading
 
 __all__ = [
+    "END_AMBIGUOUS",
     "END_GAP",
     "END_JUMP",
     "END_RESET",
@@ -67,6 +80,7 @@ T = TypeVar("T")
 END_GAP = "gap"  # unmatched for longer than max_gap_s
 END_RESET = "reset"  # time went backwards (a new stream) or reset() was called
 END_JUMP = "jump"  # unmatched while a new track started on the same update (a jump, a swap or a newcomer)
+END_AMBIGUOUS = "ambiguous"  # its match had a rival within ambiguity_ratio (rule 3)
 
 # Pairs outside the limits get this cost so the assignment can still be square; they are
 # dropped after the assignment (a finite stand-in for +inf, which scipy refuses).
@@ -87,10 +101,13 @@ class TrackLimits:
     max_gap_s: float
     max_jump_sizes: float
     max_scale_ratio: float
+    ambiguity_ratio: float = 0.0  # rule 3; 0 = off (the configured trackers always set it)
 
     def __post_init__(self) -> None:
-        if not (self.max_gap_s > 0 and self.max_jump_sizes > 0 and self.max_scale_ratio > 1.0):
-            raise ValueError(f"TrackLimits: need max_gap_s > 0, max_jump_sizes > 0, max_scale_ratio > 1; got {self}")
+        if not (self.max_gap_s > 0 and self.max_jump_sizes > 0 and self.max_scale_ratio > 1.0
+                and self.ambiguity_ratio >= 0.0):
+            raise ValueError("TrackLimits: need max_gap_s > 0, max_jump_sizes > 0, max_scale_ratio > 1, "
+                             f"ambiguity_ratio >= 0; got {self}")
 
     def allows(self, prev: Geometry, new: Geometry) -> bool:
         """Is ``new`` a plausible next detection of a track last seen at ``prev``?"""
@@ -193,6 +210,16 @@ class Tracker(Generic[T]):
         self._tracks = keep
         return tuple(ended)
 
+    def _ambiguous(self, dist: np.ndarray, i: int, j: int) -> bool:
+        """Rule 3: does another track (column j) or another detection (row i) rival the pair (i, j)?"""
+        r = self.limits.ambiguity_ratio
+        if r <= 0.0:
+            return False
+        bound = r * dist[i, j]
+        col = np.delete(dist[:, j], i)
+        row = np.delete(dist[i, :], j)
+        return bool((col <= bound).any() or (row <= bound).any())
+
     def update(self, detections: Sequence[T], *, now: float) -> TrackUpdate[T]:
         """Apply the detections of one frame on which the detector ran, at ``now`` (its t_rx)."""
         if not math.isfinite(now):
@@ -203,17 +230,23 @@ class Tracker(Generic[T]):
         n_t, n_d = len(self._tracks), len(geos)
         assignment: list[int] = [-1] * n_d
         matched: list[int] = []
+        ambiguous_ids: set[int] = set()
         if n_t and n_d:
             cost = np.full((n_t, n_d), _FORBIDDEN)
+            dist = np.full((n_t, n_d), np.inf)  # centre distance in the track's sizes, allowed pairs only
             for i, t in enumerate(self._tracks):
                 for j, g in enumerate(geos):
                     if self.limits.allows(t.geometry, g):
                         d = math.hypot(g.centre_px[0] - t.geometry.centre_px[0], g.centre_px[1] - t.geometry.centre_px[1])
-                        cost[i, j] = d / t.geometry.size_px + (1.0 - _iou(t.geometry.box_px, g.box_px))
+                        dist[i, j] = d / t.geometry.size_px
+                        cost[i, j] = dist[i, j] + (1.0 - _iou(t.geometry.box_px, g.box_px))
             rows, cols = linear_sum_assignment(cost)
             for i, j in zip(rows, cols):
                 if cost[i, j] >= _FORBIDDEN:
                     continue
+                if self._ambiguous(dist, i, j):
+                    ambiguous_ids.add(self._tracks[i].id)
+                    continue  # the detection starts a new track below; the track ends there
                 t = self._tracks[i]
                 t.last, t.geometry, t.last_t = detections[j], geos[j], now
                 t.n_obs += 1
@@ -224,7 +257,8 @@ class Tracker(Generic[T]):
         # instead of coasting next to its possible successor.
         if any(a == -1 for a in assignment):
             m = set(matched)
-            ended += [(t.id, END_JUMP) for t in self._tracks if t.id not in m]
+            ended += [(t.id, END_AMBIGUOUS if t.id in ambiguous_ids else END_JUMP)
+                      for t in self._tracks if t.id not in m]
             self._tracks = [t for t in self._tracks if t.id in m]
         started: list[int] = []
         for j, g in enumerate(geos):
@@ -283,6 +317,7 @@ def face_tracker(tc: TrackingConfig) -> Tracker[FaceDetection]:
     return Tracker(
         kind="face",
         limits=TrackLimits(max_gap_s=tc.face_max_gap_s, max_jump_sizes=tc.face_max_jump_widths,
+                           ambiguity_ratio=tc.face_ambiguity_ratio,
                            max_scale_ratio=tc.face_max_scale_ratio),
         geometry=face_geometry,
     )
@@ -295,6 +330,7 @@ def hand_tracker(tc: TrackingConfig, *, image_wh_px: tuple[int, int]) -> Tracker
     return Tracker(
         kind="hand",
         limits=TrackLimits(max_gap_s=tc.hand_max_gap_s, max_jump_sizes=tc.hand_max_jump_sizes,
+                           ambiguity_ratio=tc.hand_ambiguity_ratio,
                            max_scale_ratio=tc.hand_max_scale_ratio),
         geometry=lambda h: hand_geometry(h, wh),
     )
