@@ -54,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         aux = [load_session(ROOT / "tests" / "gesture" / "data" / n)
                for n in ("other_train_photos.npz", "other_train_fists_kazuhito00.npz")]
         res = train_from_sessions([nb, *aux], Path(d) / "nb-other.npz", feature_variant="kinivi2d",
-                                  reject_keep_quantile=0.97)
+                                  reject_mode="quantile", reject_keep_quantile=0.97)
         nbother = SvmClassifier.from_artifact(str(res.path))
     cfg = GestureConfig()
     conds = {

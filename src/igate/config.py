@@ -141,8 +141,15 @@ class GestureConfig:
     pose_enter_readings: int = _f(2, int, "rule: consecutive readings a pose needs before it commands", lo=1, hi=100)
     # False reproduces the paper's rule as deployed (a direction from ANY hand): figures only.
     rule_intent: bool = _f(True, bool, "rule: read directions only from a pointing hand, CENTER from an open palm, else OTHER")
-    # Issue 17: the SVM's open-set reject keeps this share of held-out vocabulary rows (0 = no reject).
-    svm_reject_keep_quantile: float = _f(0.99, float, "SVM reject: share of held-out-session vocabulary rows the threshold keeps (0 = off)", lo=0.0, hi=1.0)
+    # Issue 17: the SVM's open-set reject (igate.gesture.train.choose_reject_threshold), chosen
+    # inside training on held-out sessions/blocks only, never on non-vocabulary data (blind).
+    # auto: the strictest of 15 candidate keep quantiles (0.999 .. 0.90) under which every class
+    # keeps >= svm_reject_min_class_acceptance of its held-out rows accepted; quantile: one
+    # threshold keeping svm_reject_keep_quantile of held-out vocabulary rows.
+    svm_reject: str = _f("auto", str, "SVM reject: how the k_max threshold is chosen on held-out rows", choices=("auto", "quantile", "off"))
+    # 0.95 = the issue-17 acceptance target (>= 95% of vocabulary frames read as themselves).
+    svm_reject_min_class_acceptance: float = _f(0.95, float, "SVM reject auto: held-out share of each class that must stay accepted", lo=0.0, hi=1.0, lo_open=True)
+    svm_reject_keep_quantile: float = _f(0.99, float, "SVM reject quantile: share of held-out vocabulary rows the threshold keeps (0 = off)", lo=0.0, hi=1.0)
     svm_reject_blocks: int = _f(4, int, "SVM reject: contiguous per-class blocks held out in turn when training on one session", lo=2, hi=100)
 
 

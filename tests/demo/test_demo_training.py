@@ -29,7 +29,7 @@ def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     assert acc >= 0.95
     # issue 17: the open-set reject was chosen on held-out blocks and is in the artifact
     rej = meta["reject"]
-    assert 0.0 < rej["min_kernel"] < 1.0 and "block" in rej["chosen_on"] and rej["keep_quantile"] == 0.99
+    assert 0.0 < rej["min_kernel"] < 1.0 and "block" in rej["chosen_on"] and rej["mode"] == "auto"
 
 
 def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:

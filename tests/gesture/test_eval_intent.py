@@ -90,12 +90,14 @@ OTHER_TRAIN = [Path(__file__).resolve().parent / "data" / n for n in ("other_tra
 @slow
 def test_svm_with_public_other_rows_meets_the_false_command_target(notbowen_file, tmp_path):
     """notbowen's SVM with OTHER rows from public photos/fists (disjoint from the non-vocabulary
-    set) and the reject kept at 97% of held-out rows: <= 1% false commands, >= 95% acceptance."""
+    set) and the reject kept at 97% of held-out rows (session 5's hand choice, made after seeing
+    this set's numbers: not blind; the default is now chosen automatically): <= 1% false
+    commands, >= 95% acceptance."""
     import dataclasses
 
     from igate.config import GestureConfig
 
-    cfg = dataclasses.replace(GestureConfig(), svm_reject_keep_quantile=0.97)
+    cfg = dataclasses.replace(GestureConfig(), svm_reject="quantile", svm_reject_keep_quantile=0.97)
     res = run_gesture_eval([notbowen_file], out_dir=tmp_path, variant="kinivi2d", blocks=4, nonvocab=[NONVOCAB],
                            other_train=OTHER_TRAIN, gesture_cfg=cfg, plots=False)
     svm = res["intent"]["svm"]

@@ -11,7 +11,7 @@ from shared_testdata import MEDIAPIPE_WARNINGS
 from igate.gesture.dataset import Session, concat_sessions, load_session
 from igate.gesture.features import image_features
 from igate.gesture.svm import SvmClassifier, SvmError, SvmModel, train_svm
-from igate.gesture.train import TrainError, choose_reject_threshold, train_from_sessions
+from igate.gesture.train import REJECT_CANDIDATES, TrainError, choose_reject_threshold, train_from_sessions
 from igate.perception.hands import hand_reading_from_landmarks
 
 pytestmark = MEDIAPIPE_WARNINGS
@@ -42,18 +42,48 @@ def test_kernel_max_matches_scikit_learn(photo_session):
 def test_reject_threshold_is_chosen_on_held_out_blocks_and_stored(photo_session, tmp_path):
     res = train_from_sessions([photo_session], tmp_path / "m.npz", feature_variant="image")
     rej = res.metadata["reject"]
-    assert "4 contiguous per-class blocks" in rej["chosen_on"] and rej["keep_quantile"] == 0.99
+    assert "4 contiguous per-class blocks" in rej["chosen_on"] and rej["mode"] == "auto"
     assert rej["n_heldout_rows"] == photo_session.n  # every row is held out exactly once
-    # The same threshold, recomputed by hand: fit without each block, k_max of the block.
+    # The same held-out readings, recomputed by hand: fit without each block, read the block.
     ids = photo_session.block_ids(4)
-    ks = []
+    ks, right, true = [], [], []
     for b in range(4):
         tr, te = photo_session.subset(ids != b), photo_session.subset(ids == b)
         m = SvmModel.from_pipeline(train_svm(np.stack([image_features(l) for l in tr.landmarks]), tr.labels))
-        ks.append(m.predict_with_kernel(np.stack([image_features(l) for l in te.landmarks]))[1])
-    assert rej["min_kernel"] == pytest.approx(np.quantile(np.concatenate(ks), 0.01))
+        lab, k = m.predict_with_kernel(np.stack([image_features(l) for l in te.landmarks]))
+        ks.append(k)
+        right.append(lab == te.labels)
+        true.append(te.labels)
+    k, right, true = np.concatenate(ks), np.concatenate(right), np.concatenate(true)
+    assert rej["min_kernel"] == pytest.approx(np.quantile(k, 1.0 - rej["keep_quantile"]))
+
+    def accepted(q):  # per class: read right and not rejected at candidate q
+        t = np.quantile(k, 1.0 - q) if q < 1 else -1.0
+        return {c: float(np.mean((right & (k >= t))[true == c])) for c in set(true.tolist())}
+
+    def retained(q):  # per class: share of its correctly read rows the reject keeps
+        t = np.quantile(k, 1.0 - q)
+        return {c: float(np.mean(k[right & (true == c)] >= t)) for c in set(true.tolist())}
+
+    base = accepted(1.0)
+    assert rej["heldout_acceptance_no_reject"] == pytest.approx(base)
+    for cand in rej["candidates"]:
+        assert cand["min_kernel"] == pytest.approx(np.quantile(k, 1.0 - cand["keep_quantile"]))
+        assert cand["acceptance"] == pytest.approx(accepted(cand["keep_quantile"]))
+
+    def passes(q):
+        a, r = accepted(q), retained(q)
+        return all((a[c] if base[c] >= 0.95 else r[c]) >= 0.95 for c in base)
+
+    # Blind and automatic: the strictest candidate that passes, from held-out rows only.
+    ok = [q for q in REJECT_CANDIDATES if passes(q)]
+    assert rej["met"] == bool(ok) and rej["keep_quantile"] == (min(ok) if ok else max(REJECT_CANDIDATES))
+    assert [c["keep_quantile"] for c in rej["candidates"]] == list(REJECT_CANDIDATES)
     clf = SvmClassifier.from_artifact(str(res.path))
     assert clf.reject_min_kernel == pytest.approx(rej["min_kernel"])
+    # The fixed-quantile mode (session 5's) still gives exactly its quantile.
+    q = choose_reject_threshold([photo_session], feature_variant="image", mode="quantile", keep_quantile=0.99)
+    assert q["min_kernel"] == pytest.approx(np.quantile(k, 0.01)) and q["keep_quantile"] == 0.99
 
 
 def test_far_inputs_are_rejected_as_other(photo_session, tmp_path):
@@ -88,6 +118,10 @@ def test_other_class_when_the_training_data_has_one(photo_session, tmp_path):
 def test_reject_options_are_validated(photo_session):
     with pytest.raises(TrainError, match="keep quantile"):
         choose_reject_threshold([photo_session], feature_variant="image", keep_quantile=0.0)
+    with pytest.raises(TrainError, match="reject mode"):
+        choose_reject_threshold([photo_session], feature_variant="image", mode="per_fold")
+    with pytest.raises(TrainError, match="min class acceptance"):
+        choose_reject_threshold([photo_session], feature_variant="image", min_class_acceptance=0.0)
     X = np.stack([image_features(lm) for lm in photo_session.landmarks])
     model = SvmModel.from_pipeline(train_svm(X, photo_session.labels))
     with pytest.raises(SvmError, match="reject_min_kernel"):
@@ -117,7 +151,8 @@ def test_igate_train_shows_the_reject_and_the_other_class(tmp_path, capsys):
     assert main(["dataset", "import", str(kaz), "--out", str(sess), "--label-map", "kazuhito00"]) == 0
     assert main(["train", str(sess), "--out", str(tmp_path / "m.npz")]) == 0
     out = capsys.readouterr().out
-    assert "open-set reject: k_max <" in out and "4 contiguous per-class blocks" in out
+    assert "open-set reject: k_max <" in out and "4 contiguous per-class blocks" in out and "chosen automatically" in out
+    assert "held-out acceptance per class: CENTER" in out
     assert "OTHER class: 39 training rows" in out
 
 
@@ -148,3 +183,22 @@ def test_auxiliary_other_sessions_are_trained_on_in_every_fold_never_held_out(ph
     assert res.metadata["reject"]["n_heldout_rows"] == photo_session.n
     with pytest.raises(TrainError, match="every session is auxiliary"):
         choose_reject_threshold([other_only, aux], feature_variant="image")
+
+
+def test_auto_reject_on_notbowen_with_public_other_rows():
+    """Known answer on real data (~3 s): notbowen's rows with the shipped public OTHER rows.
+    UP is read right on 94.5% of its held-out rows even with no reject, so it is held to the
+    reject's cost; LEFT (95.9% with no reject) binds: 0.995 keeps it at 95.2%, 0.99 would give
+    93.9%.  Session 5 chose 0.97 by hand after seeing the false-command rate."""
+    from shared_testdata import data_path
+    from igate.gesture.importers import import_kinivi_csv
+
+    data = Path(__file__).resolve().parent / "data"
+    nb = import_kinivi_csv(data_path("landmarks", "notbowen_tello7", "keypoint.csv"))
+    aux = [load_session(data / "other_train_photos.npz"), load_session(data / "other_train_fists_kazuhito00.npz")]
+    rej = choose_reject_threshold([nb, *aux], feature_variant="kinivi2d")
+    assert rej["keep_quantile"] == 0.995 and rej["met"] and rej["below_target_without_reject"] == ["UP"]
+    assert rej["heldout_acceptance"]["LEFT"] == pytest.approx(0.952, abs=1e-3)
+    assert rej["heldout_acceptance_no_reject"]["UP"] == pytest.approx(0.945, abs=1e-3)
+    nxt = next(c for c in rej["candidates"] if c["keep_quantile"] == 0.99)
+    assert nxt["acceptance"]["LEFT"] < 0.95

@@ -242,21 +242,21 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
 
     from igate.gesture.dataset import split_contiguous  # noqa: PLC0415
     from igate.gesture.svm import SvmClassifier  # noqa: PLC0415
-    from igate.gesture.train import train_from_sessions  # noqa: PLC0415
+    from igate.gesture.train import train_from_config  # noqa: PLC0415
+
+    import dataclasses  # noqa: PLC0415
 
     folds = list(vocab_sessions) if len(vocab_sessions) >= 2 else split_contiguous(vocab_sessions[0], blocks)
     variant = gesture_cfg.feature_variant
     if any(not s.has_depth for s in vocab_sessions) and variant != "kinivi2d":
         variant = "kinivi2d"
-    true_all, pred_all, nv_all, costs, thresholds = [], [], [], [], []
+    true_all, pred_all, nv_all, costs, thresholds, keep_q = [], [], [], [], [], []
     for i, test in enumerate(folds):
         train = [f for j, f in enumerate(folds) if j != i] + list(other_train_sessions)
         path = Path(work_dir) / f"intent-fold{i}.npz"
-        res = train_from_sessions(train, path, feature_variant=variant,
-                                  mirror_left=gesture_cfg.mirror_left, C=gesture_cfg.svm_C, gamma=gesture_cfg.svm_gamma,
-                                  reject_keep_quantile=gesture_cfg.svm_reject_keep_quantile or None,
-                                  reject_blocks=gesture_cfg.svm_reject_blocks)
+        res = train_from_config(train, path, dataclasses.replace(gesture_cfg, feature_variant=variant))
         thresholds.append((res.metadata.get("reject") or {}).get("min_kernel"))
+        keep_q.append((res.metadata.get("reject") or {}).get("keep_quantile"))
         clf = SvmClassifier.from_artifact(str(path))
         t, p, c = read_session(clf, test)
         true_all.append(t)
@@ -272,7 +272,10 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
                      f"blocked leave-one-out over {blocks} contiguous per-class blocks of {vocab_sessions[0].name!r}"),
         "feature_variant": variant,
         "other_train_sessions": [s.name for s in other_train_sessions],
+        "reject_mode": gesture_cfg.svm_reject if gesture_cfg.svm_reject_keep_quantile > 0 else "off",
+        "reject_chosen_on": "each fold's own training blocks/sessions only (igate.gesture.train.choose_reject_threshold)",
         "reject_min_kernel_per_fold": thresholds,
+        "reject_keep_quantile_per_fold": keep_q,
         "acceptance": acceptance(np.concatenate(true_all), np.concatenate(pred_all), vocab=vocab),
         "false_command": false_command_rate(np.concatenate(nv_all)) if nv_all else None,
         "us_per_reading_median": _median(costs),

@@ -426,9 +426,21 @@ def train(
     typer.echo(f"held-out accuracy {res.heldout_accuracy:.4f} ({res.n_test} of {res.n_train + res.n_test} samples, "
                f"variant {res.feature_variant})")
     rej = res.metadata.get("reject")
-    typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER (keeps {rej['keep_quantile']:.0%} of "
-               f"{rej['n_heldout_rows']} held-out vocabulary rows; chosen on {rej['chosen_on']})" if rej else
-               "open-set reject: off (gesture.svm_reject_keep_quantile = 0)")
+    if not rej:
+        typer.echo("open-set reject: off (gesture.svm_reject = off or gesture.svm_reject_keep_quantile = 0)")
+    elif rej.get("mode") == "auto":
+        acc = ", ".join(f"{c} {v:.3f}" for c, v in rej["heldout_acceptance"].items())
+        typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER; keep quantile {rej['keep_quantile']:g} "
+                   f"chosen automatically (the strictest of {len(rej['candidates'])} candidates with every class >= "
+                   f"{rej['min_class_acceptance']:.0%} accepted) on {rej['n_heldout_rows']} held-out vocabulary rows "
+                   f"({rej['chosen_on']})")
+        typer.echo(f"  held-out acceptance per class: {acc}"
+                   + (f"; below {rej['min_class_acceptance']:.0%} with no reject (held to the reject's cost): "
+                      + ", ".join(rej["below_target_without_reject"]) if rej["below_target_without_reject"] else "")
+                   + ("" if rej["met"] else "; no candidate met the target: the loosest is used"))
+    else:
+        typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER (keeps {rej['keep_quantile']:.0%} of "
+                   f"{rej['n_heldout_rows']} held-out vocabulary rows; chosen on {rej['chosen_on']})")
     if "OTHER" in res.class_counts:
         typer.echo(f"OTHER class: {res.class_counts['OTHER']} training rows of hands that are not gestures")
 

@@ -11,15 +11,31 @@ Open-set reject (issue 17, :func:`choose_reject_threshold`): the threshold on ``
 near-duplicate neighbours were trained on: leave-one-session-out over the sessions
 given, or, for a single session, over ``reject_blocks`` contiguous per-class blocks
 (:meth:`Session.block_ids`); sessions of OTHER rows only are in every fold's training, never
-held out.  Each fold is fitted without its held-out part; the
-threshold is the ``1 − reject_keep_quantile`` quantile of ``k_max`` over the held-out
-vocabulary rows (rows labelled OTHER excluded), i.e. it keeps ``reject_keep_quantile``
-(99% by default) of unseen vocabulary rows.  It is stored in the artifact's metadata
-(``reject``) and shown by ``igate train``.
+held out.  Each fold is fitted without its held-out part and reads it.  Then, by
+``reject_mode``:
+
+* ``"auto"`` (the default; automatic and blind): the strictest of the candidate keep
+  quantiles ``REJECT_CANDIDATES`` (0.999 down to 0.90; candidate ``q`` = threshold at the
+  ``1 - q`` quantile of held-out vocabulary ``k_max``) under which **every class keeps at
+  least ``min_class_acceptance`` (95%, the issue's target) of its held-out rows accepted**
+  (read as that class and not rejected).  A class below 95% even with no reject (its rows
+  are misread by the classifier, not rejected) is held to what the reject costs it
+  instead: it keeps >= 95% of its *correctly read* held-out rows.  If no candidate passes,
+  the loosest (0.999) is used and ``met`` is false.  Only held-out vocabulary rows are
+  looked at — never non-vocabulary data — so the choice is blind to any false-command
+  test.  Session 5 picked 0.97 by hand for notbowen's SVM after seeing its false-command
+  rate; this rule replaces that.
+* ``"quantile"``: one threshold, the ``1 - keep_quantile`` quantile of ``k_max`` over the
+  held-out vocabulary rows (rows labelled OTHER excluded): it keeps ``keep_quantile`` of
+  unseen vocabulary rows (session 5's rule; reproduces its numbers).
+
+The choice, every candidate's held-out acceptance per class and the rule are stored in
+the artifact's metadata (``reject``) and shown by ``igate train``.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +96,8 @@ def train_from_sessions(
     extra_metadata: Mapping[str, Any] | None = None,
     reject_keep_quantile: float | None = 0.99,
     reject_blocks: int = 4,
+    reject_mode: str = "auto",
+    reject_min_class_acceptance: float = 0.95,
 ) -> TrainResult:
     from sklearn.model_selection import train_test_split  # noqa: PLC0415
 
@@ -116,7 +134,8 @@ def train_from_sessions(
     reject = None
     if reject_keep_quantile is not None:
         reject = choose_reject_threshold(sessions, feature_variant=feature_variant, mirror_left=mirror_left, C=C,
-                                         gamma=gamma, keep_quantile=reject_keep_quantile, blocks=reject_blocks)
+                                         gamma=gamma, keep_quantile=reject_keep_quantile, blocks=reject_blocks,
+                                         mode=reject_mode, min_class_acceptance=reject_min_class_acceptance)
     meta: dict[str, Any] = {
         "feature_variant": feature_variant,
         "mirror_left": bool(mirror_left),
@@ -147,13 +166,22 @@ def _is_auxiliary(session: Session) -> bool:
     return bool(session.meta.get("auxiliary")) or not np.any(np.asarray(session.labels) != OTHER)
 
 
+REJECT_MODES = ("auto", "quantile")
+REJECT_CANDIDATES = (0.999, 0.995, 0.99, 0.985, 0.98, 0.975, 0.97, 0.965, 0.96, 0.955, 0.95, 0.94, 0.93, 0.92, 0.9)
+
+
 def choose_reject_threshold(
     sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
-    gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4,
+    gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4, mode: str = "auto",
+    min_class_acceptance: float = 0.95,
 ) -> dict[str, Any]:
-    """The open-set reject threshold on held-out sessions (module docstring); the artifact's ``reject``."""
+    """The open-set reject threshold(s) on held-out sessions (module docstring); the artifact's ``reject``."""
     if not 0.0 < keep_quantile <= 1.0:
         raise TrainError(f"reject keep quantile: expected 0 < q <= 1, got {keep_quantile!r}")
+    if mode not in REJECT_MODES:
+        raise TrainError(f"reject mode: expected one of {', '.join(REJECT_MODES)}, got {mode!r}")
+    if not 0.0 < min_class_acceptance <= 1.0:
+        raise TrainError(f"reject min class acceptance: expected 0 < a <= 1, got {min_class_acceptance!r}")
     # Auxiliary sessions — OTHER rows only, or marked ``meta["auxiliary"]`` (public photos
     # of non-vocabulary hands, maybe with a few palms as CENTER) — are never held out: they
     # are not a user's session to calibrate on, and a fold without them would be a model
@@ -180,6 +208,8 @@ def choose_reject_threshold(
     feats = [session_features(f, feature_variant=feature_variant, mirror_left=mirror_left) for f in folds]
     extra = [session_features(s, feature_variant=feature_variant, mirror_left=mirror_left) for s in other_only]
     kept: list[np.ndarray] = []
+    trues: list[np.ndarray] = []
+    preds: list[np.ndarray] = []
     for i, (Xh, yh) in enumerate(feats):
         X_tr = np.concatenate([X for j, (X, _) in enumerate(feats) if j != i] + [X for X, _ in extra])
         y_tr = np.concatenate([y for j, (_, y) in enumerate(feats) if j != i] + [y for _, y in extra])
@@ -191,18 +221,74 @@ def choose_reject_threshold(
             raise TrainError(f"reject threshold, fold {folds[i].name!r}: {e}") from None
         vocab = yh != OTHER
         if np.any(vocab):
-            kept.append(fold_model.predict_with_kernel(Xh[vocab])[1])
+            lab, k = fold_model.predict_with_kernel(Xh[vocab])
+            kept.append(k)
+            preds.append(lab)
+            trues.append(yh[vocab])
     if not kept:
         raise TrainError("reject threshold: no held-out vocabulary rows (need >= 2 sessions or blocks with >= 2 classes)")
     k = np.concatenate(kept)
-    thr = float(np.quantile(k, 1.0 - keep_quantile)) if keep_quantile < 1.0 else float(k.min())
-    return {
+    true = np.concatenate(trues).astype(str)
+    pred = np.concatenate(preds).astype(str)
+    out: dict[str, Any] = {
         "kind": "min RBF kernel to the winning class's support vectors (k_max); below it the SVM answers OTHER",
-        "min_kernel": thr,
+        "mode": mode,
         "keep_quantile": float(keep_quantile),
         "chosen_on": how,
         "n_heldout_rows": int(k.size),
     }
+    # Every candidate's held-out acceptance per class (shown; the "auto" mode chooses among them).
+    table = []
+    for q in REJECT_CANDIDATES:
+        t = float(np.quantile(k, 1.0 - q))
+        table.append({"keep_quantile": q, "min_kernel": t, "acceptance": _heldout_acceptance(true, pred, k, lambda c: t),
+                      "retention": _heldout_retention(true, pred, k, lambda c: t)})
+    out["candidates"] = table
+    if mode == "auto":
+        # A class already below the target with no reject at all (its held-out rows are misread,
+        # not rejected) is held to the reject's own cost instead: it keeps >= the target share of
+        # its correctly read rows.  Every other class must stay >= the target share accepted.
+        base = _heldout_acceptance(true, pred, k, lambda c: 0.0)
+
+        def passes(r: dict[str, Any]) -> bool:
+            return all((r["acceptance"][c] if base[c] >= min_class_acceptance else r["retention"][c]) >= min_class_acceptance
+                       for c in base)
+
+        ok = [r for r in table if passes(r)]
+        pick = min(ok, key=lambda r: r["keep_quantile"]) if ok else max(table, key=lambda r: r["keep_quantile"])
+        out.update({"rule": (f"the strictest candidate keep quantile under which every class keeps >= "
+                             f"{min_class_acceptance:.0%} of its held-out rows accepted (a class below that with no "
+                             f"reject: >= {min_class_acceptance:.0%} of its correctly read rows kept)"),
+                    "min_class_acceptance": float(min_class_acceptance), "keep_quantile": pick["keep_quantile"],
+                    "min_kernel": pick["min_kernel"], "heldout_acceptance": pick["acceptance"],
+                    "heldout_retention": pick["retention"], "heldout_acceptance_no_reject": base,
+                    "below_target_without_reject": [c for c in base if base[c] < min_class_acceptance], "met": bool(ok)})
+        return out
+    if mode == "quantile":
+        thr = float(np.quantile(k, 1.0 - keep_quantile)) if keep_quantile < 1.0 else float(k.min())
+        out["min_kernel"] = thr
+        out["heldout_acceptance"] = _heldout_acceptance(true, pred, k, lambda c: thr)
+        return out
+    raise AssertionError(mode)  # pragma: no cover - validated above
+
+
+def _heldout_retention(true: np.ndarray, pred: np.ndarray, k: np.ndarray, thr_of) -> dict[str, float]:
+    """Per class: the share of its held-out rows read as it that the reject keeps (what the reject costs)."""
+    thr = np.array([thr_of(p) for p in pred], dtype=float)
+    right = pred == true
+    return {c: float(np.mean(k[right & (true == c)] >= thr[right & (true == c)])) if np.any(right & (true == c)) else 1.0
+            for c in sorted(set(true.tolist()), key=_label_order)}
+
+
+def _label_order(g: str) -> int:
+    return TRAIN_LABELS.index(g) if g in TRAIN_LABELS else len(TRAIN_LABELS)
+
+
+def _heldout_acceptance(true: np.ndarray, pred: np.ndarray, k: np.ndarray, thr_of) -> dict[str, float]:
+    """Per class: the share of its held-out rows read as it and not rejected (k_max >= the winner's threshold)."""
+    thr = np.array([thr_of(p) for p in pred], dtype=float)
+    acc = (pred == true) & (k >= thr)
+    return {c: float(np.mean(acc[true == c])) for c in sorted(set(true.tolist()), key=_label_order)}
 
 
 def train_from_config(sessions: Sequence[Session], out_path: str | os.PathLike[str], cfg: Any) -> TrainResult:
@@ -210,8 +296,10 @@ def train_from_config(sessions: Sequence[Session], out_path: str | os.PathLike[s
     return train_from_sessions(
         sessions, out_path, feature_variant=cfg.feature_variant, mirror_left=cfg.mirror_left, C=cfg.svm_C,
         gamma=cfg.svm_gamma, test_fraction=cfg.test_fraction, seed=cfg.split_seed,
-        reject_keep_quantile=cfg.svm_reject_keep_quantile if cfg.svm_reject_keep_quantile > 0 else None,
-        reject_blocks=cfg.svm_reject_blocks,
+        reject_keep_quantile=(cfg.svm_reject_keep_quantile if cfg.svm_reject_keep_quantile > 0 and cfg.svm_reject != "off"
+                              else None),
+        reject_blocks=cfg.svm_reject_blocks, reject_mode=cfg.svm_reject if cfg.svm_reject != "off" else "auto",
+        reject_min_class_acceptance=cfg.svm_reject_min_class_acceptance,
     )
 
 
