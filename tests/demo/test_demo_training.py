@@ -33,14 +33,18 @@ def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
 
 
 def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:
-    """Issue 17: the demo's OTHER class gains landmark rows of two public photos (bundled as
-    landmarks only, with their source and licence per row)."""
+    """Issue 17: the demo's OTHER class gains landmark rows of two public photos and of the
+    shared test video's hand (bundled as landmarks only, with their source and licence per row)."""
     from igate.demo.training import _extra_rows
 
     s = _extra_rows()
     assert s.image_wh_px == (960, 720) and s.has_depth and set(s.labels.tolist()) == {"OTHER"}
-    sources = Counter(r["source"] for r in s.meta["rows"])
-    assert set(sources) == {"thumbs_up.jpg", "google_sample_woman_hands.jpg"} and min(sources.values()) >= 24
+    sources = Counter(r["source"].split(" frame ")[0] for r in s.meta["rows"])
+    # Session 6: a second person's thumbs-up, from the shared test video (6 crops in rotations).
+    assert set(sources) == {"thumbs_up.jpg", "google_sample_woman_hands.jpg", "gesture_recognizer_test_video.mp4"}
+    assert min(sources.values()) >= 24
+    frames = {r["source"] for r in s.meta["rows"] if "frame" in r["source"]}
+    assert len(frames) == 6 and {round(r["rotation_deg"] / 90) % 4 for r in s.meta["rows"] if "frame" in r["source"]} == {0, 1, 2, 3}
     assert all("Apache-2.0" in r["licence"] for r in s.meta["rows"])
     # MediaPipe output on real views: every point inside the frame, a hand of >= 48 px (0.05 x 960).
     xy = s.landmarks[:, :, :2]

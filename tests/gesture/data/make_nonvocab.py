@@ -2,6 +2,14 @@
 NOT gestures of IGate's vocabulary (issue 17's false-command evaluation set).
 
 Run ``IGATE_SHARED_DATA=/work/shared/data python tests/gesture/data/make_nonvocab.py``.
+
+``--hagrid-raw DIR --out FILE`` instead builds the **blind test set** of session 6 (not
+shipped: its photos are not in ``../shared/data``): every photo under ``DIR/none`` and
+``DIR/rock`` — HaGRID's "no gesture" and "rock" (horns) samples as kept in
+google-ai-edge/mediapipe ``mediapipe/model_maker/python/vision/gesture_recognizer/testdata/raw_data/``
+(CC BY-SA 4.0) — cropped around the hand like the HaGRID photos below, in 4 rotations x 3
+positions on the canvas.  Nothing in IGate was chosen or trained on these photos; they
+were first read after the reject rule, the OTHER data and the demo's training were fixed.
 Each photo is placed on a 960x720 canvas (half its height) in 4 rotations (0/90/180/270);
 MediaPipe Hands (legacy, static mode) gives the landmarks.  Labels: ``OTHER`` for every
 row; ``meta["rows"]`` names each row's photo, rotation, pose and licence, and
@@ -64,7 +72,48 @@ def _crop_hand(path: Path):
     return img[int(max(0, y0 - m)):int(min(h, y1 + m)), int(max(0, x0 - m)):int(min(w, x1 + m))].copy()
 
 
+def blind_hagrid(raw_dir: Path, out: Path) -> None:
+    from igate.gesture.dataset import Session, save_session
+    from igate.gesture.photos import landmarks_from_images
+
+    lms, rows = [], []
+    for cls, pose in (("none", "no gesture (relaxed hand)"), ("rock", "rock (horns)")):
+        for path in sorted((raw_dir / cls).glob("*.jpg")):
+            crop = _crop_hand(path)
+            if crop is None:
+                continue
+            for v in landmarks_from_images([crop], rotations_deg=(0.0, 90.0, 180.0, 270.0), scales=(0.5,),
+                                           canvas_wh_px=(960, 720), positions_norm=((0.35, 0.5), (0.5, 0.5), (0.65, 0.5))):
+                lms.append(v.landmarks_norm)
+                rows.append({"source": f"hagrid {cls} {path.stem}", "rotation_deg": v.rotation_deg,
+                             "position_norm": list(v.position_norm), "pose": pose, "licence": CC_BY_SA,
+                             "handedness": v.handedness})
+    n = len(rows)
+    sess = Session(landmarks=np.asarray(lms), labels=np.full(n, "OTHER"), seq=np.arange(n), t_s=np.arange(n) / 15.0,
+                   image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
+                   meta={"session_id": "nonvocab-blind-hagrid", "source": "HaGRID none/rock samples (make_nonvocab.py)",
+                         "background": "various", "illumination": "various", "rows": rows,
+                         "pose": sorted({r["pose"] for r in rows}),
+                         "notes": "blind test set: hands that are not vocabulary gestures; every row is OTHER; "
+                                  "each row an independent still"})
+    save_session(out, sess)
+    counts: dict[str, int] = {}
+    for r in rows:
+        counts[r["source"].split()[1]] = counts.get(r["source"].split()[1], 0) + 1
+    print(out, n, len({r["source"] for r in rows}), "photos", json.dumps(counts))
+
+
 def main() -> None:
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--hagrid-raw", type=Path, help="a raw_data folder with none/ and rock/ (the blind test set)")
+    ap.add_argument("--out", type=Path, help="where the blind test set goes (with --hagrid-raw)")
+    a = ap.parse_args()
+    if a.hagrid_raw is not None:
+        if a.out is None:
+            raise SystemExit("make_nonvocab.py: --hagrid-raw needs --out FILE")
+        return blind_hagrid(a.hagrid_raw, a.out)
     from igate.gesture.dataset import Session, save_session
     from igate.gesture.photos import landmarks_from_images
 

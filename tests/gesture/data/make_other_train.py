@@ -25,12 +25,21 @@ every fold's training, never held out when the reject threshold is calibrated):
     The ``Close`` (fist) rows of the Kazuhito00 subset shipped beside this file
     (``kazuhito00/``, Apache-2.0) -> ``OTHER``.
 
+``other_train_video.npz`` (3-D, 960x720 canvas; session 6)
+    The hand of ``../shared/data/videos/gesture_recognizer_test_video.mp4`` (a second
+    person's thumbs-up, google-ai-edge/mediapipe-samples test media, Pixabay video 44639,
+    Apache-2.0 repository): ``VIDEO_CROPS`` hand crops evenly spaced over the video's hand
+    frames (MediaPipe tracking mode gives the hand box, + 40% margin), each in the views
+    above -> ``OTHER`` (thumbs up, sideways and down).
+
 ``src/igate/assets/hands/demo_extra_hands.npz`` (3-D, 960x720; for the demo's SVM)
     The same views of the two photos the demo does not bundle as images, both ``OTHER``:
     Google's ``thumbs_up.jpg`` and the relaxed hands of ``google_sample_woman_hands.jpg``.
     Chosen over three alternatives (none; thumbs-up only; the woman's hands as CENTER) by
     leave-one-photo-out on the demo's own training photos and the blocked protocol of
     ``igate eval gesture``; docs/reliability.md gives every alternative's numbers.
+    Session 6 adds the video's rows above (``OTHER``): the demo's OTHER class had one
+    person's thumbs; the video is another person, hand and camera.
 
 Disjoint from the evaluation set ``nonvocab_hands.npz`` (``make_nonvocab.py``: other HaGRID
 photos, the mediapipe-samples photos, MediaPipe's expected fist): no photo is in both.
@@ -52,9 +61,33 @@ from shared_testdata import data_path  # noqa: E402
 
 APACHE_GOOGLE = "Google MediaPipe sample image via WasmEdge/mediapipe-rs assets/testdata/img, Apache-2.0"
 CC_BY_SA = "HaGRID sample crop, CC BY-SA 4.0 (hukenovs/hagrid via google-ai-edge/mediapipe testdata; bundled in igate/assets/hands)"
+APACHE_VIDEO = ("google-ai-edge/mediapipe-samples test media (Pixabay video 44639), Apache-2.0 repository; "
+                "via ../shared/data/videos")
 JITTER_DEG = (-12.0, 0.0, 12.0)
+VIDEO_CROPS = 6  # 6 crops x 48 views: about as many rows as the other sources together
 SCALES = (0.45, 0.55)
 POSITIONS = ((0.35, 0.5), (0.65, 0.5))
+
+
+def _video_hand_crops(n: int) -> list[tuple[int, "np.ndarray"]]:
+    """``n`` hand crops (frame number, BGR crop) evenly spaced over the test video's hand frames."""
+    from igate.gesture.capture import video_frames
+    from igate.perception.hands import HandDetector
+
+    found = []
+    with HandDetector() as det:  # tracking mode, as deployed
+        for f in video_frames(data_path("videos", "gesture_recognizer_test_video.mp4")):
+            hands = det.detect(f)
+            if hands:
+                found.append((f.seq, f.image_bgr, hands[0].landmarks_norm))
+    picks = [found[int(round(i))] for i in np.linspace(0, len(found) - 1, n)]
+    out = []
+    for seq, img, lm in picks:
+        h, w = img.shape[:2]
+        x0, y0, x1, y1 = lm[:, 0].min() * w, lm[:, 1].min() * h, lm[:, 0].max() * w, lm[:, 1].max() * h
+        m = 0.4 * max(x1 - x0, y1 - y0)
+        out.append((seq, img[int(max(0, y0 - m)):int(min(h, y1 + m)), int(max(0, x0 - m)):int(min(w, x1 + m))].copy()))
+    return out
 
 
 def main() -> None:
@@ -97,16 +130,38 @@ def main() -> None:
         counts[f"{r['pose']}->{lab}"] = counts.get(f"{r['pose']}->{lab}", 0) + 1
     print(out, n, json.dumps(counts))
 
+    vlms, vrows = [], []
+    for seq, crop in _video_hand_crops(VIDEO_CROPS):
+        for base in (0.0, 90.0, 180.0, 270.0):
+            for v in landmarks_from_images([crop], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
+                                           canvas_wh_px=(960, 720), positions_norm=POSITIONS):
+                vlms.append(v.landmarks_norm)
+                vrows.append({"source": f"gesture_recognizer_test_video.mp4 frame {seq}", "rotation_deg": v.rotation_deg,
+                              "scale": v.scale, "pose": "thumbs-up (video)", "licence": APACHE_VIDEO,
+                              "handedness": v.handedness})
+    nv = len(vrows)
+    video = Session(landmarks=np.asarray(vlms), labels=np.full(nv, "OTHER"), seq=np.arange(nv), t_s=np.arange(nv) / 15.0,
+                    image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in vrows]),
+                    meta={"session_id": "other-train-video", "source": "public test video (see make_other_train.py)",
+                          "background": "plain canvas", "illumination": "video", "rows": vrows, "auxiliary": True,
+                          "pose": ["thumbs-up (video)"],
+                          "notes": "auxiliary training rows: a second person's thumbs-up hand (OTHER) in rotations; "
+                                   "disjoint from nonvocab_hands.npz"})
+    out = save_session(HERE / "other_train_video.npz", video)
+    print(out, nv)
+
     demo_labels = {"thumbs_up.jpg": "OTHER", "google_sample_woman_hands.jpg": "OTHER"}
     keep = [i for i, r in enumerate(rows) if r["source"] in demo_labels]
-    drows = [dict(rows[i], label=demo_labels[rows[i]["source"]]) for i in keep]
-    demo = Session(landmarks=np.asarray(lms)[keep], labels=np.array([r["label"] for r in drows]), seq=np.arange(len(keep)),
-                   t_s=np.arange(len(keep)) / 15.0, image_w_px=960, image_h_px=720,
+    drows = [dict(rows[i], label=demo_labels[rows[i]["source"]]) for i in keep] + [dict(r, label="OTHER") for r in vrows]
+    dlms = np.concatenate([np.asarray(lms)[keep], np.asarray(vlms)])
+    demo = Session(landmarks=dlms, labels=np.array([r["label"] for r in drows]), seq=np.arange(len(drows)),
+                   t_s=np.arange(len(drows)) / 15.0, image_w_px=960, image_h_px=720,
                    handedness=np.array([r["handedness"] for r in drows]),
                    meta={"session_id": "demo-extra-hands", "source": "public photos (tests/gesture/data/make_other_train.py)",
                          "background": "plain canvas", "illumination": "photo", "rows": drows,
                          "notes": "MediaPipe landmarks (no pixels) of Google's thumbs_up.jpg and "
-                                  "google_sample_woman_hands.jpg, both OTHER, for the demo SVM; Apache-2.0"})
+                                  "google_sample_woman_hands.jpg and of the shared test video's thumbs-up hand, "
+                                  "all OTHER, for the demo SVM; Apache-2.0"})
     out = save_session(HERE.parents[2] / "src" / "igate" / "assets" / "hands" / "demo_extra_hands.npz", demo)
     print(out, demo.n, json.dumps({k: int(v) for k, v in zip(*np.unique(demo.labels, return_counts=True))}))
 
