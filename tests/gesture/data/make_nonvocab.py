@@ -10,6 +10,11 @@ google-ai-edge/mediapipe ``mediapipe/model_maker/python/vision/gesture_recognize
 (CC BY-SA 4.0) — cropped around the hand like the HaGRID photos below, in 4 rotations x 3
 positions on the canvas.  Nothing in IGate was chosen or trained on these photos; they
 were first read after the reject rule, the OTHER data and the demo's training were fixed.
+Three of the ten ``none`` photos (``POINTING_IN_NONE``) show a person holding the index finger
+up, the others curled (seen when the first blind run read them UP): that is the vocabulary's
+UP gesture, not a non-vocabulary hand, so they are left out of the set and, with
+``--pointing-out FILE``, written as a vocabulary session instead (0 deg UP, 90 LEFT, 180 DOWN,
+270 RIGHT: the rotation convention of ``igate.gesture.photos``).
 Each photo is placed on a 960x720 canvas (half its height) in 4 rotations (0/90/180/270);
 MediaPipe Hands (legacy, static mode) gives the landmarks.  Labels: ``OTHER`` for every
 row; ``meta["rows"]`` names each row's photo, rotation, pose and licence, and
@@ -72,22 +77,31 @@ def _crop_hand(path: Path):
     return img[int(max(0, y0 - m)):int(min(h, y1 + m)), int(max(0, x0 - m)):int(min(w, x1 + m))].copy()
 
 
-def blind_hagrid(raw_dir: Path, out: Path) -> None:
+POINTING_IN_NONE = ("0a0ef3d2-2560-4a93-904d-437189fffbf2", "0a4bc2da-f5b3-48cd-8f0d-c61dbd08ba53",
+                    "0a71a6e8-bb06-4ed0-a60b-c2a602fce261")
+POINTING_BY_ROTATION = {0.0: "UP", 90.0: "LEFT", 180.0: "DOWN", 270.0: "RIGHT"}
+
+
+def blind_hagrid(raw_dir: Path, out: Path, pointing_out: Path | None = None) -> None:
     from igate.gesture.dataset import Session, save_session
     from igate.gesture.photos import landmarks_from_images
 
-    lms, rows = [], []
+    lms, rows, plms, prows = [], [], [], []
     for cls, pose in (("none", "no gesture (relaxed hand)"), ("rock", "rock (horns)")):
         for path in sorted((raw_dir / cls).glob("*.jpg")):
+            pointing = cls == "none" and path.stem in POINTING_IN_NONE
+            if pointing and pointing_out is None:
+                continue
             crop = _crop_hand(path)
             if crop is None:
                 continue
             for v in landmarks_from_images([crop], rotations_deg=(0.0, 90.0, 180.0, 270.0), scales=(0.5,),
                                            canvas_wh_px=(960, 720), positions_norm=((0.35, 0.5), (0.5, 0.5), (0.65, 0.5))):
-                lms.append(v.landmarks_norm)
-                rows.append({"source": f"hagrid {cls} {path.stem}", "rotation_deg": v.rotation_deg,
-                             "position_norm": list(v.position_norm), "pose": pose, "licence": CC_BY_SA,
-                             "handedness": v.handedness})
+                row = {"source": f"hagrid {cls} {path.stem}", "rotation_deg": v.rotation_deg,
+                       "position_norm": list(v.position_norm), "pose": "pointing (index up)" if pointing else pose,
+                       "licence": CC_BY_SA, "handedness": v.handedness}
+                (plms if pointing else lms).append(v.landmarks_norm)
+                (prows if pointing else rows).append(row)
     n = len(rows)
     sess = Session(landmarks=np.asarray(lms), labels=np.full(n, "OTHER"), seq=np.arange(n), t_s=np.arange(n) / 15.0,
                    image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
@@ -101,6 +115,15 @@ def blind_hagrid(raw_dir: Path, out: Path) -> None:
     for r in rows:
         counts[r["source"].split()[1]] = counts.get(r["source"].split()[1], 0) + 1
     print(out, n, len({r["source"] for r in rows}), "photos", json.dumps(counts))
+    if pointing_out is not None and prows:
+        labels = np.array([POINTING_BY_ROTATION[r["rotation_deg"]] for r in prows])
+        ps = Session(landmarks=np.asarray(plms), labels=labels, seq=np.arange(len(prows)), t_s=np.arange(len(prows)) / 15.0,
+                     image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in prows]),
+                     meta={"session_id": "blind-hagrid-pointing", "source": "HaGRID none samples that show pointing",
+                           "background": "various", "illumination": "various", "rows": prows,
+                           "notes": "three strangers pointing up, in 4 rotations: vocabulary acceptance; each row a still"})
+        save_session(pointing_out, ps)
+        print(pointing_out, len(prows), json.dumps({k: int(v) for k, v in zip(*np.unique(labels, return_counts=True))}))
 
 
 def main() -> None:
@@ -109,11 +132,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--hagrid-raw", type=Path, help="a raw_data folder with none/ and rock/ (the blind test set)")
     ap.add_argument("--out", type=Path, help="where the blind test set goes (with --hagrid-raw)")
+    ap.add_argument("--pointing-out", type=Path, help="where the none photos that show pointing go (vocabulary rows)")
     a = ap.parse_args()
     if a.hagrid_raw is not None:
         if a.out is None:
             raise SystemExit("make_nonvocab.py: --hagrid-raw needs --out FILE")
-        return blind_hagrid(a.hagrid_raw, a.out)
+        return blind_hagrid(a.hagrid_raw, a.out, a.pointing_out)
     from igate.gesture.dataset import Session, save_session
     from igate.gesture.photos import landmarks_from_images
 
