@@ -35,7 +35,6 @@ the artifact's metadata (``reject``) and shown by ``igate train``.
 
 from __future__ import annotations
 
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
