@@ -77,6 +77,11 @@ def test_false_command_rate_beside_acceptance(result):
     # The SVM trained on notbowen alone: high acceptance on held-out blocks, and its false-command
     # rate is reported, not hidden (no OTHER class in that data; see docs/reliability.md).
     assert svm["acceptance"]["rate"] > 0.95 and svm["acceptance"]["n"] == 1201
+    # Each fold's reject was chosen automatically inside that fold's training (blind to the set).
+    from igate.gesture.train import REJECT_CANDIDATES
+
+    assert svm["reject_mode"] == "auto" and len(svm["reject_keep_quantile_per_fold"]) == 4
+    assert set(svm["reject_keep_quantile_per_fold"]) <= set(REJECT_CANDIDATES)
     fc = svm["false_command"]
     assert fc["n_frames"] == 4 * 3 * 46 and fc["motion_frames"] == sum(
         c for a, c in fc["answers"].items() if a not in ("CENTER", "OTHER"))

@@ -237,8 +237,10 @@ def _intent_markdown(result: Mapping[str, Any]) -> list[str]:
             if r.get("other_train_sessions"):
                 lines += [f"SVM auxiliary OTHER training sessions (every fold): {', '.join(r['other_train_sessions'])}", ""]
             if r.get("protocol"):
-                lines += [f"SVM protocol: {r['protocol']}; reject k_max thresholds per fold "
-                          f"{[round(x, 4) for x in r['reject_min_kernel_per_fold'] if x is not None]}", ""]
+                lines += [f"SVM protocol: {r['protocol']}; reject ({r.get('reject_mode', 'quantile')}, chosen inside each "
+                          f"fold's training) k_max thresholds per fold "
+                          f"{[round(x, 4) for x in r['reject_min_kernel_per_fold'] if x is not None]}, keep quantiles "
+                          f"{[x for x in r.get('reject_keep_quantile_per_fold', []) if x is not None]}", ""]
     return lines
 
 
