@@ -77,6 +77,11 @@ def test_false_command_rate_beside_acceptance(result):
     # The SVM trained on notbowen alone: high acceptance on held-out blocks, and its false-command
     # rate is reported, not hidden (no OTHER class in that data; see docs/reliability.md).
     assert svm["acceptance"]["rate"] > 0.95 and svm["acceptance"]["n"] == 1201
+    # Each fold's reject was chosen automatically inside that fold's training (blind to the set).
+    from igate.gesture.train import REJECT_CANDIDATES
+
+    assert svm["reject_mode"] == "auto" and len(svm["reject_keep_quantile_per_fold"]) == 4
+    assert set(svm["reject_keep_quantile_per_fold"]) <= set(REJECT_CANDIDATES)
     fc = svm["false_command"]
     assert fc["n_frames"] == 4 * 3 * 46 and fc["motion_frames"] == sum(
         c for a, c in fc["answers"].items() if a not in ("CENTER", "OTHER"))
@@ -90,12 +95,14 @@ OTHER_TRAIN = [Path(__file__).resolve().parent / "data" / n for n in ("other_tra
 @slow
 def test_svm_with_public_other_rows_meets_the_false_command_target(notbowen_file, tmp_path):
     """notbowen's SVM with OTHER rows from public photos/fists (disjoint from the non-vocabulary
-    set) and the reject kept at 97% of held-out rows: <= 1% false commands, >= 95% acceptance."""
+    set) and the reject kept at 97% of held-out rows (session 5's hand choice, made after seeing
+    this set's numbers: not blind; the default is now chosen automatically): <= 1% false
+    commands, >= 95% acceptance."""
     import dataclasses
 
     from igate.config import GestureConfig
 
-    cfg = dataclasses.replace(GestureConfig(), svm_reject_keep_quantile=0.97)
+    cfg = dataclasses.replace(GestureConfig(), svm_reject="quantile", svm_reject_keep_quantile=0.97)
     res = run_gesture_eval([notbowen_file], out_dir=tmp_path, variant="kinivi2d", blocks=4, nonvocab=[NONVOCAB],
                            other_train=OTHER_TRAIN, gesture_cfg=cfg, plots=False)
     svm = res["intent"]["svm"]
