@@ -187,6 +187,9 @@ class BindResult:
     bindings: tuple[Binding, ...]
     pose_needed: tuple[int, ...] = field(default=())  # face tracks to run Pose on (geometry was ambiguous)
     recheck_needed: tuple[int, ...] = field(default=())  # face tracks to re-check for neighbours close up
+    # face tracks to run Pose on again over the whole region (no cell split): one-candidate hands
+    # the cell pose did not bind (call again with ``pose_whole``)
+    pose_whole_needed: tuple[int, ...] = field(default=())
 
     def of(self, hand_track_id: int) -> Binding | None:
         for b in self.bindings:
@@ -262,9 +265,13 @@ def _pose_evidence_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
         if outside and cfg.pose_outside_is_absent:
             continue
         if vis < cfg.pose_min_visibility:
+            # Unseen: it could be the hand, so it never accounts her away (block 0); a wrist
+            # Pose still places there with visibility >= pose_match_min_visibility may match.
             block = 0.0
-            continue
-        block = min(block, d)
+            if vis < cfg.pose_match_min_visibility:
+                continue
+        else:
+            block = min(block, d)
         if hand.direction is not None and k < len(ev.elbows):
             # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
             # way within a wrist's bend: a wrist that meets the hand but points elsewhere is
@@ -318,7 +325,8 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
 
 def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
               pose: Mapping[int, PoseEvidence] | None, need: set[int],
-              recheck: Mapping[int, Sequence[FaceRef]] | None, need_recheck: set[int]) -> Binding:
+              recheck: Mapping[int, Sequence[FaceRef]] | None, need_recheck: set[int],
+              pose_whole: Mapping[int, PoseEvidence] | None = None, need_whole: set[int] | None = None) -> Binding:
     scored = [(fc, geometry_score(hand, fc, cfg)) for fc in faces]
     cands = sorted(((fc, s) for fc, s in scored if s is not None), key=lambda t: -t[1])
     cand_ids = tuple(fc.track_id for fc, _ in cands)
@@ -357,6 +365,15 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     ev = sorted(((*_pose_evidence_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
                 key=lambda t: t[0])
     d0, _, best = ev[0]
+    if not d0 <= cfg.pose_wrist_match_fw and len(cands) == 1 and len(faces) > 1 and cfg.pose_whole_region_single:
+        # One candidate, but her cell was cut by another face's: Pose on her whole region
+        # (other faces greyed, nothing else blanked) gets a second look (rule 3, *one candidate*).
+        fc = cands[0][0]
+        if pose_whole is None or fc.track_id not in pose_whole:
+            if need_whole is not None:
+                need_whole.add(fc.track_id)
+            return unbound(D_POSE_NO_MATCH)
+        d0 = min(d0, _pose_evidence_fw(hand, fc, pose_whole[fc.track_id], cfg)[0])
     # Every other candidate must be accounted for away from the hand: its nearest pose
     # wrist on the hand's side beyond the reject radius (0 when its pose is unknown or that
     # wrist unseen in the frame: it could be hers).
@@ -378,6 +395,7 @@ def bind_hands(
     previous: Mapping[int, int] | None = None,
     pose: Mapping[int, PoseEvidence] | None = None,
     recheck: Mapping[int, Sequence[FaceRef]] | None = None,
+    pose_whole: Mapping[int, PoseEvidence] | None = None,
 ) -> BindResult:
     """Bind every hand track to at most one face track (the module's rule).
 
@@ -385,14 +403,17 @@ def bind_hands(
     ``previous`` the last frame's :meth:`BindResult.as_previous`; ``pose`` the body evidence
     per face track, when it was run (call again with it for the faces in ``pose_needed``);
     ``recheck`` the faces found close up around each face in ``recheck_needed``
-    (:func:`igate.perception.pose.faces_near`).
+    (:func:`igate.perception.pose.faces_near`); ``pose_whole`` Pose on the whole region (no cell
+    split, :meth:`igate.perception.pose.PoseProbe.probe` with ``split_cells=False``) for the faces
+    in ``pose_whole_needed`` (a third call).
     """
     bc = getattr(cfg, "binding", cfg)
     faces = list(faces)
     prev = previous or {}
     need: set[int] = set()
     need_recheck: set[int] = set()
-    out = [_bind_one(h, faces, bc, prev, pose, need, recheck, need_recheck) for h in hands]
+    need_whole: set[int] = set()
+    out = [_bind_one(h, faces, bc, prev, pose, need, recheck, need_recheck, pose_whole, need_whole) for h in hands]
     per_face: dict[int, int] = {}
     for b in out:
         if b.face_track_id is not None:
@@ -402,7 +423,8 @@ def bind_hands(
         if b.face_track_id is not None and per_face[b.face_track_id] > 2 else b
         for b in out
     ]
-    return BindResult(bindings=tuple(out), pose_needed=tuple(sorted(need)), recheck_needed=tuple(sorted(need_recheck)))
+    return BindResult(bindings=tuple(out), pose_needed=tuple(sorted(need)), recheck_needed=tuple(sorted(need_recheck)),
+                      pose_whole_needed=tuple(sorted(need_whole)))
 
 
 def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:

@@ -404,6 +404,18 @@ class BindingConfig:
     # forearm (the demo's operator: 150 deg); binding.py's _forearm_fits.  180 = off.
     pose_folded_wrist_min_deg: float = _f(120.0, float, "a hand pointing down from a rising forearm counts as on it when bent back at least this, degrees (180 = off)", lo=90.0, hi=180.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
+    # A wrist Pose places at the hand but calls hidden (visibility 0.3-0.5) may bind it; it never
+    # accounts a candidate away (block stays "unknown").  Session 6, igate eval binding (471
+    # composites): 0.3 binds +3 unambiguous operator hands, no bystander hand; 0.2 one more, also
+    # none (0.3 kept for margin).  = pose_min_visibility turns it off.
+    pose_match_min_visibility: float = _f(0.3, float, "a pose wrist of at least this visibility may match the hand (below pose_min_visibility it still counts as unseen for ruling a person out)", lo=0.0, hi=1.0)
+    # One candidate: her cell can cut her own arm (the other face's cell takes what is nearer to
+    # it), and Pose then misses the arm.  The split exists so that another candidate's pose cannot
+    # take her arm; with one candidate there is none, so Pose runs again on her whole region (other
+    # faces greyed) when the cell pose did not bind.  Session 6, igate eval binding: unambiguous
+    # operator hands bound 61/73/87% -> 71/86/90% in (1,2]/(2,3]/(3,4.5] fw, bystander hands bound
+    # unchanged (0 besides composite 269, which the hidden-face re-check closes).
+    pose_whole_region_single: bool = _f(True, bool, "a one-candidate hand its cell's pose did not bind gets a second Pose on the face's whole region (no cell split)")
     # Each person's pose sees only her own cell: pixels nearer (in face widths) to another face
     # are blanked before Pose runs.  Without it BlazePose put the bystander's head on the
     # operator's arm in the demo's side-by-side frames (her elbow 2.2 fw from the bystander's face).
@@ -414,6 +426,17 @@ class BindingConfig:
     # The owner of a wrongly bound hand was, in every case looked at, a person whose face the
     # frame-wide detector missed: re-detect faces on a square around each candidate face (0 = off).
     face_recheck_fw: float = _f(3.0, float, "half-side of the square around a candidate face re-checked for faces no track has, face widths (0 = off)", lo=0.0)
+    # A face behind or beside hers that her own face hides from the detector (composite 269: the
+    # bystander's face 0.8 fw behind the operator's, one box found, and the bystander's raised
+    # hand bound to her).  With every tracked face greyed out, MediaPipe's short-range model on a
+    # square of 2 x 1.5 fw found it (full range and 3 fw squares did not).  Greying leaves
+    # half-faces at the grey box's edge (0.6 fw from it, 71 of 125 such finds spurious), so a
+    # hidden face counts only if found again on the 2 x 2.0 fw square (centres within 0.25 of its
+    # width) and at least 0.7 fw from every tracked face: 35 real, 7 spurious finds on the 471
+    # composites of igate eval binding (session 6).  0 = off.
+    face_recheck_hidden_fw: float = _f(1.5, float, "half-side of the square, tracked faces greyed, re-checked for a face hidden beside a candidate's (short-range model), face widths (0 = off)", lo=0.0)
+    face_recheck_hidden_confirm_fw: float = _f(2.0, float, "half-side of the second square a hidden face must be found on too, face widths", lo=0.0)
+    face_recheck_hidden_min_fw: float = _f(0.7, float, "a hidden face counts only this far from every tracked face (in that face's widths)", lo=0.0)
     # Region around a face track given to Pose: the reach envelope plus margin (face widths).
     pose_region_margin_fw: float = _f(1.0, float, "margin added around the reach envelope for the pose region, face widths", lo=0.0)
 

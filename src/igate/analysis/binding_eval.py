@@ -31,7 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from igate.analysis.people_composites import Composite, Person, load_people, place_hand_on_face, place_side_by_side
-from igate.binding import FaceRef, HandRef, bind_hands
+from igate.binding import FaceRef, HandRef, bind_hands, geometry_score
 from igate.perception.tracks import face_geometry
 
 __all__ = ["BIN_EDGES_FW", "HandOutcome", "bind_composite", "distance_bin", "run_binding_eval", "summarize"]
@@ -66,7 +66,8 @@ class HandOutcome:
     operator_face_found: bool
     bound_to: int | None  # person index of the face it was bound to (None: not bound)
     detail: str
-    unambiguous: bool  # the wrist lay in exactly one face's reach envelope (its owner's)
+    unambiguous: bool  # the wrist lay in exactly one detected face's reach envelope (its owner's)
+    unambiguous_truth: bool = False  # ... in exactly one true face's envelope (its owner's), detected or not
 
     @property
     def bystander_to_operator(self) -> bool:
@@ -109,8 +110,12 @@ def _match(points: Sequence[tuple[float, float]], truth: Sequence[tuple[int, tup
 
 
 def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, pose_probe: Any | None, cfg: Any,
-                   timings: dict[str, list[float]] | None = None) -> dict[str, Any]:
-    """Detect, bind (Pose where needed) and match to the known people.  Returns per-hand facts."""
+                   timings: dict[str, list[float]] | None = None, hidden_detector: Any | None = None) -> dict[str, Any]:
+    """Detect, bind (Pose where needed) and match to the known people.  Returns per-hand facts.
+
+    ``hidden_detector``: the re-check's detector for faces hidden beside a candidate's
+    (:func:`igate.perception.pose.hidden_face_detector`); None: that pass is skipped.
+    """
     from igate.perception.pose import faces_near  # noqa: PLC0415
     from igate.perception.types import Frame  # noqa: PLC0415
 
@@ -134,11 +139,24 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
                 if timings is not None:
                     timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
                 pose_calls += 1
-        rc = {fr.track_id: faces_near(face_detector, comp.image_bgr, fr, cfg)
+        rc = {fr.track_id: faces_near(face_detector, comp.image_bgr, fr, cfg, tracked=face_refs,
+                                      hidden_detector=hidden_detector)
               for fr in face_refs if fr.track_id in res.recheck_needed}
         t0 = time.perf_counter()
         res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev, recheck=rc)
         bind_ms += (time.perf_counter() - t0) * 1e3
+        if res.pose_whole_needed:
+            whole = {}
+            for fr in face_refs:
+                if fr.track_id in res.pose_whole_needed:
+                    t1 = time.perf_counter()
+                    whole[fr.track_id] = pose_probe.probe(comp.image_bgr, fr, cfg, other_faces=face_refs, split_cells=False)
+                    if timings is not None:
+                        timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
+                    pose_calls += 1
+            t0 = time.perf_counter()
+            res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev, recheck=rc, pose_whole=whole)
+            bind_ms += (time.perf_counter() - t0) * 1e3
     if timings is not None:
         timings.setdefault("bind_ms", []).append(bind_ms)
     face_truth, hand_truth = comp.face_truth(), comp.hand_truth()
@@ -157,8 +175,13 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
         owner = hand_truth[i][0]
         bound_person = face_person.get(b.face_track_id) if b.face_track_id is not None else None
         unamb = len(b.candidates) == 1 and face_person.get(b.candidates[0]) == owner
+        # The same test on the composite's true faces (every person's face, detected or not):
+        # a wrist in a missed face's envelope too is ambiguous from the pixels, whatever the
+        # frame-wide detector found.
+        in_env = [who for who, c, s in face_truth
+                  if geometry_score(hr, FaceRef(track_id=0, centre_px=c, width_px=s), cfg.binding) is not None]
         out_hands.append({"owner": owner, "bound_to": bound_person, "bound_face_unmatched": b.bound and bound_person is None,
-                          "detail": b.detail, "unambiguous": unamb})
+                          "detail": b.detail, "unambiguous": unamb, "unambiguous_truth": in_env == [owner]})
     return {"faces_found": sorted(p for p in face_person.values() if p is not None), "hands": out_hands,
             "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous}
 
@@ -188,7 +211,12 @@ def summarize(outcomes: Sequence[HandOutcome], *, min_count: int) -> list[dict[s
         byst = [x for x in o if x.owner != x.operator]
         own = [x for x in o if x.owner == x.operator]
         own_u = [x for x in own if x.unambiguous and x.operator_face_found]
+        own_t = [x for x in own_u if x.unambiguous_truth]
         n_b = sum(x.bystander_to_operator for x in byst)
+        refused: dict[str, int] = {}
+        for x in own_u:
+            if not x.operator_bound:
+                refused[x.detail] = refused.get(x.detail, 0) + 1
         rows.append({
             "bin": name,
             "bystander_hands": len(byst),
@@ -198,6 +226,11 @@ def summarize(outcomes: Sequence[HandOutcome], *, min_count: int) -> list[dict[s
             "operator_bound_rate": (sum(x.operator_bound for x in own) / len(own)) if own else None,
             "operator_unambiguous_hands": len(own_u),
             "operator_unambiguous_bound_rate": (sum(x.operator_bound for x in own_u) / len(own_u)) if own_u else None,
+            # why the unambiguous operator hands that were not bound were refused (binding detail)
+            "operator_unambiguous_refused": dict(sorted(refused.items())),
+            # unambiguous on the true faces too (no missed face's envelope holds the wrist)
+            "operator_unambiguous_truth_hands": len(own_t),
+            "operator_unambiguous_truth_bound_rate": (sum(x.operator_bound for x in own_t) / len(own_t)) if own_t else None,
             "min_count_met": len(byst) >= min_count and len(own) >= min_count,
         })
     return rows
@@ -210,7 +243,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     from igate.perception._mp import solutions  # noqa: PLC0415
     from igate.perception.faces import FaceDetector  # noqa: PLC0415
     from igate.perception.hands import HandDetector  # noqa: PLC0415
-    from igate.perception.pose import PoseProbe  # noqa: PLC0415
+    from igate.perception.pose import PoseProbe, hidden_face_detector  # noqa: PLC0415
 
     paths = []
     for d in photo_dirs:
@@ -235,10 +268,10 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     n_pose = 0
     n_owner_ambiguous = 0
     with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, \
-            PoseProbe() as pp:
+            PoseProbe() as pp, hidden_face_detector() as hfd:
         for ci, comp in enumerate(comps):
             r = bind_composite(comp, face_detector=fd, hand_detector=hd, pose_probe=pp if use_pose else None, cfg=cfg,
-                               timings=timings)
+                               timings=timings, hidden_detector=hfd)
             n_pose += r["pose_calls"]
             n_owner_ambiguous += r["owner_ambiguous"]
             b = HAND_ON_FACE if comp.scenario == "hand_on_face" else distance_bin(comp.distance_fw)
@@ -246,7 +279,8 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                 for h in r["hands"]:
                     outcomes.append(HandOutcome(composite=ci, bin=b, operator=op, owner=h["owner"],
                                                 operator_face_found=op in r["faces_found"], bound_to=h["bound_to"],
-                                                detail=h["detail"], unambiguous=h["unambiguous"]))
+                                                detail=h["detail"], unambiguous=h["unambiguous"],
+                                                unambiguous_truth=h["unambiguous_truth"]))
     rows = summarize(outcomes, min_count=min_count)
     # Every bystander hand bound to an operator, named, so a failure can be looked at.
     leaks = [{"composite": o.composite, "bin": o.bin, "operator": comps[o.composite].people[o.operator].name,
@@ -267,6 +301,9 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
             "zero_bystander_hands_bound_in_every_bin": all(r["bystander_bound_to_operator"] == 0 for r in rows),
             "operator_unambiguous_bound_ge_95pct": all(r["operator_unambiguous_bound_rate"] is None
                                                        or r["operator_unambiguous_bound_rate"] >= 0.95 for r in rows),
+            "operator_unambiguous_truth_bound_ge_95pct": all(r["operator_unambiguous_truth_bound_rate"] is None
+                                                             or r["operator_unambiguous_truth_bound_rate"] >= 0.95
+                                                             for r in rows),
         },
         "bins": rows,
         "bystander_leaks": leaks,
@@ -294,18 +331,26 @@ def render_markdown(s: dict[str, Any]) -> str:
         f"hands overlap (the detection about as near both wrists): {s.get('hands_owner_ambiguous', 0)}.",
         "",
         "| distance between faces | bystander hands | bound to operator | operator hands | operator bound | "
-        f"unambiguous | unambiguous bound | n >= {s['min_count']} |",
-        "|---|---|---|---|---|---|---|---|",
+        f"unambiguous | unambiguous bound | unambiguous on true faces | bound | n >= {s['min_count']} |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in s["bins"]:
         L.append(f"| {r['bin']} | {r['bystander_hands']} | {r['bystander_bound_to_operator']} "
                  f"({_pct(r['bystander_rate'])}) | {r['operator_hands']} | {_pct(r['operator_bound_rate'])} | "
                  f"{r['operator_unambiguous_hands']} | {_pct(r['operator_unambiguous_bound_rate'])} | "
+                 f"{r.get('operator_unambiguous_truth_hands', '–')} | "
+                 f"{_pct(r.get('operator_unambiguous_truth_bound_rate'))} | "
                  f"{'yes' if r['min_count_met'] else 'NO'} |")
+    L += ["", "Why unambiguous operator hands were refused (binding detail, per bin):", ""]
+    for r in s["bins"]:
+        why = ", ".join(f"{k} {v}" for k, v in (r.get("operator_unambiguous_refused") or {}).items()) or "none"
+        L.append(f"- {r['bin']}: {why}")
     t = s["targets"]
     L += ["", f"Targets: 0 bystander hands bound to the operator in every bin: "
               f"**{'met' if t['zero_bystander_hands_bound_in_every_bin'] else 'NOT met'}**; operator's own hand bound "
-              f">= 95% where unambiguous: **{'met' if t['operator_unambiguous_bound_ge_95pct'] else 'NOT met'}**.", ""]
+              f">= 95% where unambiguous: **{'met' if t['operator_unambiguous_bound_ge_95pct'] else 'NOT met'}** "
+              f"(on the true faces: **{'met' if t.get('operator_unambiguous_truth_bound_ge_95pct') else 'NOT met'}**).",
+              ""]
     return "\n".join(L)
 
 

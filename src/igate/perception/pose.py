@@ -14,6 +14,7 @@ frame; results come back in frame pixels as :class:`igate.binding.PoseEvidence`.
 
 from __future__ import annotations
 
+import math
 import threading
 from typing import Any, Iterable
 
@@ -22,7 +23,7 @@ import numpy as np
 from igate.binding import FaceRef, PoseEvidence
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
-__all__ = ["PoseProbe", "cell_mask", "faces_near", "pose_region_px"]
+__all__ = ["PoseProbe", "cell_mask", "faces_near", "hidden_face_detector", "pose_region_px"]
 
 # MediaPipe Pose landmark indices
 NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
@@ -71,8 +72,13 @@ class PoseProbe:
         self._lock = threading.Lock()
         self.calls = 0
 
-    def probe(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = ()) -> PoseEvidence:
+    def probe(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = (),
+              split_cells: bool | None = None) -> PoseEvidence:
         """Pose of the person whose face is ``face``; ``other_faces`` are blanked in the region first.
+
+        ``split_cells`` (default ``binding.pose_split_cells``): blank her neighbours' cells too;
+        False greys only their faces (binding's second look for a one-candidate hand,
+        ``BindResult.pose_whole_needed``).
 
         BlazePose's detector keys on the head, so with the other faces greyed out it finds the
         person of ``face`` rather than a neighbour (measured on real composites: without it the
@@ -86,7 +92,7 @@ class PoseProbe:
             return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
         region = np.array(img[y0:y1, x0:x1])
         others = [o for o in other_faces if o.track_id != face.track_id and o.width_px > 0]
-        if others and bc.pose_split_cells:
+        if others and (bc.pose_split_cells if split_cells is None else split_cells):
             region[~cell_mask((x0, y0, x1, y1), face, others)] = 128
         for o in others:
             r = 0.7 * o.width_px  # the face box plus ~20% on each side
@@ -127,27 +133,73 @@ class PoseProbe:
         self.close()
 
 
-def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Any) -> list[FaceRef]:
-    """Faces on the square of ``2 * binding.face_recheck_fw`` face widths around ``face``.
-
-    The crop makes faces ~3x larger to the detector than in a 1280 px frame, so neighbours the
-    frame-wide pass missed (or merged with this face) are found.  Frame pixels, negative track
-    ids (they belong to no track).
-    """
+def _detect_square(face_detector: Any, img: np.ndarray, face: FaceRef, half_fw: float, *, first_id: int,
+                   grey: Iterable[FaceRef] = ()) -> list[FaceRef]:
+    """Faces on the square of ``2 * half_fw`` face widths around ``face`` (``grey`` faces greyed first)."""
     from igate.perception.types import Frame  # noqa: PLC0415
 
-    bc = getattr(cfg, "binding", cfg)
-    img = np.asarray(image_bgr)
     h, w = img.shape[:2]
-    r = bc.face_recheck_fw * face.width_px
+    r = half_fw * face.width_px
     cx, cy = face.centre_px
     x0, y0, x1, y1 = max(0, int(cx - r)), max(0, int(cy - r)), min(w, int(cx + r)), min(h, int(cy + r))
     if x1 - x0 < 16 or y1 - y0 < 16:
         return []
     crop = np.ascontiguousarray(img[y0:y1, x0:x1])
+    grey = list(grey)
+    if grey:
+        crop = crop.copy()
+        for o in grey:
+            g = 0.5 * o.width_px  # the face box
+            gx0, gy0 = max(0, int(o.centre_px[0] - g) - x0), max(0, int(o.centre_px[1] - g) - y0)
+            gx1, gy1 = max(0, int(o.centre_px[0] + g) - x0), max(0, int(o.centre_px[1] + g) - y0)
+            crop[gy0:gy1, gx0:gx1] = 128
     dets = face_detector.detect(Frame(seq=0, image_bgr=crop, t_rx=0.0, t_decoded=0.0, decode_ms=0.0))
     out = []
     for i, d in enumerate(dets):
         bx, by, bw, bh = d.box_px
-        out.append(FaceRef(track_id=-1 - i, centre_px=(x0 + bx + bw / 2, y0 + by + bh / 2), width_px=float(bw)))
+        out.append(FaceRef(track_id=first_id - i, centre_px=(x0 + bx + bw / 2, y0 + by + bh / 2), width_px=float(bw)))
     return out
+
+
+def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *,
+               tracked: Iterable[FaceRef] = (), hidden_detector: Any | None = None) -> list[FaceRef]:
+    """Faces on the square of ``2 * binding.face_recheck_fw`` face widths around ``face``, and
+    faces hidden beside it.
+
+    The crop makes faces ~3x larger to the detector than in a 1280 px frame, so neighbours the
+    frame-wide pass missed are found.  *Hidden faces* (``hidden_detector``, MediaPipe's
+    short-range model, and ``binding.face_recheck_hidden_fw`` > 0): a face her own face hides
+    from the detector (right behind or beside it) is looked for with every ``tracked`` face
+    greyed out, on squares of ``2 * face_recheck_hidden_fw`` and ``2 *
+    face_recheck_hidden_confirm_fw``; it counts when found on both (centres within 0.25 of its
+    width) at least ``face_recheck_hidden_min_fw`` from every tracked face (config.binding says
+    why).  Frame pixels, negative track ids (they belong to no track).
+    """
+    bc = getattr(cfg, "binding", cfg)
+    img = np.asarray(image_bgr)
+    out = _detect_square(face_detector, img, face, bc.face_recheck_fw, first_id=-1)
+    if hidden_detector is None or not bc.face_recheck_hidden_fw > 0:
+        return out
+    known = list(tracked) or [face]
+    if all(k.track_id != face.track_id for k in known):
+        known.append(face)
+    a = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_fw, first_id=-101, grey=known)
+    if not a:
+        return out
+    b = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_confirm_fw, first_id=-201, grey=known)
+    for u in a:
+        again = any(math.hypot(u.centre_px[0] - v.centre_px[0], u.centre_px[1] - v.centre_px[1]) <= 0.25 * u.width_px
+                    for v in b)
+        far = all(math.hypot(u.centre_px[0] - k.centre_px[0], u.centre_px[1] - k.centre_px[1])
+                  >= bc.face_recheck_hidden_min_fw * k.width_px for k in known if k.width_px > 0)
+        if again and far:
+            out.append(u)
+    return out
+
+
+def hidden_face_detector() -> Any:
+    """The detector :func:`faces_near` looks for hidden faces with: MediaPipe's short-range model
+    (on the greyed squares it found the face hidden behind the operator's where full range did not)."""
+    from igate.perception.faces import FaceDetector  # noqa: PLC0415
+
+    return FaceDetector(model_selection=0)

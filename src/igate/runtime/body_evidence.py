@@ -61,10 +61,13 @@ class BodyEvidenceWorker:
     """
 
     def __init__(self, cfg: Any, *, pose_factory: Callable[[], Any],
-                 face_detector_factory: Callable[[], Any] | None = None) -> None:
+                 face_detector_factory: Callable[[], Any] | None = None,
+                 hidden_detector_factory: Callable[[], Any] | None = None) -> None:
         self.cfg = cfg
         self._pose_factory = pose_factory
         self._fd_factory = face_detector_factory
+        # the re-check's detector for faces hidden beside a candidate's (perception.pose.faces_near)
+        self._hidden_factory = hidden_detector_factory
         self._cv = threading.Condition()
         self._pending: BodyJob | None = None
         self._done: list[BodyResult] = []
@@ -113,6 +116,7 @@ class BodyEvidenceWorker:
     def _run(self) -> None:
         pose: Any = None
         fd: Any = None
+        hfd: Any = None
         _lower_priority(self.cfg.binding.pose_worker_nice)
         try:
             while True:
@@ -127,7 +131,9 @@ class BodyEvidenceWorker:
                         pose = self._pose_factory()
                     if fd is None and self._fd_factory is not None and job.recheck_faces:
                         fd = self._fd_factory()
-                    res = self._answer(job, pose, fd)
+                    if hfd is None and self._hidden_factory is not None and job.recheck_faces:
+                        hfd = self._hidden_factory()
+                    res = self._answer(job, pose, fd, hfd)
                 except Exception as e:  # noqa: BLE001 - no evidence is no binding: fail closed, say why
                     res = BodyResult(job=job, result=BindResult(bindings=()), error=f"{type(e).__name__}: {e}")
                 with self._cv:
@@ -136,11 +142,11 @@ class BodyEvidenceWorker:
                     self._busy = False
                     self._cv.notify_all()
         finally:
-            for g in (pose, fd):
+            for g in (pose, fd, hfd):
                 if g is not None and hasattr(g, "close"):
                     g.close()
 
-    def _answer(self, job: BodyJob, pose: Any, fd: Any) -> BodyResult:
+    def _answer(self, job: BodyJob, pose: Any, fd: Any, hfd: Any = None) -> BodyResult:
         from igate.perception.pose import faces_near  # noqa: PLC0415
 
         faces = list(job.faces)
@@ -150,11 +156,18 @@ class BodyEvidenceWorker:
                 ev[f.track_id] = pose.probe(job.image_bgr, f, self.cfg, other_faces=faces)
         found: dict[int, Sequence[FaceRef]] | None = None
         if job.recheck_faces and fd is not None:
-            found = {f.track_id: faces_near(fd, job.image_bgr, f, self.cfg) for f in faces
-                     if f.track_id in job.recheck_faces}
+            found = {f.track_id: faces_near(fd, job.image_bgr, f, self.cfg, tracked=faces, hidden_detector=hfd)
+                     for f in faces if f.track_id in job.recheck_faces}
         kw = {"recheck": found} if found is not None else {}
         res = bind_hands(job.hands, faces, cfg=self.cfg, previous={}, pose=ev, **kw)
-        return BodyResult(job=job, result=res, pose=ev, pose_calls=len(ev), recheck_calls=len(found or {}))
+        n_pose = len(ev)
+        if res.pose_whole_needed:
+            # one-candidate hands her cell's pose did not bind: Pose on her whole region
+            whole = {f.track_id: pose.probe(job.image_bgr, f, self.cfg, other_faces=faces, split_cells=False)
+                     for f in faces if f.track_id in res.pose_whole_needed}
+            n_pose += len(whole)
+            res = bind_hands(job.hands, faces, cfg=self.cfg, previous={}, pose=ev, pose_whole=whole, **kw)
+        return BodyResult(job=job, result=res, pose=ev, pose_calls=n_pose, recheck_calls=len(found or {}))
 
 
 def _lower_priority(nice: int) -> None:

@@ -777,8 +777,9 @@ def _body_evidence_worker(cfg: Config) -> Any:
     if not cfg.binding.pose_enabled:
         return None
     from igate.perception.faces import FaceDetector
-    from igate.perception.pose import PoseProbe
+    from igate.perception.pose import PoseProbe, hidden_face_detector
     from igate.runtime.body_evidence import BodyEvidenceWorker
 
     return BodyEvidenceWorker(cfg, pose_factory=PoseProbe,
-                              face_detector_factory=lambda: FaceDetector.from_config(cfg.perception))
+                              face_detector_factory=lambda: FaceDetector.from_config(cfg.perception),
+                              hidden_detector_factory=hidden_face_detector)

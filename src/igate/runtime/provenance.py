@@ -116,6 +116,7 @@ class TrackProvenance:
         self._op_face: FaceDetection | None = None
         self._op_lost_t: float | None = None
         self._face_detector = face_detector
+        self._hidden_detector: Any = None  # built at the first re-check (perception.pose.hidden_face_detector)
         self._recheck = recheck
         self.recheck_calls = 0
         # Live flights: body evidence off the loop (igate.runtime.body_evidence); None: inline
@@ -213,7 +214,7 @@ class TrackProvenance:
         found: dict[int, list[FaceRef]] | None = None
         need_recheck = getattr(res, "recheck_needed", ())
         if need_recheck:
-            fn = self._recheck_fn()
+            fn = self._recheck_fn(faces)
             if fn is not None:
                 found = {}
                 for f in faces:
@@ -221,7 +222,16 @@ class TrackProvenance:
                         found[f.track_id] = list(fn(image_bgr, f))
                         self.recheck_calls += 1
         kw = {"recheck": found} if found is not None else {}
-        return bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, **kw)
+        res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, **kw)
+        if res.pose_whole_needed:
+            # one-candidate hands her cell's pose did not bind: Pose on her whole region
+            whole: dict[int, PoseEvidence] = {}
+            for f in faces:
+                if f.track_id in res.pose_whole_needed:
+                    whole[f.track_id] = probe.probe(image_bgr, f, self.cfg, other_faces=faces, split_cells=False)
+                    self.pose_calls += 1
+            res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, pose_whole=whole, **kw)
+        return res
 
     def _absorb_body_evidence(self) -> None:
         """Adopt the worker's pose bindings as the hand tracks' previous bindings.
@@ -244,7 +254,7 @@ class TrackProvenance:
                 if b.bound and b.hand_track_id in live_hands and b.face_track_id in live_faces:
                     self._bound.setdefault(b.hand_track_id, b.face_track_id)
 
-    def _recheck_fn(self) -> Any | None:
+    def _recheck_fn(self, faces: Sequence[FaceRef]) -> Any | None:
         if self._recheck is not None:
             return self._recheck
         if self._face_detector is None:
@@ -252,7 +262,12 @@ class TrackProvenance:
         from igate.perception.pose import faces_near
 
         det = self._face_detector
-        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg)
+        if self._hidden_detector is None and self.cfg.binding.face_recheck_hidden_fw > 0:
+            from igate.perception.pose import hidden_face_detector  # noqa: PLC0415
+
+            self._hidden_detector = hidden_face_detector()
+        hid = self._hidden_detector
+        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg, tracked=faces, hidden_detector=hid)
 
     def _pose_probe(self) -> Any | None:
         if self._pose is None and self._pose_factory is not None and self.cfg.binding.pose_enabled:
@@ -371,6 +386,9 @@ class TrackProvenance:
         if self._pose is not None and hasattr(self._pose, "close"):
             self._pose.close()
         self._pose = None
+        if self._hidden_detector is not None:
+            self._hidden_detector.close()
+            self._hidden_detector = None
         if self._body is not None:
             self._body.close()
             self._body = None
