@@ -99,7 +99,7 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     from igate.config import Config
     from igate.perception.faces import FaceDetector
     from igate.perception.hands import HandDetector
-    from igate.perception.pose import PoseProbe, faces_near
+    from igate.perception.pose import PoseProbe, faces_near, hidden_face_detector
     from igate.perception.tracks import face_tracker, hand_tracker
     from igate.perception.types import Frame
 
@@ -112,7 +112,8 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     geo_ms, temporal_ms, track_ms, pose_ms, n_hands, n_faces = [], [], [], [], [], []
     recheck_ms: list[float] = []
     n_bound: list[int] = []
-    with PoseProbe() as pp, FaceDetector() as fd2:
+    evidence_ms: list[float] = []
+    with PoseProbe() as pp, FaceDetector() as fd2, hidden_face_detector() as hfd:
         for c, faces, hands, wh in dets:
             n_hands.append(len(hands))
             n_faces.append(len(faces))
@@ -138,9 +139,15 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
             for f in frefs:
                 if f.track_id in res.recheck_needed:
                     t0 = time.perf_counter()
-                    rc[f.track_id] = faces_near(fd2, c.image_bgr, f, cfg)
+                    rc[f.track_id] = faces_near(fd2, c.image_bgr, f, cfg, tracked=frefs, hidden_detector=hfd)
                     recheck_ms.append((time.perf_counter() - t0) * 1e3)
-            bound = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc).as_previous()
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                r2 = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc)
+                evidence_ms.append((time.perf_counter() - t0) * 1e3)
+            whole = {f.track_id: pp.probe(c.image_bgr, f, cfg, other_faces=frefs, split_cells=False)
+                     for f in frefs if f.track_id in r2.pose_whole_needed}
+            bound = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc, pose_whole=whole).as_previous()
             n_bound.append(len(bound))
             for _ in range(repeats):
                 t0 = time.perf_counter()
@@ -149,7 +156,7 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     g, t = stats_ms(geo_ms), stats_ms(temporal_ms)
     return {
         "composites": len(dets), "mean_faces": round(float(np.mean(n_faces)), 2), "mean_hands": round(float(np.mean(n_hands)), 2),
-        "bind_geometry": g, "bind_temporal": t, "track_update_faces_and_hands": stats_ms(track_ms),
+        "bind_geometry": g, "bind_temporal": t, "bind_with_evidence": stats_ms(evidence_ms), "track_update_faces_and_hands": stats_ms(track_ms),
         "pose_per_region": stats_ms(pose_ms), "face_recheck_per_region": stats_ms(recheck_ms),
         "mean_hands_bound": round(float(np.mean(n_bound)), 2) if n_bound else None,
         "target_bind_le_0.5ms": bool(max(g.get("median_ms", 1e9), t.get("median_ms", 1e9)) <= 0.5),
