@@ -42,7 +42,13 @@ track (centre c, width f):
    candidate's pose wrist on the hand's side is at least ``pose_wrist_reject_fw`` (1.5) away
    (a candidate without a pose, with someone else's, or with that wrist unseen inside the
    frame counts as 0 fw away: unknown is not evidence against her; a wrist Pose places
-   outside the frame is accounted for: ``pose_outside_is_absent``).  Score ``1 - d / match``,
+   outside the frame is accounted for: ``pose_outside_is_absent``).  A wrist Pose calls unseen
+   (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
+   0.3) may match; it never rules its person out.  *One candidate*: when her cell's pose does
+   not bind the hand and other faces are in the frame, Pose runs again on her whole region (other
+   faces greyed, no cell split: :attr:`BindResult.pose_whole_needed`, ``pose_whole_region_single``):
+   the split exists so that another candidate's pose cannot take her arm, and with one candidate
+   it only cut her own arm off (igate eval binding, session 6).  Score ``1 - d / match``,
    margin = (next distance, or the reject radius when alone) - d, in fw.  Each of these was
    measured with ``igate eval binding`` (docs/binding.md).  Without pose evidence:
    ``hand_not_bound`` (``ambiguous_geometry`` / ``needs_body_evidence``);
@@ -55,7 +61,11 @@ track (centre c, width f):
    of ``2 * face_recheck_fw`` (3.0) face widths around each candidate face (where a face is
    ~3x larger to the detector than in a 1280 px frame).  A face found there that matches
    no face track (more than 0.25 fw from every tracked face) and whose envelope holds the
-   hand unbinds it (``unseen_face_in_reach``).  :attr:`BindResult.recheck_needed` names
+   hand unbinds it (``unseen_face_in_reach``).  The re-check also looks for a face her own
+   face hides from the detector (right behind or beside it; composite 269 of igate eval
+   binding, 0.8 fw apart, bound the hidden person's hand to her): every tracked face greyed
+   out, MediaPipe's short-range model on two squares around the candidate
+   (``face_recheck_hidden_fw``; :func:`igate.perception.pose.faces_near`).  :attr:`BindResult.recheck_needed` names
    the faces to re-check, with ``pose_needed``; ``face_recheck_fw = 0`` turns it off.
 4. ``require_body_evidence = false`` (not the default) restores geometry-only binding for
    a single candidate (margin = its score, at least ``min_margin``): cheaper, and unsafe

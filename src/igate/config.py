@@ -406,8 +406,8 @@ class BindingConfig:
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
     # A wrist Pose places at the hand but calls hidden (visibility 0.3-0.5) may bind it; it never
     # accounts a candidate away (block stays "unknown").  Session 6, igate eval binding (471
-    # composites): 0.3 binds +3 unambiguous operator hands, no bystander hand; 0.2 one more, also
-    # none (0.3 kept for margin).  = pose_min_visibility turns it off.
+    # composites): 0.3 binds 3 more unambiguous operator hands, no bystander hand; 0.2 two
+    # more again, also none (0.3 kept for margin).  = pose_min_visibility turns it off.
     pose_match_min_visibility: float = _f(0.3, float, "a pose wrist of at least this visibility may match the hand (below pose_min_visibility it still counts as unseen for ruling a person out)", lo=0.0, hi=1.0)
     # One candidate: her cell can cut her own arm (the other face's cell takes what is nearer to
     # it), and Pose then misses the arm.  The split exists so that another candidate's pose cannot
