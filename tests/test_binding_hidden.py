@@ -13,10 +13,10 @@ import math
 from dataclasses import replace
 
 import pytest
+from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 
 from igate.binding import FaceRef, HandRef, PoseEvidence, bind_hands
 from igate.config import Config
-from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 
 pytestmark = MEDIAPIPE_WARNINGS
 CFG = Config()
@@ -115,12 +115,11 @@ def _run(comp, fd, hfd, hd4, pp):
 
 
 def test_composite_269_the_face_behind_hers_is_found_and_its_hand_not_bound_to_her(real) -> None:
+    from igate.analysis.people_composites import place_side_by_side
     from igate.binding import FaceRef as F
     from igate.perception.pose import faces_near
     from igate.perception.tracks import face_geometry
     from igate.perception.types import Frame
-
-    from igate.analysis.people_composites import place_side_by_side
 
     people, fd, hfd, hd4, pp = real
     comp = place_side_by_side([people["bystander_269"], people["operator_269"]], distance_fw=0.8, front=1)
@@ -156,3 +155,48 @@ def test_composite_16_her_cell_cut_her_arm_and_the_whole_region_pose_binds_it(re
     bound = sum(h["bound_to"] == h["owner"] for h in r["hands"])
     bound0 = sum(h["bound_to"] == h["owner"] for h in r0["hands"])
     assert bound == bound0 + 1  # one unambiguous hand more, with the second look
+
+
+class _Box:
+    def __init__(self, cx, cy, w):
+        self.box_px = (cx - w / 2, cy - w / 2, w, w)
+
+
+class _FakeDetector:
+    """Returns a face at offsets (face widths) from the crop's centre, per crop half-side (fw)."""
+
+    def __init__(self, fw, by_half):
+        self.fw, self.by_half, self.calls = fw, by_half, []
+
+    def detect(self, frame):
+        h, w = frame.image_bgr.shape[:2]
+        half = round(w / 2 / self.fw, 2)
+        self.calls.append((half, int(frame.image_bgr[h // 2, w // 2, 0])))
+        return [_Box(w / 2 + dx * self.fw, h / 2 + dy * self.fw, 0.9 * self.fw) for dx, dy in self.by_half.get(half, [])]
+
+
+def test_a_hidden_face_counts_only_found_on_both_squares_and_away_from_tracked_faces() -> None:
+    import numpy as np
+
+    from igate.perception.pose import faces_near
+
+    img = np.full((1000, 1400, 3), 200, np.uint8)
+    her = face(1, 700, 500, w=100.0)
+    none = _FakeDetector(100.0, {})
+    # found beside her (0.8 fw) on the 1.5 and the 2.0 fw squares: a hidden face
+    both = _FakeDetector(100.0, {1.5: [(-0.8, 0.0)], 2.0: [(-0.78, 0.02)]})
+    found = faces_near(none, img, her, CFG, tracked=[her], hidden_detector=both)
+    assert len(found) == 1 and math.isclose(found[0].centre_px[0], 620.0)
+    assert both.calls == [(1.5, 128), (2.0, 128)]  # her face was greyed on both squares
+    # on one square only: not counted
+    once = _FakeDetector(100.0, {1.5: [(-0.8, 0.0)]})
+    assert faces_near(none, img, her, CFG, tracked=[her], hidden_detector=once) == []
+    # at the grey box's edge (0.6 fw from her face): her own half-face, not counted
+    edge = _FakeDetector(100.0, {1.5: [(0.6, 0.0)], 2.0: [(0.6, 0.0)]})
+    assert faces_near(none, img, her, CFG, tracked=[her], hidden_detector=edge) == []
+    # no hidden detector, or the pass off: the plain re-check only (one detection)
+    assert len(none.calls) == 3  # the plain 3 fw re-check ran once per call above, ungreyed
+    assert none.calls[0] == (3.0, 200)
+    assert faces_near(none, img, her, CFG, tracked=[her]) == [] and len(none.calls) == 4
+    off = replace(BC, face_recheck_hidden_fw=0.0)
+    assert faces_near(none, img, her, off, tracked=[her], hidden_detector=both) == []
