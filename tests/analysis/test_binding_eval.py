@@ -64,3 +64,27 @@ def test_a_small_real_run_writes_table_and_plot_and_binds_no_bystander(tmp_path)
     assert json.loads((tmp_path / "binding_eval.json").read_text())["bins"]
     assert s["bystander_bound_to_operator_total"] == 0
     assert s["bind_ms_median"] is not None and s["bind_ms_median"] < 5.0  # generous: a loaded 2-core machine
+
+
+def test_the_validation_split_shares_no_pair_or_triple_with_the_tuning_set() -> None:
+    """Cost: ~10 ms (plans only, no pixels).  Split 0 is the documented tuning set (40 pairs x 10
+    distances + a hand on the face per hand, 20 triples); split 1 takes other pairs, jitters placement."""
+    from igate.analysis.binding_eval import DISTANCES_FW, composite_plan
+    from igate.errors import UserError
+
+    hands = [1, 2] * 8  # 16 people, as on the shared photos
+    tune = composite_plan(hands, max_pairs=40, triples=20, seed=0)
+    val = composite_plan(hands, max_pairs=100, triples=20, seed=0, split=1)
+    pairs = lambda p: {c.people for c in p if len(c.people) == 2}  # noqa: E731
+    triples = lambda p: {frozenset(c.people) for c in p if len(c.people) == 3}  # noqa: E731
+    assert len(pairs(tune)) == 40 and len(pairs(val)) == 100 and not pairs(tune) & pairs(val)
+    assert len(triples(val)) == 20 and not triples(tune) & triples(val)  # (the tuning set drew one triple twice)
+    assert all(c.face_width_px is None and c.rise_fw is None for c in tune)  # split 0: one line, 100 px faces
+    sbs = [c for c in val if c.scenario == "side_by_side" and len(c.people) == 2]
+    assert sorted({round(c.distance_fw, 3) for c in sbs}) != sorted(DISTANCES_FW)
+    assert all(90 <= c.face_width_px <= 110 and abs(c.rise_fw[1]) <= 0.3 for c in sbs)
+    assert composite_plan(hands, max_pairs=40, triples=20, seed=0) == tune  # reproducible
+    with pytest.raises(UserError, match="inside the tuning set"):
+        composite_plan(hands, max_pairs=20, triples=0, seed=0, split=1)
+    with pytest.raises(UserError, match="ordered pairs"):
+        composite_plan(hands, max_pairs=100, triples=0, seed=0, split=2)

@@ -34,7 +34,8 @@ from igate.analysis.people_composites import Composite, Person, load_people, pla
 from igate.binding import FaceRef, HandRef, bind_hands, geometry_score
 from igate.perception.tracks import face_geometry
 
-__all__ = ["BIN_EDGES_FW", "HandOutcome", "bind_composite", "distance_bin", "run_binding_eval", "summarize"]
+__all__ = ["BIN_EDGES_FW", "CompositeSpec", "HandOutcome", "bind_composite", "build_composite", "composite_plan",
+           "distance_bin", "run_binding_eval", "summarize"]
 
 # Face-centre distance bins in face widths; "hand_on_face" is its own bin.
 BIN_EDGES_FW = (1.0, 2.0, 3.0, 4.5, 7.0)
@@ -186,22 +187,116 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
             "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous}
 
 
-def _composites(people: list[Person], *, max_pairs: int, triples: int, seed: int) -> list[Composite]:
+#: The tuning set's size (split 0 with the defaults): validation splits stay off its pairs and triples.
+TUNE_PAIRS, TUNE_TRIPLES = 40, 20
+#: ``split`` > 0 (a validation set): each distance is scaled by a factor drawn in this range, each
+#: person's face raised by up to this many face widths, and the common face width drawn in
+#: this range (px), so the set differs from the tuning set in placement as well as in pairs.
+VALIDATE_DISTANCE_JITTER = (0.9, 1.1)
+VALIDATE_RISE_FW = 0.3
+VALIDATE_FACE_WIDTH_PX = (90.0, 110.0)
+
+
+@dataclass(frozen=True)
+class CompositeSpec:
+    """One composite of a set, before its pixels: who, where (pure, cheap: :func:`composite_plan`)."""
+
+    people: tuple[int, ...]  # person indices, left to right (hand on face: the face's, then the hand's owner)
+    scenario: str  # "side_by_side" | "hand_on_face"
+    distance_fw: float = 0.0  # horizontal distance between neighbouring faces (side by side)
+    front: int = 1
+    face_width_px: float | None = None  # None: people_composites.FACE_WIDTH_PX
+    rise_fw: tuple[float, ...] | None = None
+    hand: int = 0
+
+
+def composite_plan(hands_per_person: Sequence[int], *, max_pairs: int, triples: int, seed: int,
+                   split: int = 0) -> list[CompositeSpec]:
+    """The composites of one set (``hands_per_person``: hands found on each person's photo).
+
+    ``split`` 0 is the tuning set (the one docs/binding.md's session 4-6 rules were chosen on):
+    the first ``max_pairs`` of the ordered pairs shuffled by ``seed``, at :data:`DISTANCES_FW`
+    on one line, faces 100 px, plus a hand on the other's face, and ``triples`` triples.
+    ``split`` k >= 1 is a disjoint set for validating a rule tuned on split 0: the pairs
+    ``[k * max_pairs, (k + 1) * max_pairs)`` of the same shuffle (none of the default split 0's
+    ``TUNE_PAIRS``, so ``max_pairs >= TUNE_PAIRS``), distances, heights and face size jittered
+    (``VALIDATE_*``), and triples whose set of people no triple of the default split 0 has.  The
+    people are the same photos: the sets share persons, never a composite.
+    """
+    from igate.errors import UserError  # noqa: PLC0415
+
+    n_people = len(hands_per_person)
     rng = np.random.default_rng(seed)
-    pairs = list(itertools.permutations(range(len(people)), 2))
+    pairs = list(itertools.permutations(range(n_people), 2))
     rng.shuffle(pairs)
-    out = []
-    for a, b in pairs[:max_pairs]:
+    idx = list(range(n_people))
+    out: list[CompositeSpec] = []
+    if split == 0:
+        for a, b in pairs[:max_pairs]:
+            for d in DISTANCES_FW:
+                out.append(CompositeSpec((a, b), "side_by_side", d, front=int(rng.integers(0, 2))))
+            for hand in range(hands_per_person[b]):
+                out.append(CompositeSpec((a, b), "hand_on_face", hand=hand))
+        for _ in range(triples):
+            sel = tuple(int(i) for i in rng.choice(idx, size=3, replace=False))
+            d = float(rng.choice([x for x in DISTANCES_FW if 1.5 <= x <= 4.5]))  # three people fit the canvas
+            out.append(CompositeSpec(sel, "side_by_side", d, front=int(rng.integers(0, 3))))
+        return out
+    lo, hi = split * max_pairs, (split + 1) * max_pairs
+    if hi > len(pairs):
+        raise UserError(f"--split {split} with --pairs {max_pairs}: expected (split + 1) * pairs <= {len(pairs)} "
+                        f"(the ordered pairs of {n_people} people)")
+    if lo < TUNE_PAIRS:
+        raise UserError(f"--split {split} with --pairs {max_pairs}: its pairs start at {lo}, inside the tuning set's "
+                        f"first {TUNE_PAIRS}; expected split * pairs >= {TUNE_PAIRS}")
+    tune = composite_plan(hands_per_person, max_pairs=TUNE_PAIRS, triples=TUNE_TRIPLES, seed=seed)
+    used = {frozenset(c.people) for c in tune if len(c.people) == 3}
+    rv = np.random.default_rng((seed, split))
+
+    def fw() -> float:
+        return float(rv.uniform(*VALIDATE_FACE_WIDTH_PX))
+
+    def rise() -> float:
+        return float(rv.uniform(-VALIDATE_RISE_FW, VALIDATE_RISE_FW))
+
+    for a, b in pairs[lo:hi]:
         for d in DISTANCES_FW:
-            out.append(place_side_by_side([people[a], people[b]], distance_fw=d, front=int(rng.integers(0, 2))))
-        for hand in range(len(people[b].wrists_px)):
-            out.append(place_hand_on_face([people[a], people[b]], hand=hand))
-    idx = list(range(len(people)))
-    for _ in range(triples):
-        sel = rng.choice(idx, size=3, replace=False)
-        d = float(rng.choice([x for x in DISTANCES_FW if 1.5 <= x <= 4.5]))  # three people fit the canvas
-        out.append(place_side_by_side([people[i] for i in sel], distance_fw=d, front=int(rng.integers(0, 3))))
+            dj = d * float(rv.uniform(*VALIDATE_DISTANCE_JITTER))
+            front = int(rv.integers(0, 2))
+            out.append(CompositeSpec((a, b), "side_by_side", dj, front=front, face_width_px=fw(), rise_fw=(0.0, rise())))
+        for hand in range(hands_per_person[b]):
+            out.append(CompositeSpec((a, b), "hand_on_face", hand=hand, face_width_px=fw()))
+    tries = 0
+    n = 0
+    while n < triples:
+        tries += 1
+        if tries > 1000:
+            raise UserError(f"--triples {triples}: expected at most as many triples as {n_people} people give "
+                            f"beyond the tuning set's")
+        sel = tuple(int(i) for i in rv.choice(idx, size=3, replace=False))
+        if frozenset(sel) in used:
+            continue
+        used.add(frozenset(sel))
+        d = float(rv.choice([x for x in DISTANCES_FW if 1.5 <= x <= 4.5])) * float(rv.uniform(*VALIDATE_DISTANCE_JITTER))
+        front = int(rv.integers(0, 3))
+        out.append(CompositeSpec(sel, "side_by_side", d, front=front, face_width_px=fw(), rise_fw=(0.0, rise(), rise())))
+        n += 1
     return out
+
+
+def build_composite(people: Sequence[Person], spec: CompositeSpec) -> Composite:
+    """The pixels of ``spec``."""
+    who = [people[i] for i in spec.people]
+    kw = {} if spec.face_width_px is None else {"face_width_px": spec.face_width_px}
+    if spec.scenario == "hand_on_face":
+        return place_hand_on_face(who, hand=spec.hand, **kw)
+    return place_side_by_side(who, distance_fw=spec.distance_fw, front=spec.front, rise_fw=spec.rise_fw, **kw)
+
+
+def _composites(people: list[Person], *, max_pairs: int, triples: int, seed: int, split: int = 0) -> list[Composite]:
+    """All composites of one set at once (memory: 2.7 MB each; the eval builds them one at a time)."""
+    plan = composite_plan([len(p.wrists_px) for p in people], max_pairs=max_pairs, triples=triples, seed=seed, split=split)
+    return [build_composite(people, c) for c in plan]
 
 
 def summarize(outcomes: Sequence[HandOutcome], *, min_count: int) -> list[dict[str, Any]]:
@@ -237,7 +332,7 @@ def summarize(outcomes: Sequence[HandOutcome], *, min_count: int) -> list[dict[s
 
 
 def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max_pairs: int = 40, triples: int = 20,
-                     min_count: int = 20, seed: int = 0, use_pose: bool = True) -> dict[str, Any]:
+                     min_count: int = 20, seed: int = 0, use_pose: bool = True, split: int = 0) -> dict[str, Any]:
     """The whole evaluation: composites, detection, binding, table (Markdown + JSON) and plot."""
     from igate.errors import UserError  # noqa: PLC0415
     from igate.perception._mp import solutions  # noqa: PLC0415
@@ -262,14 +357,18 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     if len(people) < 3:
         raise UserError(f"{', '.join(map(str, photo_dirs))}: expected photos of at least 3 people with a face and a hand; "
                         f"found {len(people)}")
-    comps = _composites(people, max_pairs=max_pairs, triples=triples, seed=seed)
+    plan = composite_plan([len(p.wrists_px) for p in people], max_pairs=max_pairs, triples=triples, seed=seed,
+                          split=split)
     outcomes: list[HandOutcome] = []
     timings: dict[str, list[float]] = {}
     n_pose = 0
     n_owner_ambiguous = 0
+    dists: list[float] = []
     with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, \
             PoseProbe() as pp, hidden_face_detector() as hfd:
-        for ci, comp in enumerate(comps):
+        for ci, spec in enumerate(plan):
+            comp = build_composite(people, spec)  # one at a time: 2.7 MB each, 1100+ in a validation set
+            dists.append(comp.distance_fw)
             r = bind_composite(comp, face_detector=fd, hand_detector=hd, pose_probe=pp if use_pose else None, cfg=cfg,
                                timings=timings, hidden_detector=hfd)
             n_pose += r["pose_calls"]
@@ -283,14 +382,14 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                                                 unambiguous_truth=h["unambiguous_truth"]))
     rows = summarize(outcomes, min_count=min_count)
     # Every bystander hand bound to an operator, named, so a failure can be looked at.
-    leaks = [{"composite": o.composite, "bin": o.bin, "operator": comps[o.composite].people[o.operator].name,
-              "owner": comps[o.composite].people[o.owner].name, "detail": o.detail,
-              "distance_fw": round(comps[o.composite].distance_fw, 2)} for o in outcomes if o.bystander_to_operator]
+    leaks = [{"composite": o.composite, "bin": o.bin, "operator": people[plan[o.composite].people[o.operator]].name,
+              "owner": people[plan[o.composite].people[o.owner]].name, "detail": o.detail,
+              "distance_fw": round(dists[o.composite], 2)} for o in outcomes if o.bystander_to_operator]
     def med(v: list[float]) -> float | None:
         return float(np.median(v)) if v else None
 
     summary = {
-        "people": len(people), "composites": len(comps), "hand_outcomes": len(outcomes), "min_count": min_count,
+        "people": len(people), "split": split, "seed": seed, "composites": len(plan), "hand_outcomes": len(outcomes), "min_count": min_count,
         "hands_owner_ambiguous": n_owner_ambiguous,
         "pose_calls": n_pose, "pose_enabled": bool(use_pose and cfg.binding.pose_enabled),
         "bind_ms_median": med(timings.get("bind_ms", [])), "bind_ms_p99": (float(np.percentile(timings["bind_ms"], 99))

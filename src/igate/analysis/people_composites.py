@@ -145,20 +145,29 @@ def _placement_for(person: Person, idx: int, *, face_width_px: float, face_centr
 
 
 def place_side_by_side(people: Sequence[Person], *, distance_fw: float, face_width_px: float = FACE_WIDTH_PX,
-                       canvas_wh: tuple[int, int] = CANVAS_WH, front: int = 1) -> Composite:
-    """Two or three people, faces on one line ``distance_fw`` face widths apart, same face width.
+                       canvas_wh: tuple[int, int] = CANVAS_WH, front: int = 1,
+                       rise_fw: Sequence[float] | None = None) -> Composite:
+    """Two or three people side by side, faces ``distance_fw`` face widths apart horizontally, same face width.
 
     ``front`` is the index of the person pasted last (nearest: occludes the others).
+    ``rise_fw``: per person, how far her face sits above the line (face widths; a taller person,
+    or one standing nearer the camera's height); None: all on one line.  The composite's
+    ``distance_fw`` is then the distance between the first two face centres.
     """
     W, H = canvas_wh
     n = len(people)
+    rise = [0.0] * n if rise_fw is None else [float(r) for r in rise_fw]
+    if len(rise) != n:
+        raise ValueError(f"rise_fw: expected {n} values, got {len(rise)}")
     span = (n - 1) * distance_fw * face_width_px
     x_first = W / 2 - span / 2
     cy = H * 0.3
-    pls = [_placement_for(p, i, face_width_px=face_width_px, face_centre_px=(x_first + i * distance_fw * face_width_px, cy))
+    pls = [_placement_for(p, i, face_width_px=face_width_px,
+                          face_centre_px=(x_first + i * distance_fw * face_width_px, cy - rise[i] * face_width_px))
            for i, p in enumerate(people)]
     order = [pl for i, pl in enumerate(pls) if i != front] + [pls[front]]
-    return compose(people, order, scenario="side_by_side", distance_fw=distance_fw, canvas_wh=canvas_wh)
+    d = math.hypot(distance_fw, rise[1] - rise[0]) if n > 1 else distance_fw
+    return compose(people, order, scenario="side_by_side", distance_fw=d, canvas_wh=canvas_wh)
 
 
 def place_hand_on_face(people: Sequence[Person], *, face_width_px: float = FACE_WIDTH_PX, hand: int = 0,

@@ -578,6 +578,9 @@ def eval_binding(
     min_count: Annotated[int, typer.Option(help="minimum hands per bin (bystander and operator) for a bin to count", min=1)] = 20,
     no_pose: Annotated[bool, typer.Option("--no-pose", help="geometry only (no MediaPipe Pose): the ablation")] = False,
     seed: Annotated[int, typer.Option(help="composite sampling seed")] = 0,
+    split: Annotated[int, typer.Option(help="0: the tuning set; k >= 1: a disjoint validation set (pairs k*PAIRS.."
+                                            "(k+1)*PAIRS of the same shuffle, placement jittered); tune on 0, validate on 1",
+                                       min=0)] = 0,
     config: ConfigOpt = None,
     set_: SetOpt = None,
 ) -> None:
@@ -589,5 +592,5 @@ def eval_binding(
 
     cfg = resolve(config, set_)
     run_binding_eval([Path(p) for p in photos], out_dir=Path(out), cfg=cfg, max_pairs=pairs, triples=triples,
-                     min_count=min_count, seed=seed, use_pose=not no_pose)
+                     min_count=min_count, seed=seed, use_pose=not no_pose, split=split)
     typer.echo(f"{out}/binding_eval.md")
