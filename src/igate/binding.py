@@ -212,8 +212,12 @@ class BindResult:
         return {b.hand_track_id: b.face_track_id for b in self.bindings if b.face_track_id is not None}
 
 
-def geometry_score(hand: HandRef, face: FaceRef, cfg: Any) -> float | None:
-    """The geometric score of ``face`` for ``hand`` (rule 1), or None when it is no candidate."""
+def geometry_score(hand: HandRef, face: FaceRef, cfg: Any, *, sided: bool = True, palm: bool = True) -> float | None:
+    """The geometric score of ``face`` for ``hand`` (rule 1), or None when it is no candidate.
+
+    ``sided=False`` / ``palm=False`` skip the side / same-depth test: who *could* own the hand
+    (a rival, an unseen face), where the tests would be evidence for one face, not against another.
+    """
     f = face.width_px
     if not f > 0:
         return None
@@ -224,9 +228,9 @@ def geometry_score(hand: HandRef, face: FaceRef, cfg: Any) -> float | None:
     if not r <= 1.0:
         return None
     ratio = hand.palm_px / f
-    if not cfg.palm_face_ratio_min <= ratio <= cfg.palm_face_ratio_max:
+    if palm and not cfg.palm_face_ratio_min <= ratio <= cfg.palm_face_ratio_max:
         return None
-    if hand.handedness_score >= cfg.min_handedness_score:
+    if sided and hand.handedness_score >= cfg.min_handedness_score:
         if hand.handedness == "Right" and dx < -cfg.cross_body_max_fw:
             return None
         if hand.handedness == "Left" and dx > cfg.cross_body_max_fw:
@@ -321,14 +325,27 @@ def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any)
     return "folded" if folded and fy < 0.0 and hand_dir[1] >= math.cos(math.radians(45.0)) else None
 
 
-def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any) -> bool:
-    """Did the close-up re-check find a face no track has, whose envelope holds the hand?"""
+def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any,
+                          candidate_width_px: float = 0.0) -> bool:
+    """Did the close-up re-check find a face no track has, whose envelope holds the hand?
+
+    With ``unseen_face_as_wide_as_candidate`` the found face's envelope is drawn at least as wide
+    as the candidate's (``candidate_width_px``) and without the same-depth test: a partly hidden
+    face's box is smaller than the face (0.71 of it on the validation composite that bound a hidden
+    person's hand, docs/binding.md), and a hand the person could own is a threat whatever its size.
+    """
+    wide = bool(getattr(cfg, "unseen_face_as_wide_as_candidate", False))
     for u in found:
         # The same face found twice lands within ~0.1 fw; 0.25 fw also catches two faces the
         # frame-wide pass merged into one box between them (seen at 0.8 fw apart).
         known = any(math.hypot(u.centre_px[0] - f.centre_px[0], u.centre_px[1] - f.centre_px[1]) <= 0.25 * f.width_px
                     for f in faces)
-        if not known and geometry_score(hand, u, cfg) is not None:
+        if known:
+            continue
+        if geometry_score(hand, u, cfg) is not None:
+            return True
+        if wide and geometry_score(hand, FaceRef(u.track_id, u.centre_px, max(u.width_px, candidate_width_px)), cfg,
+                                   palm=False) is not None:
             return True
     return False
 
@@ -340,6 +357,11 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     scored = [(fc, geometry_score(hand, fc, cfg)) for fc in faces]
     cands = sorted(((fc, s) for fc, s in scored if s is not None), key=lambda t: -t[1])
     cand_ids = tuple(fc.track_id for fc, _ in cands)
+    # Rivals: faces the side test alone keeps out of the candidates.  They can never be bound
+    # (the side test is evidence *for* a face), but they may own the hand, so body evidence must
+    # rule them out like any other candidate (``rivals_ignore_side``).
+    rivals = [fc for fc, s in scored if s is None and cfg.rivals_ignore_side
+              and geometry_score(hand, fc, cfg, sided=False) is not None]
 
     def unbound(detail: str) -> Binding:
         return Binding(hand.track_id, None, 0.0, 0.0, R_NOT_BOUND, detail, cand_ids)
@@ -352,7 +374,7 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
                 return Binding(hand.track_id, prev, s, s - nxt, R_BOUND, E_TEMPORAL, cand_ids)
     if not cands:
         return unbound(D_NO_FACE)
-    if len(cands) == 1 and not cfg.require_body_evidence:
+    if len(cands) == 1 and not rivals and not cfg.require_body_evidence:
         fc, s = cands[0]
         if s < cfg.min_margin:
             return unbound(D_LOW_MARGIN)
@@ -363,18 +385,23 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     # bystander whose face the detector missed next to the operator).
     missing_recheck = cfg.face_recheck_fw > 0 and (recheck is None or
                                                    not all(fc.track_id in recheck for fc, _ in cands))
-    if pose is None or not all(fc.track_id in pose for fc, _ in cands) or missing_recheck:
-        need.update(fc.track_id for fc, _ in cands)
+    posed = [fc for fc, _ in cands] + rivals
+    if pose is None or not all(fc.track_id in pose for fc in posed) or missing_recheck:
+        need.update(fc.track_id for fc in posed)
         if missing_recheck:
             need_recheck.update(fc.track_id for fc, _ in cands)
-        return unbound(D_AMBIGUOUS if len(cands) > 1 else D_NEEDS_BODY)
+        return unbound(D_AMBIGUOUS if len(cands) > 1 or rivals else D_NEEDS_BODY)
     if cfg.face_recheck_fw > 0:
-        found = [u for fc, _ in cands for u in recheck[fc.track_id]]
-        if _unseen_face_in_reach(hand, faces, found, cfg):
-            return unbound(D_UNSEEN_FACE)
+        for fc, _ in cands:
+            if _unseen_face_in_reach(hand, faces, recheck[fc.track_id], cfg, candidate_width_px=fc.width_px):
+                return unbound(D_UNSEEN_FACE)
     ev = sorted(((*_pose_evidence_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
                 key=lambda t: t[0])
     d0, _, best = ev[0]
+    # Everyone else who could own the hand: the other candidates and the rivals.
+    other_faces = [fc for _, _, fc in ev[1:]] + rivals
+    others = [blk for _, blk, _ in ev[1:]] + [_pose_evidence_fw(hand, fc, pose.get(fc.track_id), cfg)[1] for fc in rivals]
+    block_whole = cfg.rivals_block_on_whole_region and len(faces) > 1
     if not d0 <= cfg.pose_wrist_match_fw and len(cands) == 1 and len(faces) > 1 and cfg.pose_whole_region_single:
         # One candidate, but her cell was cut by another face's: Pose on her whole region
         # (other faces greyed, nothing else blanked) gets a second look (rule 3, *one candidate*).
@@ -382,16 +409,30 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
         if pose_whole is None or fc.track_id not in pose_whole:
             if need_whole is not None:
                 need_whole.add(fc.track_id)
+                if block_whole and (not others or min(others) >= cfg.pose_wrist_reject_fw):
+                    need_whole.update(o.track_id for o in other_faces)  # asked at once: one more round, not two
             return unbound(D_POSE_NO_MATCH)
         d0 = min(d0, _pose_evidence_fw(hand, fc, pose_whole[fc.track_id], cfg)[0])
     # Every other candidate must be accounted for away from the hand: its nearest pose
     # wrist on the hand's side beyond the reject radius (0 when its pose is unknown or that
     # wrist unseen in the frame: it could be hers).
-    others = [blk for _, blk, _ in ev[1:]]
     if not d0 <= cfg.pose_wrist_match_fw:
         return unbound(D_POSE_NO_MATCH)
     if others and min(others) < cfg.pose_wrist_reject_fw:
         return unbound(D_POSE_AMBIGUOUS)
+    if others and block_whole:
+        # Her cell cut away whatever of her arm reaches into a neighbour's cell, so her cell's pose
+        # cannot rule her out of a hand there: her whole-region pose must rule her out too
+        # (``rivals_block_on_whole_region``; the validation composites' two-candidate leaks).
+        missing = [o.track_id for o in other_faces if pose_whole is None or o.track_id not in pose_whole]
+        if missing:
+            if need_whole is not None:
+                need_whole.update(missing)
+            return unbound(D_POSE_AMBIGUOUS)
+        others = [min(blk, _pose_evidence_fw(hand, o, pose_whole[o.track_id], cfg)[1])
+                  for blk, o in zip(others, other_faces)]
+        if min(others) < cfg.pose_wrist_reject_fw:
+            return unbound(D_POSE_AMBIGUOUS)
     nxt = min(min(others), cfg.pose_wrist_reject_fw) if others else cfg.pose_wrist_reject_fw
     return Binding(hand.track_id, best.track_id, 1.0 - d0 / cfg.pose_wrist_match_fw, nxt - d0, R_BOUND, E_POSE,
                    cand_ids)

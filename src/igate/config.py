@@ -430,6 +430,20 @@ class BindingConfig:
     # operator hands bound 61/73/87% -> 71/86/90% in (1,2]/(2,3]/(3,4.5] fw, bystander hands bound
     # unchanged (0 besides composite 269, which the hidden-face re-check closes).
     pose_whole_region_single: bool = _f(True, bool, "a one-candidate hand its cell's pose did not bind gets a second Pose on the face's whole region (no cell split)")
+    # Session 6b (igate eval binding --split 1 --pairs 100: 1142 composites disjoint from the tuning
+    # set's 471): the session-6 rule bound 9 bystander hands there (0 on the tuning set).  Three
+    # of them were a neighbour whose arm crosses into the operator's cell: her cell's pose (the arm
+    # blanked) put her wrist >= 1.5 fw away and ruled her out, her whole-region pose put it on the
+    # hand (0.23-0.63 fw).  So a rival is ruled out only if her whole-region pose agrees.
+    rivals_block_on_whole_region: bool = _f(True, bool, "another candidate is ruled out only if her whole-region Pose (no cell split) also puts no wrist at the hand")
+    # One of the 9: the owner's face was kept out of the candidates by the side test alone (a
+    # 'Left' hand 1.3 fw right of its face).  The side test is evidence for a face, never against
+    # one: a face whose envelope holds the wrist without it is a rival that Pose must rule out.
+    rivals_ignore_side: bool = _f(False, bool, "a face whose reach envelope holds the wrist when the side test is skipped must be ruled out by Pose like a candidate")
+    # One of the 9: the re-check found the hidden owner's face but its box was 0.71 of the
+    # candidate's (partly hidden), so its envelope missed the hand.  Judge a found face at least as
+    # wide as the candidate (people side by side are at about the same depth), palm test off.
+    unseen_face_as_wide_as_candidate: bool = _f(True, bool, "a face the re-check finds is judged at least as wide as the candidate face, without the palm test")
     # Each person's pose sees only her own cell: pixels nearer (in face widths) to another face
     # are blanked before Pose runs.  Without it BlazePose put the bystander's head on the
     # operator's arm in the demo's side-by-side frames (her elbow 2.2 fw from the bystander's face).
