@@ -42,7 +42,10 @@ track (centre c, width f):
    candidate's pose wrist on the hand's side is at least ``pose_wrist_reject_fw`` (1.5) away
    (a candidate without a pose, with someone else's, or with that wrist unseen inside the
    frame counts as 0 fw away: unknown is not evidence against her; a wrist Pose places
-   outside the frame is accounted for: ``pose_outside_is_absent``).  A wrist Pose calls unseen
+   outside the frame is accounted for: ``pose_outside_is_absent``).  Her cell's pose cannot
+   see an arm of hers that reaches into a neighbour's cell, so she is ruled out only when her
+   pose on her whole region (other faces greyed, no cell split) puts no wrist there either
+   (``rivals_block_on_whole_region``; :attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
    (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
    0.3) may match; it never rules its person out.  *One candidate*: when her cell's pose does
    not bind the hand and other faces are in the frame, Pose runs again on her whole region (other
@@ -61,7 +64,9 @@ track (centre c, width f):
    of ``2 * face_recheck_fw`` (3.0) face widths around each candidate face (where a face is
    ~3x larger to the detector than in a 1280 px frame).  A face found there that matches
    no face track (more than 0.25 fw from every tracked face) and whose envelope holds the
-   hand unbinds it (``unseen_face_in_reach``).  The re-check also looks for a face her own
+   hand unbinds it (``unseen_face_in_reach``); the envelope is drawn at least as wide as the
+   candidate's, without the palm test (a partly hidden face's box is smaller than the face:
+   ``unseen_face_as_wide_as_candidate``).  The re-check also looks for a face her own
    face hides from the detector (right behind or beside it; composite 269 of igate eval
    binding, 0.8 fw apart, bound the hidden person's hand to her): every tracked face greyed
    out, MediaPipe's short-range model on two squares around the candidate

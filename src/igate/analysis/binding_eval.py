@@ -424,6 +424,8 @@ def render_markdown(s: dict[str, Any]) -> str:
     L = [
         "# Hand → person binding on composites of real photos",
         "",
+        f"Set: split {s.get('split', 0)} (seed {s.get('seed', 0)}; "
+        f"{'the tuning set' if not s.get('split') else 'a validation set disjoint from the tuning set'}).  "
         f"{s['people']} people, {s['composites']} composites, {s['hand_outcomes']} (hand, operator) outcomes; "
         f"Pose {'on' if s['pose_enabled'] else 'off'} ({s['pose_calls']} calls, median {pose_ms} ms); "
         f"binding median {bind_ms} ms per frame (excluding Pose).  Hands not scored because two people's "
