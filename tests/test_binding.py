@@ -324,3 +324,18 @@ def test_each_persons_pose_region_is_her_own_cell() -> None:
     mb = cell_mask((0, 0, 400, 200), b, [a, b])
     assert not (m & mb)[:, :].any() or (m & mb).sum() < 400  # cells meet only on the boundary
     assert (m | mb).all()
+
+
+def test_a_partly_hidden_face_the_recheck_finds_is_judged_as_wide_as_the_candidate() -> None:
+    """Validation composite 210 of ``igate eval binding --split 1 --pairs 100`` (real detections,
+    rounded): the hidden-face pass found the bystander's face at 0.71 of the operator's width, so its
+    envelope missed the bystander's hand and the operator's pose bound it.  Cost: < 1 ms."""
+    f = FaceRef(1, (675.6, 192.0), 96.6)
+    h = HandRef(2, (897.5, 446.0), 44.9, "Right", 0.99, direction=(0.19, 0.98))
+    found = [FaceRef(-1, (681.9, 188.8), 103.4), FaceRef(-101, (597.1, 210.2), 68.9)]
+    pose = {1: PoseEvidence(1, nose_px=(688.8, 194.9), wrists=((879.8, 429.4, 0.90), (755.3, 369.9, 0.98)),
+                            elbows=((802.6, 385.7), (649.5, 453.9)), frame_wh_px=(1280, 720))}
+    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: found}).of(2).detail == "unseen_face_in_reach"
+    old = replace(BC, unseen_face_as_wide_as_candidate=False)
+    assert bind_hands([h], [f], cfg=old, pose=pose, recheck={1: found}).of(2).face_track_id == 1  # the session-6 leak
+    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: found[:1]}).of(2).face_track_id == 1  # her own face only
