@@ -80,16 +80,17 @@ def test_two_envelopes_are_never_decided_by_geometry() -> None:
         assert r.of(5).detail == "ambiguous_geometry" and set(r.pose_needed) == {1, 2}
     # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b
     pose = {1: pose_at(a, (300, 400)), 2: pose_at(b, (522, 262))}
-    # ... once a's whole-region pose (no cell split) rules her out too (rivals_block_on_whole_region)
-    r = bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY)
+    assert bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
+    # rivals_block_on_whole_region (off by default, docs/binding.md session 6b): only once a's
+    # whole-region pose (no cell split) rules her out too
+    on = replace(BC, rivals_block_on_whole_region=True)
+    r = bind_hands([h], [a, b], cfg=on, pose=pose, recheck=NOBODY)
     assert r.of(5).detail == "pose_ambiguous" and r.pose_whole_needed == (1,)
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY,
+    assert bind_hands([h], [a, b], cfg=on, pose=pose, recheck=NOBODY,
                       pose_whole={1: pose_at(a, (300, 400))}).of(5).face_track_id == 2
     # her cell cut off her arm reaching to the hand; her whole region shows it: ambiguous
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY,
+    assert bind_hands([h], [a, b], cfg=on, pose=pose, recheck=NOBODY,
                       pose_whole={1: pose_at(a, (525, 265))}).of(5).detail == "pose_ambiguous"
-    assert bind_hands([h], [a, b], cfg=replace(BC, rivals_block_on_whole_region=False), pose=pose,
-                      recheck=NOBODY).of(5).face_track_id == 2
     # both wrists near the hand: ambiguous, no command
     pose2 = {1: pose_at(a, (530, 270)), 2: pose_at(b, (522, 262))}
     assert bind_hands([h], [a, b], cfg=CFG, pose=pose2, recheck=NOBODY).of(5).detail == "pose_ambiguous"
@@ -300,9 +301,7 @@ def test_wrists_outside_the_frame_rule_a_neighbour_out_but_unseen_ones_inside_do
     her = _pose(b, [(793, 1105, 0.23), (404, 616, 0.98)], [(776, 873), (151, 711)])
     # the bystander at rest: her wrists hang below the picture
     rest = _pose(a, [(300, 900, 0.2), (120, 950, 0.3)], [(330, 700), (100, 720)])
-    assert bind_hands([h], [a, b], cfg=CFG, pose={1: rest, 2: her}, recheck={1: [], 2: []}).pose_whole_needed == (1,)
-    assert bind_hands([h], [a, b], cfg=CFG, pose={1: rest, 2: her}, recheck={1: [], 2: []},
-                      pose_whole={1: rest}).of(5).face_track_id == 2
+    assert bind_hands([h], [a, b], cfg=CFG, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).face_track_id == 2
     old = replace(BC, pose_outside_is_absent=False)
     assert bind_hands([h], [a, b], cfg=old, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
     # her wrist on the hand's side unseen INSIDE the frame: it could be the hand

@@ -43,9 +43,10 @@ track (centre c, width f):
    (a candidate without a pose, with someone else's, or with that wrist unseen inside the
    frame counts as 0 fw away: unknown is not evidence against her; a wrist Pose places
    outside the frame is accounted for: ``pose_outside_is_absent``).  Her cell's pose cannot
-   see an arm of hers that reaches into a neighbour's cell, so she is ruled out only when her
-   pose on her whole region (other faces greyed, no cell split) puts no wrist there either
-   (``rivals_block_on_whole_region``; :attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
+   see an arm of hers that reaches into a neighbour's cell; ``rivals_block_on_whole_region``
+   (off: it refused the demo's operator beside the bystander, config.binding says why) rules her
+   out only when her pose on her whole region (other faces greyed, no cell split) puts no wrist
+   there either (:attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
    (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
    0.3) may match; it never rules its person out.  *One candidate*: when her cell's pose does
    not bind the hand and other faces are in the frame, Pose runs again on her whole region (other

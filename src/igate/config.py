@@ -434,20 +434,22 @@ class BindingConfig:
     # set's 471): the session-6 rule bound 9 bystander hands there (0 on the tuning set).  Three
     # of them were a neighbour whose arm crosses into the operator's cell: her cell's pose (the arm
     # blanked) put her wrist >= 1.5 fw away and ruled her out, her whole-region pose put it on the
-    # hand (0.23-0.63 fw).  So a rival is ruled out only if her whole-region pose agrees:
+    # hand (0.23-0.63 fw).  Ruling a rival out only if her whole-region pose agrees closes them:
     # bystander hands bound 0/9/4 -> 0/6/3 on sets A/B/C (docs/binding.md, session 6b; C = --split
-    # 1 --pairs 50, looked at only after the choice); unambiguous operator hands unchanged on A.
-    rivals_block_on_whole_region: bool = _f(True, bool, "another candidate is ruled out only if her whole-region Pose (no cell split) also puts no wrist at the hand")
+    # 1 --pairs 50, looked at only after the choice).  Off: on the demo's side-by-side frames (faces
+    # 1.1 fw apart) both people's whole-region poses put a wrist on the operator's hand (0.17 and
+    # 0.10 fw), so the operator beside the bystander was never obeyed (igate demo: 25/27 + 8/9 claims).
+    rivals_block_on_whole_region: bool = _f(False, bool, "another candidate is ruled out only if her whole-region Pose (no cell split) also puts no wrist at the hand")
     # One of the 9: the owner's face was kept out of the candidates by the side test alone (a
     # 'Left' hand 1.3 fw right of its face).  Making every face whose envelope holds the wrist
-    # without the side test a rival Pose must rule out closes it (B 5 -> 4, C 3 -> 3) but drops
+    # without the side test a rival Pose must rule out closes it (with both rules: B 5 -> 4, C 3) but drops
     # unambiguous operator hands bound on A to 48/51/70% in (1,2]/(2,3]/(3,4.5] fw: off.
     rivals_ignore_side: bool = _f(False, bool, "a face whose reach envelope holds the wrist when the side test is skipped must be ruled out by Pose like a candidate")
     # One of the 9: the re-check found the hidden owner's face but its box was 0.71 of the
     # candidate's (partly hidden), so its envelope missed the hand.  Judge a found face at least as
     # wide as the candidate (people side by side are at about the same depth), palm test off.
-    # With the rule above: 0/6/3 -> 0/5/3 bystander hands bound on A/B/C; costs 1 unambiguous
-    # operator hand on A (<= 1 fw, 14.3 -> 11.4%).
+    # Bystander hands bound on A/B/C 0/9/4 -> 0/8/4 (0/6/3 -> 0/5/3 with the rule above); costs 1
+    # unambiguous operator hand on A (<= 1 fw, 14.3 -> 11.4%).
     unseen_face_as_wide_as_candidate: bool = _f(True, bool, "a face the re-check finds is judged at least as wide as the candidate face, without the palm test")
     # Each person's pose sees only her own cell: pixels nearer (in face widths) to another face
     # are blanked before Pose runs.  Without it BlazePose put the bystander's head on the
