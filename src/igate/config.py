@@ -88,6 +88,20 @@ class PerceptionConfig:
     # Legacy Hands keeps only the previous ROI (no timestamps, no smoothing): after a gap
     # longer than this the graph is reset and re-detects (0.5 s ~ 7 hand calls at 15 Hz).
     hand_retrack_gap_s: float = _f(0.5, float, "reset MediaPipe Hands tracking after a frame gap longer than this", lo=0.0, lo_open=True)
+    # Issue 16: "igate" = igate/perception/hand_graph.py, MediaPipe's own subgraphs with palm
+    # detection gated (below) and one landmark branch per hand run concurrently on the graph's
+    # 2 executor threads; outputs equal "stock" (mp.solutions.hands) when the gate is 1 call.
+    # bench/results/issue16-hands-20261218.md measures both side by side.
+    hand_graph: str = _f("igate", str, "MediaPipe hand-tracking graph", choices=("igate", "stock"))
+    # While >= 1 hand is tracked but fewer than max_num_hands, stock MediaPipe re-runs palm
+    # detection (looking for one more hand) on every call: with the operator alone and 2 hands
+    # allowed that is ~2.3x the cost of one hand.  Here it runs on every Nth call, or once T s of
+    # frame time (t_rx) have passed since it last ran, whichever comes first; with no hand tracked
+    # it runs on every call, as stock.  The price is seeing a second hand late, by at most 5 calls
+    # = 0.33 s at the deployed 15 Hz hand rate (0.3 s at lower rates), and that fails closed: an
+    # unseen hand issues nothing, and the tracked hand's binding rests on faces, not other hands.
+    hand_palm_redetect_every_calls: int = _f(5, int, "igate hand graph: with some but fewer than max_num_hands tracked, palm detection every Nth call (1 = stock)", lo=1, hi=1000)
+    hand_palm_redetect_after_s: float = _f(0.3, float, "igate hand graph: ... or once this much frame time has passed since it last ran", lo=0.0)
     # Issue 17: face detections on hands are not embedded (igate.perception.face_filter, which
     # documents the data these were chosen on).  0.2 s = 3 frames at 15 Hz hands: the latest
     # hand is one frame older than the face frame (hands and faces run on alternate frames).

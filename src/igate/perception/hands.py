@@ -27,9 +27,14 @@ Several hands
 ``max_num_hands`` (1..4, ``perception.max_num_hands``) bounds the readings per frame;
 each is a typed :class:`HandReading`, tied to nobody: hand tracks
 (:mod:`igate.perception.tracks`) and binding (:mod:`igate.binding`) decide whose it is.
-Cost: the graph re-runs palm detection on every call while it tracks fewer hands than
-``max_num_hands``, so with one hand in view 2 costs about twice 1; ``python -m
-bench.binding`` measures 1, 2 and 4 interleaved on real frames with one and two hands in view.
+Cost: the stock graph re-runs palm detection on every call while it tracks fewer hands than
+``max_num_hands``, so with one hand in view 2 costs about twice 1, and it runs the landmark
+model once per hand, sequentially.  ``perception.hand_graph = "igate"`` (the default) runs
+:mod:`igate.perception.hand_graph` instead: the same MediaPipe subgraphs, palm detection gated
+by :class:`PalmGate` (``perception.hand_palm_redetect_every_calls`` / ``_after_s``) and one
+landmark branch per hand, run concurrently; with the gate at 1 call its output equals the
+stock graph's.  ``python -m bench.binding`` measures both, interleaved on real frames with one
+and two hands in view.
 
 Handedness is MediaPipe's label on the un-mirrored camera image (MediaPipe assumes a
 mirrored selfie view, so the label is the anatomical opposite; it is used only as a
@@ -47,7 +52,50 @@ from igate.config import PerceptionConfig
 from igate.perception._mp import PerceptionError, frame_rgb, solutions
 from igate.perception.types import Frame, HandReading
 
-__all__ = ["HandDetector", "PerceptionError", "hand_reading_from_landmarks"]
+__all__ = ["HandDetector", "PalmGate", "PerceptionError", "hand_reading_from_landmarks"]
+
+GRAPHS = ("igate", "stock")
+
+
+class PalmGate:
+    """When the igate graph runs palm detection (pure; frame time ``t_rx``, no clock).
+
+    No hand tracked on the previous call: every call (stock).  ``max_num_hands`` tracked: never
+    (stock).  Some but fewer: on every ``every_calls``-th call since it last ran, or once
+    ``after_s`` of frame time has passed since then, whichever comes first (stock: every call,
+    i.e. ``every_calls = 1``).  ``static`` (unrelated photos): every call.
+    """
+
+    def __init__(self, *, max_num_hands: int, every_calls: int, after_s: float, static: bool = False) -> None:
+        if int(every_calls) < 1:
+            raise PerceptionError(f"palm re-detection every_calls: expected >= 1, got {every_calls!r}")
+        if not after_s >= 0:
+            raise PerceptionError(f"palm re-detection after_s: expected >= 0 s, got {after_s!r}")
+        self.max_num_hands, self.every_calls, self.after_s = int(max_num_hands), int(every_calls), float(after_s)
+        self.static = bool(static)
+        self.calls = self.palm_runs = 0
+        self.reset()
+
+    def reset(self) -> None:
+        self.n_tracked = 0
+        self._calls_since = 0
+        self._t_last: float | None = None
+
+    def decide(self, t_rx: float) -> bool:
+        if self.static or self.n_tracked == 0 or self._t_last is None:
+            return True
+        if self.n_tracked >= self.max_num_hands:
+            return False
+        return self._calls_since + 1 >= self.every_calls or t_rx - self._t_last >= self.after_s
+
+    def update(self, *, ran: bool, n_tracked: int, t_rx: float) -> None:
+        self.calls += 1
+        if ran:
+            self.palm_runs += 1
+            self._calls_since, self._t_last = 0, float(t_rx)
+        else:
+            self._calls_since += 1
+        self.n_tracked = int(n_tracked)
 
 
 def hand_reading_from_landmarks(
@@ -81,6 +129,9 @@ class HandDetector:
         min_tracking_confidence: float = 0.5,
         static_image_mode: bool = False,
         retrack_gap_s: float = 0.5,
+        graph: str = "igate",
+        palm_redetect_every_calls: int = 5,
+        palm_redetect_after_s: float = 0.3,
     ) -> None:
         if model_complexity not in (0, 1):
             raise PerceptionError(f"model_complexity: expected 0 or 1, got {model_complexity!r}")
@@ -91,13 +142,28 @@ class HandDetector:
         self.max_num_hands = int(max_num_hands)
         self.static_image_mode = bool(static_image_mode)
         self.retrack_gap_s = float(retrack_gap_s)
-        self._hands: Any = solutions().hands.Hands(
-            static_image_mode=self.static_image_mode,
-            max_num_hands=self.max_num_hands,
-            model_complexity=int(model_complexity),
-            min_detection_confidence=float(min_detection_confidence),
-            min_tracking_confidence=float(min_tracking_confidence),
-        )
+        if graph not in GRAPHS:
+            raise PerceptionError(f"hand graph: expected one of {', '.join(GRAPHS)}, got {graph!r}")
+        self.graph = graph
+        self.palm_gate: PalmGate | None = None
+        if graph == "stock":
+            self._hands: Any = solutions().hands.Hands(
+                static_image_mode=self.static_image_mode,
+                max_num_hands=self.max_num_hands,
+                model_complexity=int(model_complexity),
+                min_detection_confidence=float(min_detection_confidence),
+                min_tracking_confidence=float(min_tracking_confidence),
+            )
+        else:
+            from igate.perception.hand_graph import HandTrackingGraph  # noqa: PLC0415
+
+            self.palm_gate = PalmGate(max_num_hands=self.max_num_hands, every_calls=palm_redetect_every_calls,
+                                      after_s=palm_redetect_after_s, static=self.static_image_mode)
+            self._hands = HandTrackingGraph(
+                max_num_hands=self.max_num_hands, model_complexity=int(model_complexity),
+                min_detection_confidence=float(min_detection_confidence),
+                min_tracking_confidence=float(min_tracking_confidence), static_image_mode=self.static_image_mode,
+            )
         self._lock = threading.Lock()
         self._last_t_rx: float | None = None
         self.resets = 0
@@ -111,6 +177,9 @@ class HandDetector:
             min_detection_confidence=cfg.min_hand_detection_confidence,
             min_tracking_confidence=cfg.min_hand_tracking_confidence,
             retrack_gap_s=cfg.hand_retrack_gap_s,
+            graph=cfg.hand_graph,
+            palm_redetect_every_calls=cfg.hand_palm_redetect_every_calls,
+            palm_redetect_after_s=cfg.hand_palm_redetect_after_s,
         )
 
     def reset(self) -> None:
@@ -122,6 +191,8 @@ class HandDetector:
         if self._hands is None:
             raise PerceptionError("HandDetector is closed")
         self._hands.reset()
+        if self.palm_gate is not None:
+            self.palm_gate.reset()
         self._last_t_rx = None
         self.resets += 1
 
@@ -134,7 +205,12 @@ class HandDetector:
                 gap_s = frame.t_rx - self._last_t_rx
                 if gap_s > self.retrack_gap_s or gap_s < 0:
                     self._reset_locked()
-            result = self._hands.process(rgb)
+            if self.palm_gate is None:
+                result = self._hands.process(rgb)
+            else:
+                palm = self.palm_gate.decide(frame.t_rx)
+                result = self._hands.process(rgb, palm_detection=palm)
+                self.palm_gate.update(ran=palm, n_tracked=len(result.multi_hand_landmarks or []), t_rx=frame.t_rx)
             self._last_t_rx = frame.t_rx
         return self._readings(result, frame)
 
