@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from shared_testdata import MEDIAPIPE_WARNINGS, small_video_frames
 
 from igate.config import PerceptionConfig
 from igate.perception.hands import HandDetector, PalmGate, PerceptionError
 from igate.perception.types import Frame
-from shared_testdata import MEDIAPIPE_WARNINGS, small_video_frames
 
 pytestmark = MEDIAPIPE_WARNINGS
 
