@@ -1,17 +1,22 @@
 """Issue 16 costs, side by side in one run (not a test).
 
-* **Hands, max_num_hands 1 / 2 / 4**: MediaPipe Hands (tracking mode, as deployed) on real
-  frames, the three detectors interleaved frame by frame (rotating order) so load drifts hit
-  all alike.  Two sequences: the shared test video (one hand in view) and "two hands in
-  view" (each video frame beside its mirror image on one canvas).  With one hand in view and
-  max_num_hands >= 2, palm detection re-runs every frame (fewer hands tracked than allowed).
+* **Hands, max_num_hands 1 / 2 / 4, stock graph vs igate graph** (``perception.hand_graph``):
+  MediaPipe Hands (tracking mode, as deployed) on real frames, the six detectors and the
+  hand-model floor (``HandLandmarkCpu`` alone on an ROI: :class:`LandmarkFloor`) interleaved
+  frame by frame (rotating order) so load drifts hit all alike.  Two sequences: the shared
+  test video (one hand in view) and "two hands in view" (each video frame beside its mirror
+  image on one canvas).  With one hand in view and max_num_hands >= 2 the stock graph re-runs
+  palm detection every frame (fewer hands tracked than allowed); the igate graph gates it
+  (``perception.hand_palm_redetect_*``) and runs one landmark branch per hand concurrently.
+  Decode floor: PyAV on the emulator's 960x720 H.264 stream.  ``hands_targets``: issue 16's
+  two-hands-over-one ratio and the excess over the hand-model floor, per graph.
 * **Tracking + binding per frame** (pure, target <= 0.5 ms excluding Pose): face and hand
   ``Tracker.update`` plus ``bind_hands`` on real detections of composites of two real people,
   on the geometry path (a new hand: Pose needed) and the temporal path (a bound hand).
 * **Pose per region** (MediaPipe Pose full, static mode) and the close-up face re-check per
   region on the same composites: paid only for hand tracks not yet bound (igate.binding rule 3).
 
-    python -m bench.binding [--quick] [--json-out PATH]
+    python -m bench.binding [--quick] [--hands-only] [--json-out PATH]
 """
 
 from __future__ import annotations
@@ -47,32 +52,196 @@ def video_frames(n: int, *, two_hands: bool):
     return out
 
 
-def bench_hands(frames, passes: int) -> dict:
-    from igate.perception.hands import HandDetector
+GRAPHS = ("stock", "igate")
 
-    dets = {k: HandDetector(max_num_hands=k) for k in (1, 2, 4)}
-    ms: dict[int, list[float]] = {k: [] for k in dets}
-    found: dict[int, list[int]] = {k: [] for k in dets}
-    order = [1, 2, 4]
+
+def _tasks() -> set[str]:
+    return set(os.listdir("/proc/self/task"))
+
+
+def _sched(tids: list[str]) -> np.ndarray:
+    """[(CPU ns, run-queue wait ns)] per thread (/proc/self/task/*/schedstat).  A graph's worker
+    threads' CPU shows how its work spread over cores; the wait is time runnable but not running
+    (other processes on the cores), which no graph change can remove."""
+    out = []
+    for tid in tids:
+        try:
+            a = open(f"/proc/self/task/{tid}/schedstat").read().split()
+            out.append((int(a[0]), int(a[1])))
+        except OSError:
+            out.append((0, 0))
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2)
+
+
+class LandmarkFloor:
+    """The hand-model floor: MediaPipe's ``HandLandmarkCpu`` subgraph alone (224x224 crop, model,
+    tensors to landmarks) on a given ROI, no palm detection, no association, no loop."""
+
+    GRAPH = """
+input_stream: "image"
+input_stream: "roi"
+input_side_packet: "model_complexity"
+output_stream: "hand_landmarks"
+node {
+  calculator: "HandLandmarkCpu"
+  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
+  input_stream: "IMAGE:image"
+  input_stream: "ROI:roi"
+  output_stream: "LANDMARKS:hand_landmarks"
+}
+"""
+
+    def __init__(self) -> None:
+        from igate.perception.hand_graph import _solution_base
+
+        self._sb = _solution_base()(graph_config=self.GRAPH, side_inputs={"model_complexity": 1},
+                                    outputs=["hand_landmarks"])
+
+    @staticmethod
+    def roi(landmarks_norm: np.ndarray, wh: tuple[int, int]):
+        """A square ROI twice the landmarks' extent (the model's cost does not depend on it)."""
+        from mediapipe.framework.formats import rect_pb2
+
+        w, h = wh
+        x0, y0 = landmarks_norm[:, 0].min(), landmarks_norm[:, 1].min()
+        x1, y1 = landmarks_norm[:, 0].max(), landmarks_norm[:, 1].max()
+        side_px = 2.0 * max((x1 - x0) * w, (y1 - y0) * h)
+        return rect_pb2.NormalizedRect(x_center=float(x0 + x1) / 2, y_center=float(y0 + y1) / 2,
+                                       width=side_px / w, height=side_px / h, rotation=0.0)
+
+    def process(self, rgb: np.ndarray, roi) -> None:
+        self._sb.process({"image": rgb, "roi": roi})
+
+    def close(self) -> None:
+        self._sb.close()
+
+
+def bench_hands(frames, passes: int, *, ks=(1, 2, 4), want: int) -> dict:
+    """Stock vs igate graph at each max_num_hands, plus the landmark-model floor, interleaved
+    frame by frame in rotating order.  ``want``: hands in view (medians also over the frames
+    where a detector found exactly that many)."""
+    from igate.perception.hands import HandDetector
+    from igate.perception.color import bgr_to_rgb
+
+    keys = [(g, k) for k in ks for g in GRAPHS] + [("floor", 1)]
+    dets, tids = {}, {}
+    for g, k in keys:  # each graph's executor threads: those that appear when it is built
+        before = _tasks()
+        if g == "floor":
+            floor = LandmarkFloor()
+        else:
+            dets[(g, k)] = HandDetector(max_num_hands=k, graph=g)
+        tids[(g, k)] = sorted(_tasks() - before)
+    ms: dict = {key: [] for key in keys}
+    cpu_ms: dict = {key: [] for key in keys}  # worker threads' CPU per call, summed
+    crit_ms: dict = {key: [] for key in keys}  # the busiest worker thread's CPU per call
+    wait_ms: dict = {key: [] for key in keys}  # worker threads' run-queue wait per call, summed
+    found: dict = {key: [] for key in keys if key[0] != "floor"}
+    def _record(key, d: np.ndarray) -> None:
+        cpu_ms[key].append(float(d[:, 0].sum()) / 1e6)
+        crit_ms[key].append(float(d[:, 0].max()) / 1e6 if len(d) else 0.0)
+        wait_ms[key].append(float(d[:, 1].sum()) / 1e6)
+
+    warm = frames[0]
+    for d in dets.values():  # the first call of a graph costs ~300 ms
+        d.detect(warm)
+        d.reset()
     t_off = 0.0
+    last_lms: list[np.ndarray] = []
     for p in range(passes):
         for i, f in enumerate(frames):
             fr = type(f)(seq=f.seq, image_bgr=f.image_bgr, t_rx=f.t_rx + t_off, t_decoded=f.t_rx + t_off, decode_ms=0.0)
-            for k in order[i % 3:] + order[: i % 3]:
+            r = i % len(keys)
+            for key in keys[r:] + keys[:r]:
+                if key[0] == "floor":
+                    if last_lms:
+                        rgb = bgr_to_rgb(fr.image_bgr)
+                        roi = LandmarkFloor.roi(last_lms[0], (fr.width_px, fr.height_px))
+                        s0 = _sched(tids[key])
+                        t0 = time.perf_counter()
+                        floor.process(rgb, roi)
+                        ms[key].append((time.perf_counter() - t0) * 1e3)
+                        _record(key, _sched(tids[key]) - s0)
+                    continue
+                s0 = _sched(tids[key])
                 t0 = time.perf_counter()
-                n = len(dets[k].detect(fr))
-                ms[k].append((time.perf_counter() - t0) * 1e3)
-                found[k].append(n)
+                hs = dets[key].detect(fr)
+                ms[key].append((time.perf_counter() - t0) * 1e3)
+                _record(key, _sched(tids[key]) - s0)
+                found[key].append(len(hs))
+                if key == ("stock", 1):
+                    last_lms = [h.landmarks_norm for h in hs]
         t_off += frames[-1].t_rx + 1.0
-    for d in dets.values():
+    def sched(key, sel=None) -> dict:
+        if not cpu_ms[key]:
+            return {}
+        c, m, w = (np.asarray(x[key]) for x in (cpu_ms, crit_ms, wait_ms))
+        if sel is not None:
+            c, m, w = c[sel], m[sel], w[sel]
+        if not c.size:
+            return {}
+        return {"threads": len(tids[key]), "cpu_median_ms": round(float(np.median(c)), 3),
+                "busiest_thread_cpu_median_ms": round(float(np.median(m)), 3),
+                "runqueue_wait_median_ms": round(float(np.median(w)), 3)}
+
+    out: dict = {"frames": len(frames) * passes, "hands_in_view": want,
+                 "floor_hand_model": {**stats_ms(ms[("floor", 1)]), **sched(("floor", 1))}}
+    for g, k in keys:
+        if g == "floor":
+            continue
+        d = dets[(g, k)]
+        n = np.asarray(found[(g, k)])
+        v = np.asarray(ms[(g, k)])
+        ent = {**stats_ms(v), "mean_hands_found": round(float(n.mean()), 2),
+               f"sched_when_{want}_found": sched((g, k), n == want),
+               f"median_ms_when_{want}_found": round(float(np.median(v[n == want])), 3) if (n == want).any() else None,
+               f"frac_{want}_found": round(float(np.mean(n == want)), 3)}
+        if d.palm_gate is not None:
+            ent["palm_detection_frac"] = round(d.palm_gate.palm_runs / max(1, d.palm_gate.calls), 3)
+        out[f"{g}_max_{k}"] = ent
         d.close()
-    med = {k: float(np.median(v)) for k, v in ms.items()}
-    return {
-        "frames": len(frames) * passes,
-        **{f"max_{k}": {**stats_ms(ms[k]), "mean_hands_found": round(float(np.mean(found[k])), 2)} for k in ms},
-        "ratio_median_2_over_1": round(med[2] / med[1], 3),
-        "ratio_median_4_over_1": round(med[4] / med[1], 3),
-    }
+    floor.close()
+    med = {key: float(np.median(ms[key])) for key in keys if ms[key]}
+    for g in GRAPHS:
+        for k in ks[1:]:
+            out[f"ratio_{g}_median_{k}_over_1"] = round(med[(g, k)] / med[(g, 1)], 3)
+    for k in ks:
+        out[f"ratio_igate_over_stock_max_{k}"] = round(med[("igate", k)] / med[("stock", k)], 3)
+    return out
+
+
+def decode_floor(n: int) -> dict:
+    """PyAV decode + BGR conversion of the emulator's 960x720 H.264 stream (bench._frames)."""
+    from bench._frames import make_frames
+
+    return stats_ms(make_frames(n).decode_ms[5:])
+
+
+def hands_targets(one: dict, two: dict, decode: dict, *, k: int = 2) -> dict:
+    """The issue's figures for the hand stage at max_num_hands = k, per graph.
+
+    ratio: median with two hands in view (frames where two were found) over the median with one in
+    view (frames where one was found), measured in the same run; stage_vs_floor: the two-hand
+    median minus the hand-model floor (the camera-to-command target allows model + decode + 3 ms,
+    so the hand stage's excess over the floor must stay under 3 ms minus the rest of the loop)."""
+    floor = two["floor_hand_model"].get("median_ms")
+    out: dict = {"max_num_hands": k, "floor_hand_model_median_ms": floor, "decode_median_ms": decode.get("median_ms")}
+    for g in GRAPHS:
+        m1 = one[f"{g}_max_{k}"].get("median_ms_when_1_found")
+        m2 = two[f"{g}_max_{k}"].get("median_ms_when_2_found")
+        sc = two[f"{g}_max_{k}"].get("sched_when_2_found") or {}
+        ent = {"median_one_in_view_ms": m1, "median_two_in_view_ms": m2,
+               "two_in_view_worker_cpu_ms": sc.get("cpu_median_ms"),
+               "two_in_view_busiest_thread_cpu_ms": sc.get("busiest_thread_cpu_median_ms"),
+               "two_in_view_runqueue_wait_ms": sc.get("runqueue_wait_median_ms")}
+        if m1 and m2:
+            ent["ratio_two_over_one"] = round(m2 / m1, 3)
+            ent["ratio_le_1.15"] = bool(m2 / m1 <= 1.15)
+        if m2 and floor:
+            ent["two_in_view_minus_floor_ms"] = round(m2 - floor, 3)
+            ent["two_in_view_le_floor_plus_3ms"] = bool(m2 <= floor + 3.0)
+        out[g] = ent
+    return out
 
 
 def composites(n: int):
@@ -161,20 +330,36 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m bench.binding")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json-out", default=None)
+    ap.add_argument("--hands-only", action="store_true", help="the MediaPipe Hands part only (issue 16 hand targets)")
     args = ap.parse_args(argv)
     n_frames, passes, n_comp, repeats = (60, 1, 6, 200) if args.quick else (160, 2, 20, 1000)
     host = host_info()
     load0 = open("/proc/loadavg").read().split()[:3]
     res = {"host": host, "loadavg_before": load0}
-    res["hands_one_in_view"] = bench_hands(video_frames(n_frames, two_hands=False), passes)
-    res["hands_two_in_view"] = bench_hands(video_frames(n_frames, two_hands=True), passes)
-    res["binding"] = bench_binding_and_pose(composites(n_comp), repeats)
+    res["decode_floor"] = decode_floor(40 if args.quick else 90)
+    res["hands_one_in_view"] = bench_hands(video_frames(n_frames, two_hands=False), passes, want=1)
+    res["hands_two_in_view"] = bench_hands(video_frames(n_frames, two_hands=True), passes, want=2)
+    res["hands_targets"] = hands_targets(res["hands_one_in_view"], res["hands_two_in_view"], res["decode_floor"])
+    res["loadavg_after_hands"] = open("/proc/loadavg").read().split()[:3]
+    if not args.hands_only:
+        res["binding"] = bench_binding_and_pose(composites(n_comp), repeats)
     res["loadavg_after"] = open("/proc/loadavg").read().split()[:3]
+    print(f"cpu {host['cpu']} x{host['cpus']}; decode floor median {res['decode_floor'].get('median_ms')} ms")
     for name in ("hands_one_in_view", "hands_two_in_view"):
         h = res[name]
-        print(f"{name}: median ms max1 {h['max_1']['median_ms']} / max2 {h['max_2']['median_ms']} / max4 "
-              f"{h['max_4']['median_ms']}  (2/1 {h['ratio_median_2_over_1']}x, 4/1 {h['ratio_median_4_over_1']}x); "
-              f"hands found {h['max_1']['mean_hands_found']}/{h['max_2']['mean_hands_found']}/{h['max_4']['mean_hands_found']}")
+        w = h["hands_in_view"]
+        print(f"{name}: hand-model floor {h['floor_hand_model'].get('median_ms')} ms; median ms (when {w} found)")
+        for g in GRAPHS:
+            cells = [f"max{k} {h[f'{g}_max_{k}']['median_ms']} ({h[f'{g}_max_{k}'][f'median_ms_when_{w}_found']}; "
+                     f"found {h[f'{g}_max_{k}']['mean_hands_found']})" for k in (1, 2, 4)]
+            print(f"  {g}: " + ", ".join(cells) + f"; 2/1 {h[f'ratio_{g}_median_2_over_1']}x")
+    for g in GRAPHS:
+        print(f"targets {g} (max 2): {res['hands_targets'][g]}")
+    if args.hands_only:
+        print(f"load average before {load0}, after {res['loadavg_after']}")
+        if args.json_out:
+            write_json(Path(args.json_out), res)
+        return 0
     b = res["binding"]
     print(f"binding: geometry median {b['bind_geometry']['median_ms']} ms, temporal {b['bind_temporal']['median_ms']} ms, "
           f"track update {b['track_update_faces_and_hands']['median_ms']} ms; pose per region "
