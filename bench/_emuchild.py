@@ -5,11 +5,12 @@ fan-out, writes ``<log_dir>/ready`` once serving, and reads scene commands from 
 until EOF (which stops it):
 
 * ``faces N`` -- replace the scene's boards by the operator plus N-1 bystanders;
-* ``hand on`` / ``hand off`` -- the pointing hand (UP and DOWN alternate per appearance).
+* ``hand on`` / ``hand off`` -- the pointing hand (UP and DOWN alternate per appearance);
+* ``hand2 on`` / ``hand2 off`` -- the second hand (scene spec ``"hand2": true``; shown from the start).
 
 Scene specs: ``{"kind": "default"}`` (the emulator's default scene) or
 ``{"kind": "faces", "n": N, "hand": bool, "hand_on_s": s, "hand_period_s": s}``
-(a hand duty cycle: visible ``hand_on_s`` of every ``hand_period_s``).
+(a hand duty cycle: visible ``hand_on_s`` of every ``hand_period_s``), optionally ``"hand2": true``.
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ def main(argv: list[str]) -> int:
         return holder["emu"].pose()
 
     if sc.get("kind") == "faces":
-        scene = faces_scene(int(sc.get("n", 1)), pose_fn=pose, hand=bool(sc.get("hand", False)))
+        scene = faces_scene(int(sc.get("n", 1)), pose_fn=pose, hand=bool(sc.get("hand", False)),
+                            second_hand=bool(sc.get("hand2", False)))
     else:
         scene = default_scene()
     state = {"hand_forced": None, "appearance": 0, "was_visible": False}
@@ -82,6 +84,10 @@ def main(argv: list[str]) -> int:
                 scene.billboards = new.billboards  # one reference swap: the renderer sees old or new
             elif parts[0] == "hand" and len(parts) == 2:
                 state["hand_forced"] = parts[1] == "on"
+            elif parts[0] == "hand2" and len(parts) == 2:
+                for b in scene.billboards:
+                    if b.name == "hand2":
+                        b.visible = parts[1] == "on"
     return 0
 
 

@@ -80,13 +80,16 @@ class LevelScript:
         self.level(p.z_m + CAMERA_ABOVE_BODY_M)
 
 
-def faces_scene(n_faces: int, *, pose_fn: Callable[[], Any] | None = None, hand: bool = False) -> Scene:
+def faces_scene(n_faces: int, *, pose_fn: Callable[[], Any] | None = None, hand: bool = False,
+                second_hand: bool = False) -> Scene:
     """The operator plus ``n_faces - 1`` bystanders (1..8; 0 = nobody, a baseline), optionally a pointing hand.
 
     The hand (the bundled real pointing-hand cut-out, as in the demo) stands 0.7 m
     ahead, right of the operator's face, pointing up; it is fixed to the camera height
     like the faces.  With the rule classifier it reads as UP: in GESTURE mode with the
     gate open the aircraft climbs, and the script keeps the scene level with it.
+    ``second_hand`` adds its mirror image (a left hand, board ``hand2``) 0.20 m left of the
+    line of sight at the same distance: two hands in view for the issue 16 hand-stage bench.
     """
     if not 0 <= n_faces <= 1 + len(BYSTANDER_SLOTS):
         raise ValueError(f"faces_scene: n_faces must be 0..{1 + len(BYSTANDER_SLOTS)}, got {n_faces}")
@@ -113,6 +116,13 @@ def faces_scene(n_faces: int, *, pose_fn: Callable[[], Any] | None = None, hand:
         # 0.7 m ahead, 0.20 m right of the line of sight, centre 0.02 m above the camera
         hb = scene.add(Billboard(img, (0.20, 0.70, z0 + 0.02), width_m, name="hand"))
         script.add(hb, face_above_camera_m=0.02, face_z_m=z0 + 0.02)
+    if second_hand:
+        from igate.demo.scene import HAND_CUTOUT_HEIGHT_M, hand_images
+
+        img = np.ascontiguousarray(hand_images()["UP"][:, ::-1])
+        width_m = HAND_CUTOUT_HEIGHT_M * img.shape[1] / img.shape[0]
+        hb2 = scene.add(Billboard(img, (-0.20, 0.70, z0 + 0.02), width_m, name="hand2"))
+        script.add(hb2, face_above_camera_m=0.02, face_z_m=z0 + 0.02)
     scene.script = script
     return scene
 
