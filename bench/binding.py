@@ -52,7 +52,11 @@ def video_frames(n: int, *, two_hands: bool):
     return out
 
 
-GRAPHS = ("stock", "igate")
+#: Hand-graph variants: stock MediaPipe; igate with the palm gate and the stock sequential landmark
+#: loop; igate with the palm gate and parallel landmark branches (the config default).
+GRAPHS = ("stock", "igate_seq", "igate")
+GRAPH_KW = {"stock": {"graph": "stock"}, "igate_seq": {"graph": "igate", "landmark_parallel": False},
+            "igate": {"graph": "igate", "landmark_parallel": True}}
 
 
 def _tasks() -> set[str]:
@@ -130,7 +134,7 @@ def bench_hands(frames, passes: int, *, ks=(1, 2, 4), want: int) -> dict:
         if g == "floor":
             floor = LandmarkFloor()
         else:
-            dets[(g, k)] = HandDetector(max_num_hands=k, graph=g)
+            dets[(g, k)] = HandDetector(max_num_hands=k, **GRAPH_KW[g])
         tids[(g, k)] = sorted(_tasks() - before)
     ms: dict = {key: [] for key in keys}
     cpu_ms: dict = {key: [] for key in keys}  # worker threads' CPU per call, summed
@@ -206,7 +210,8 @@ def bench_hands(frames, passes: int, *, ks=(1, 2, 4), want: int) -> dict:
         for k in ks[1:]:
             out[f"ratio_{g}_median_{k}_over_1"] = round(med[(g, k)] / med[(g, 1)], 3)
     for k in ks:
-        out[f"ratio_igate_over_stock_max_{k}"] = round(med[("igate", k)] / med[("stock", k)], 3)
+        for g in GRAPHS[1:]:
+            out[f"ratio_{g}_over_stock_max_{k}"] = round(med[(g, k)] / med[("stock", k)], 3)
     return out
 
 

@@ -6,7 +6,7 @@ frame with the deployed ``max_num_hands = 2``, the embedder process, tracks and 
 arbiter and the RC sender.  Scene: the operator 1.3 m ahead and the bundled pointing hand
 0.7 m ahead on her right, always shown; a second hand (its mirror image, board ``hand2``) on
 her left is switched on and off (``bench._scenes``).  After a warm-up, windows rotate through
-(graph stock / igate) x (one / two hands in view) so all four see the same load drift.
+(graph stock / igate_seq / igate, as bench.binding.GRAPHS) x (one / two hands in view) so all six see the same load drift.
 
 Per condition, on hand frames where the detector found exactly that many hands:
 camera-to-command (the run log's ``t_setpoint - t_rx``, decode included), the hand stage,
@@ -30,7 +30,7 @@ import numpy as np
 from bench._common import host_info, run_session, sleep_until, stats_ms, write_json
 from bench._runstats import load
 
-CONDITIONS = (("stock", 1), ("igate", 1), ("stock", 2), ("igate", 2))
+CONDITIONS = tuple((g, n) for n in (1, 2) for g in ("stock", "igate_seq", "igate"))
 POSE_FREE_BINDING_MS = 2.0  # binding without Pose costs < 0.5 ms (bench.binding); Pose costs 70+ ms
 
 
@@ -105,15 +105,17 @@ def main(argv: list[str] | None = None) -> int:
         deployed = pc.hand_detector
         if deployed.graph != "igate":
             raise RuntimeError(f"expected the deployed igate hand graph, got {deployed.graph}")
-        stock = HandDetector(max_num_hands=deployed.max_num_hands, graph="stock")
+        from bench.binding import GRAPH_KW
         from bench.e2e import _warmup_frame
 
-        stock.detect(_warmup_frame())  # the first call of a graph costs ~300 ms
-        dets = {"igate": deployed, "stock": stock}
+        dets = {"igate": deployed}
+        for g in ("stock", "igate_seq"):
+            dets[g] = HandDetector(max_num_hands=deployed.max_num_hands, **GRAPH_KW[g])
+            dets[g].detect(_warmup_frame())  # the first call of a graph costs ~300 ms
         sleep_until(time.monotonic() + warmup_s, session._stop)
         try:
             for r in range(rounds):
-                order = CONDITIONS[r % 4:] + CONDITIONS[: r % 4]
+                order = CONDITIONS[r % len(CONDITIONS):] + CONDITIONS[: r % len(CONDITIONS)]
                 for graph, n in order:
                     pc.hand_detector = dets[graph]
                     emu.send(f"hand2 {'on' if n == 2 else 'off'}")
@@ -124,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             pc.hand_detector = deployed
 
-    budget_s = warmup_s + rounds * 4 * (window_s + 0.6) + 20.0
+    budget_s = warmup_s + rounds * len(CONDITIONS) * (window_s + 0.6) + 20.0
     t_start = time.monotonic()
     # On the ground (no takeoff): airborne, FACE_FOLLOW moves the aircraft and the world-fixed
     # hands 0.7 m ahead leave the view within a second; the loop's path per frame is the same.
@@ -135,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     by = {f"{g}_{n}": condition_figures(run, windows, g, n) for g, n in CONDITIONS}
     floor = floor_on_scene(60 if args.quick else 150)
     targets: dict[str, Any] = {"floor_hand_model": floor}
-    for g in ("stock", "igate"):
+    for g in ("stock", "igate_seq", "igate"):
         one = by[f"{g}_1"]["camera_to_command"].get("median_ms")
         two = by[f"{g}_2"]["camera_to_command"].get("median_ms")
         dec = by[f"{g}_2"]["decode_ms"].get("median_ms")
@@ -158,7 +160,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{k}: c2c {v['camera_to_command'].get('median_ms')} ms (no pose {v['camera_to_command_no_pose'].get('median_ms')}), "
               f"hand {v['hand_ms'].get('median_ms')} ms, decode {v['decode_ms'].get('median_ms')} ms, "
               f"found {v[[x for x in v if x.startswith('frac_')][0]]} of {v['hand_frames']} hand frames, pose frames {v['frames_with_pose']}")
-    print(f"floor (HandLandmarkCpu alone) {floor.get('median_ms')} ms; targets {targets['stock']} / {targets['igate']}")
+    print(f"floor (HandLandmarkCpu alone) {floor.get('median_ms')} ms")
+    for g in ("stock", "igate_seq", "igate"):
+        print(f"  targets {g}: {targets[g]}")
     print(f"load average before {load0}, after {result['loadavg_after']}; cpu {result['host']['cpu']}")
     return 0
 

@@ -102,6 +102,10 @@ class PerceptionConfig:
     # unseen hand issues nothing, and the tracked hand's binding rests on faces, not other hands.
     hand_palm_redetect_every_calls: int = _f(5, int, "igate hand graph: with some but fewer than max_num_hands tracked, palm detection every Nth call (1 = stock)", lo=1, hi=1000)
     hand_palm_redetect_after_s: float = _f(0.3, float, "igate hand graph: ... or once this much frame time has passed since it last ran", lo=0.0)
+    # Parallel branches need a free second core: measured (bench/results/issue16-hands-*.md) they
+    # cut two-hand calls toward one model pass when the other core is idle, and cost more than the
+    # sequential loop when it is busy; the choice does not change any output.
+    hand_landmark_parallel: bool = _f(True, bool, "igate hand graph: one landmark branch per hand, run concurrently (false = the stock sequential loop)")
     # Issue 17: face detections on hands are not embedded (igate.perception.face_filter, which
     # documents the data these were chosen on).  0.2 s = 3 frames at 15 Hz hands: the latest
     # hand is one frame older than the face frame (hands and faces run on alternate frames).

@@ -20,7 +20,8 @@ https://www.apache.org/licenses/LICENSE-2.0).  Changes, both measured in
    order, so order and content equal the loop's.  The graph's default executor has
    ``min(cores, nodes)`` threads (2 here), so two hands' models can run on two cores.  Each
    branch loads its own interpreter (XNNPACK, 1 thread on Linux as stock).  ROIs for the next
-   call are computed from the concatenated landmarks as in the stock graph.
+   call are computed from the concatenated landmarks as in the stock graph.  Selectable
+   (``perception.hand_landmark_parallel``): with ``parallel = False`` the stock loop is kept.
 
 Everything else (palm detection, association of palm rects with the previous rects,
 ``HandLandmarkCpu`` itself, thresholds) is the stock subgraphs registered in the wheel's
@@ -134,6 +135,66 @@ node {{
 }}
 """
 
+_LOOP = """
+# Stock (parallel = False): one HandLandmarkCpu node looping over hand_rects, sequentially.
+node {
+  calculator: "BeginLoopNormalizedRectCalculator"
+  input_stream: "ITERABLE:hand_rects"
+  input_stream: "CLONE:0:image"
+  input_stream: "CLONE:1:image_size"
+  output_stream: "ITEM:single_hand_rect"
+  output_stream: "CLONE:0:image_for_landmarks"
+  output_stream: "CLONE:1:image_size_for_landmarks"
+  output_stream: "BATCH_END:hand_rects_timestamp"
+}
+node {
+  calculator: "HandLandmarkCpu"
+  input_side_packet: "MODEL_COMPLEXITY:model_complexity"
+  input_stream: "IMAGE:image_for_landmarks"
+  input_stream: "ROI:single_hand_rect"
+  output_stream: "LANDMARKS:single_hand_landmarks"
+  output_stream: "WORLD_LANDMARKS:single_hand_world_landmarks"
+  output_stream: "HANDEDNESS:single_handedness"
+}
+node {
+  calculator: "EndLoopClassificationListCalculator"
+  input_stream: "ITEM:single_handedness"
+  input_stream: "BATCH_END:hand_rects_timestamp"
+  output_stream: "ITERABLE:multi_handedness"
+}
+node {
+  calculator: "HandLandmarkLandmarksToRoi"
+  input_stream: "IMAGE_SIZE:image_size_for_landmarks"
+  input_stream: "LANDMARKS:single_hand_landmarks"
+  output_stream: "ROI:single_hand_rect_from_landmarks"
+}
+node {
+  calculator: "EndLoopNormalizedLandmarkListVectorCalculator"
+  input_stream: "ITEM:single_hand_landmarks"
+  input_stream: "BATCH_END:hand_rects_timestamp"
+  output_stream: "ITERABLE:multi_hand_landmarks"
+}
+node {
+  calculator: "EndLoopLandmarkListVectorCalculator"
+  input_stream: "ITEM:single_hand_world_landmarks"
+  input_stream: "BATCH_END:hand_rects_timestamp"
+  output_stream: "ITERABLE:multi_hand_world_landmarks"
+}
+node {
+  calculator: "EndLoopNormalizedRectCalculator"
+  input_stream: "ITEM:single_hand_rect_from_landmarks"
+  input_stream: "BATCH_END:hand_rects_timestamp"
+  output_stream: "ITERABLE:hand_rects_from_landmarks"
+}
+node {
+  calculator: "PreviousLoopbackCalculator"
+  input_stream: "MAIN:image"
+  input_stream: "LOOP:hand_rects_from_landmarks"
+  input_stream_info: { tag_index: "LOOP" back_edge: true }
+  output_stream: "PREV_LOOP:prev_hand_rects_from_landmarks"
+}
+"""
+
 _TAIL = """
 # Stock: rects from landmarks for the next image, fed back.
 node {
@@ -171,11 +232,14 @@ def _concat(calculator: str, prefix: str, out: str, n: int) -> str:
     return f'node {{\n  calculator: "{calculator}"\n{ins}\n  output_stream: "{out}"\n}}\n'
 
 
-def graph_text(max_num_hands: int) -> str:
-    """The CalculatorGraphConfig (text format) for ``max_num_hands`` landmark branches."""
+def graph_text(max_num_hands: int, *, parallel: bool = True) -> str:
+    """The CalculatorGraphConfig (text format): ``max_num_hands`` landmark branches, or with
+    ``parallel = False`` the stock sequential loop (only the palm-detection gate changed)."""
     n = int(max_num_hands)
     if not 1 <= n <= 4:
         raise ValueError(f"max_num_hands: expected 1..4, got {max_num_hands!r}")
+    if not parallel:
+        return _HEAD + _LOOP
     return "".join([
         _HEAD, *(_BRANCH.format(i=i) for i in range(n)),
         _concat("ConcatenateNormalizedLandmarkListVectorCalculator", "hand_landmarks", "multi_hand_landmarks", n),
@@ -186,19 +250,19 @@ def graph_text(max_num_hands: int) -> str:
 
 
 @lru_cache(maxsize=8)
-def _threshold_node_names(max_num_hands: int) -> tuple[str, tuple[str, ...]]:
+def _threshold_node_names(max_num_hands: int, parallel: bool) -> tuple[str, tuple[str, ...]]:
     """(palm score node, landmark presence nodes) as named after subgraph expansion."""
     from mediapipe.framework import calculator_pb2  # noqa: PLC0415
     from mediapipe.python._framework_bindings import validated_graph_config  # noqa: PLC0415
 
     v = validated_graph_config.ValidatedGraphConfig()
-    v.initialize(graph_config=graph_text(max_num_hands))
+    v.initialize(graph_config=graph_text(max_num_hands, parallel=parallel))
     cfg = calculator_pb2.CalculatorGraphConfig()
     cfg.ParseFromString(v.binary_config)
     names = [n.name for n in cfg.node]
     palm = [s for s in names if s.endswith("palmdetectioncpu__TensorsToDetectionsCalculator")]
     presence = tuple(s for s in names if s.endswith("__ThresholdingCalculator"))
-    if len(palm) != 1 or len(presence) != max_num_hands:  # pragma: no cover - a wheel other than 0.10.14
+    if len(palm) != 1 or len(presence) != (max_num_hands if parallel else 1):  # pragma: no cover - a wheel other than 0.10.14
         raise RuntimeError(f"unexpected expanded hand graph: palm {palm}, presence {presence}")
     return palm[0], presence
 
@@ -224,12 +288,12 @@ class HandTrackingGraph:
     """
 
     def __init__(self, *, max_num_hands: int, model_complexity: int, min_detection_confidence: float,
-                 min_tracking_confidence: float, static_image_mode: bool) -> None:
-        palm, presence = _threshold_node_names(int(max_num_hands))
+                 min_tracking_confidence: float, static_image_mode: bool, parallel: bool = True) -> None:
+        palm, presence = _threshold_node_names(int(max_num_hands), bool(parallel))
         params: dict[str, Any] = {f"{palm}.min_score_thresh": float(min_detection_confidence)}
         params.update({f"{p}.threshold": float(min_tracking_confidence) for p in presence})
         self._sb = _solution_base()(
-            graph_config=graph_text(max_num_hands),
+            graph_config=graph_text(max_num_hands, parallel=parallel),
             side_inputs={"model_complexity": int(model_complexity), "num_hands": int(max_num_hands),
                          "use_prev_landmarks": not static_image_mode},
             calculator_params=params,

@@ -132,6 +132,7 @@ class HandDetector:
         graph: str = "igate",
         palm_redetect_every_calls: int = 5,
         palm_redetect_after_s: float = 0.3,
+        landmark_parallel: bool = True,
     ) -> None:
         if model_complexity not in (0, 1):
             raise PerceptionError(f"model_complexity: expected 0 or 1, got {model_complexity!r}")
@@ -163,6 +164,7 @@ class HandDetector:
                 max_num_hands=self.max_num_hands, model_complexity=int(model_complexity),
                 min_detection_confidence=float(min_detection_confidence),
                 min_tracking_confidence=float(min_tracking_confidence), static_image_mode=self.static_image_mode,
+                parallel=bool(landmark_parallel),
             )
         self._lock = threading.Lock()
         self._last_t_rx: float | None = None
@@ -180,6 +182,7 @@ class HandDetector:
             graph=cfg.hand_graph,
             palm_redetect_every_calls=cfg.hand_palm_redetect_every_calls,
             palm_redetect_after_s=cfg.hand_palm_redetect_after_s,
+            landmark_parallel=cfg.hand_landmark_parallel,
         )
 
     def reset(self) -> None:
