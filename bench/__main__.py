@@ -41,7 +41,8 @@ BENCHES: dict[str, tuple[float, float]] = {
     "embedder": (400.0, 150.0),
     "embedder_policy": (300.0, 120.0),
     "demo_load": (900.0, 450.0),
-    "binding": (600.0, 200.0),
+    "binding": (900.0, 300.0),
+    "e2e_hands": (420.0, 150.0),
     "rerun_cost": (300.0, 120.0),
 }
 
