@@ -7,7 +7,8 @@ The legacy API takes no timestamp: each ``process()`` call advances a simulated
 time-dependent filter (no landmark smoothing calculator); its only memory is the
 previous call's hand rectangle, used as the next call's region of interest
 (``use_prev_landmarks``), with palm detection re-run whenever fewer than
-``max_num_hands`` hands are tracked.  So irregular spacing (throttling, dropped
+``max_num_hands`` hands are tracked (the stock graph; IGate's graph, below, gates that, but
+keeps re-detecting on every call while no hand is tracked).  So irregular spacing (throttling, dropped
 frames, a slow consumer) cannot corrupt a filter; its only risk is a stale ROI after
 a long gap, when the hand may have moved out of it.  Policy:
 
