@@ -8,7 +8,8 @@
   image on one canvas).  With one hand in view and max_num_hands >= 2 the stock graph re-runs
   palm detection every frame (fewer hands tracked than allowed); the igate graph gates it
   (``perception.hand_palm_redetect_*``) and runs one landmark branch per hand concurrently.
-  Decode floor: PyAV on the emulator's 960x720 H.264 stream.  ``hands_targets``: issue 16's
+  Decode floor: PyAV on the emulator's 960x720 H.264 stream.  After the timed part, a probe
+  samples the worker threads' states: how often both are runnable at once (loop vs branches).  ``hands_targets``: issue 16's
   two-hands-over-one ratio and the excess over the hand-model floor, per graph.
 * **Tracking + binding per frame** (pure, target <= 0.5 ms excluding Pose): face and hand
   ``Tracker.update`` plus ``bind_hands`` on real detections of composites of two real people,
@@ -215,6 +216,50 @@ def bench_hands(frames, passes: int, *, ks=(1, 2, 4), want: int) -> dict:
     return out
 
 
+def concurrency_probe(frames, *, period_s: float = 0.0005) -> dict:
+    """Are the two landmark passes dispatched at the same time?  After the timed part (a
+    sampler thread would perturb it): the fraction of samples, every ``period_s``, in which both
+    of a graph's worker threads are in state R (running or runnable: /proc/self/task/*/stat),
+    for the sequential loop and the parallel branches, two hands in view, max_num_hands 2."""
+    import threading
+
+    from igate.perception.hands import HandDetector
+
+    def state(tid: str) -> str:
+        try:
+            st = open(f"/proc/self/task/{tid}/stat").read()
+        except OSError:
+            return "?"
+        return st[st.rindex(")") + 2]
+
+    out: dict = {}
+    for g in ("igate_seq", "igate"):
+        before = _tasks()
+        det = HandDetector(max_num_hands=2, **GRAPH_KW[g])
+        tids = sorted(_tasks() - before)
+        for f in frames[:10]:
+            det.detect(f)
+        samples: list[tuple[bool, ...]] = []
+        stop = threading.Event()
+
+        def sample() -> None:
+            while not stop.is_set():
+                samples.append(tuple(state(t) == "R" for t in tids))
+                time.sleep(period_s)
+
+        th = threading.Thread(target=sample, daemon=True)
+        th.start()
+        n2 = sum(len(det.detect(f)) == 2 for f in frames[10:])
+        stop.set()
+        th.join()
+        det.close()
+        a = np.asarray(samples, dtype=bool).reshape(len(samples), -1)
+        out[g] = {"samples": len(a), "calls_with_2_found": int(n2), "threads": len(tids),
+                  "frac_both_runnable": round(float(a.all(axis=1).mean()), 3) if len(a) else None,
+                  "frac_any_runnable": round(float(a.any(axis=1).mean()), 3) if len(a) else None}
+    return out
+
+
 def decode_floor(n: int) -> dict:
     """PyAV decode + BGR conversion of the emulator's 960x720 H.264 stream (bench._frames)."""
     from bench._frames import make_frames
@@ -343,7 +388,9 @@ def main(argv: list[str] | None = None) -> int:
     res = {"host": host, "loadavg_before": load0}
     res["decode_floor"] = decode_floor(40 if args.quick else 90)
     res["hands_one_in_view"] = bench_hands(video_frames(n_frames, two_hands=False), passes, want=1)
-    res["hands_two_in_view"] = bench_hands(video_frames(n_frames, two_hands=True), passes, want=2)
+    two_frames = video_frames(n_frames, two_hands=True)
+    res["hands_two_in_view"] = bench_hands(two_frames, passes, want=2)
+    res["hands_concurrency"] = concurrency_probe(two_frames)
     res["hands_targets"] = hands_targets(res["hands_one_in_view"], res["hands_two_in_view"], res["decode_floor"])
     res["loadavg_after_hands"] = open("/proc/loadavg").read().split()[:3]
     if not args.hands_only:
@@ -360,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {g}: " + ", ".join(cells) + f"; 2/1 {h[f'ratio_{g}_median_2_over_1']}x")
     for g in GRAPHS:
         print(f"targets {g} (max 2): {res['hands_targets'][g]}")
+    print(f"both worker threads runnable, two hands in view: {res['hands_concurrency']}")
     if args.hands_only:
         print(f"load average before {load0}, after {res['loadavg_after']}")
         if args.json_out:
