@@ -25,7 +25,6 @@ import sys
 import time
 from typing import Any
 
-
 from bench._common import host_info, run_session, sleep_until, stats_ms, write_json
 from bench._runstats import load
 
