@@ -1,6 +1,7 @@
 """IGate's hand graph (igate.perception.hand_graph) against stock MediaPipe Hands on the shared video.
 
-Cost: ~5 s (four tracking graphs over 46 one-hand frames and 26 two-hand frames; the gate is pure).
+Cost: 6.7 s at load 4, 8.8 s at load 7.7 (five tracking graphs over 46 one-hand and 26 two-hand
+frames; the gate test is pure).
 """
 
 from __future__ import annotations
