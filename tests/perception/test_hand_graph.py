@@ -1,7 +1,7 @@
 """IGate's hand graph (igate.perception.hand_graph) against stock MediaPipe Hands on the shared video.
 
 Cost: 6.7 s at load 4, 8.8 s at load 7.7 (five tracking graphs over 46 one-hand and 26 two-hand
-frames; the gate test is pure).
+frames; the gate test is pure); without the slow exact-equality test 5.7 s at load 7.6.
 """
 
 from __future__ import annotations
@@ -45,6 +45,9 @@ def _same(a, b, tol=1e-5) -> bool:
         x.handedness == y.handedness and np.abs(x.landmarks_norm - y.landmarks_norm).max() <= tol for x, y in zip(a, b))
 
 
+# slow (2.5-4 s of the file's 6.7-8.8 s, suite budget): the quick set still runs the igate graph
+# against stock through test_gated_palm_detection_keeps_the_tracked_hand_and_skips_palm_runs.
+@pytest.mark.slow
 def test_ungated_igate_graph_equals_stock_with_one_and_two_hands(one_hand, stock_one, two_hands) -> None:
     with HandDetector(max_num_hands=2, graph="igate", palm_redetect_every_calls=1) as det:
         for frames, want in ((one_hand, 1), (two_hands, 2)):  # (the time jump between them resets it)
