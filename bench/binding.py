@@ -18,6 +18,7 @@
   region on the same composites: paid only for hand tracks not yet bound (igate.binding rule 3).
 
     python -m bench.binding [--quick] [--hands-only] [--json-out PATH]
+    python -m bench.binding --probe [--wait-load 1.5] [--json-out PATH]   # seconds, for a quiet window
 """
 
 from __future__ import annotations
@@ -260,6 +261,58 @@ def concurrency_probe(frames, *, period_s: float = 0.0005) -> dict:
     return out
 
 
+def probe(n_frames: int, *, wait_load: float | None, wait_max_s: float) -> dict:
+    """A short side-by-side (seconds) for a quiet window: the three graphs at max_num_hands 2 and
+    the floor, one-hand and two-hand frames alternating frame by frame in one loop, so the ratio's
+    two figures share the same moment.  ``wait_load``: first wait (up to ``wait_max_s``) for the
+    1-minute load average to fall below it; the load is recorded either way."""
+    from igate.perception.color import bgr_to_rgb
+    from igate.perception.hands import HandDetector
+
+    t_wait = time.monotonic()
+    while wait_load is not None and os.getloadavg()[0] >= wait_load and time.monotonic() - t_wait < wait_max_s:
+        time.sleep(5.0)
+    load_start = list(os.getloadavg())
+    seqs = {1: video_frames(n_frames, two_hands=False), 2: video_frames(n_frames, two_hands=True)}
+    dets = {(g, v): HandDetector(max_num_hands=2, **GRAPH_KW[g]) for g in GRAPHS for v in (1, 2)}
+    floor = LandmarkFloor()
+    ms: dict = {key: [] for key in [*dets, ("floor", 1), ("floor", 2)]}
+    refs = {v: HandDetector(max_num_hands=1, graph="stock") for v in (1, 2)}  # ROIs for the floor (untimed)
+    keys = list(dets)
+    for i in range(n_frames):
+        for v in (1, 2):
+            f = seqs[v][i]
+            lms = [h.landmarks_norm for h in refs[v].detect(f)]
+            r = i % len(keys)
+            for key in keys[r:] + keys[:r]:
+                if key[1] != v:
+                    continue
+                t0 = time.perf_counter()
+                n = len(dets[key].detect(f))
+                dt = (time.perf_counter() - t0) * 1e3
+                if n == v:
+                    ms[key].append(dt)
+            if lms:
+                rgb = bgr_to_rgb(f.image_bgr)
+                roi = LandmarkFloor.roi(lms[0], (f.width_px, f.height_px))
+                t0 = time.perf_counter()
+                floor.process(rgb, roi)
+                ms[("floor", v)].append((time.perf_counter() - t0) * 1e3)
+    for d in [*dets.values(), *refs.values()]:
+        d.close()
+    floor.close()
+    med = {f"{k[0]}_{k[1]}": round(float(np.median(x)), 3) if x else None for k, x in ms.items()}
+    out: dict = {"frames_per_view": n_frames, "waited_s": round(time.monotonic() - t_wait, 1) if wait_load else 0.0,
+                 "loadavg_start": load_start, "loadavg_end": list(os.getloadavg()),
+                 "median_ms_when_found": med, "n": {f"{k[0]}_{k[1]}": len(x) for k, x in ms.items()}}
+    fl = med["floor_2"] or med["floor_1"]
+    for g in GRAPHS:
+        one, two = med[f"{g}_1"], med[f"{g}_2"]
+        out[g] = {"ratio_two_over_one": round(two / one, 3) if one and two else None,
+                  "two_minus_floor_ms": round(two - fl, 3) if two and fl else None}
+    return out
+
+
 def decode_floor(n: int) -> dict:
     """PyAV decode + BGR conversion of the emulator's 960x720 H.264 stream (bench._frames)."""
     from bench._frames import make_frames
@@ -381,7 +434,17 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json-out", default=None)
     ap.add_argument("--hands-only", action="store_true", help="the MediaPipe Hands part only (issue 16 hand targets)")
+    ap.add_argument("--probe", action="store_true", help="only a short side-by-side of the graphs at max_num_hands 2")
+    ap.add_argument("--wait-load", type=float, default=None, help="--probe: first wait for the load average to fall below this")
+    ap.add_argument("--wait-max-s", type=float, default=600.0)
     args = ap.parse_args(argv)
+    if args.probe:
+        res = {"host": host_info(), "probe": probe(60 if args.quick else 120, wait_load=args.wait_load,
+                                                    wait_max_s=args.wait_max_s)}
+        print(res["probe"])
+        if args.json_out:
+            write_json(Path(args.json_out), res)
+        return 0
     n_frames, passes, n_comp, repeats = (60, 1, 6, 200) if args.quick else (160, 2, 20, 1000)
     host = host_info()
     load0 = open("/proc/loadavg").read().split()[:3]
