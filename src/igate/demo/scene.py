@@ -132,6 +132,45 @@ ROTATIONS = {
 }
 
 
+@dataclass(frozen=True)
+class HandView:
+    """Where a gesture of the operator's puts her hand in the aircraft's picture (see
+    :func:`operator_hand_views`)."""
+
+    centre_norm: tuple[float, float]  # the hand's landmark-box centre, fractions of the 960x720 frame
+    rotation_deg: float  # in-plane turn of her hand from the photo (counter-clockwise on screen)
+    px_per_photo_px: float  # picture pixels per pixel of the bundled photo (life size at the standoff)
+
+
+def operator_hand_views(*, distance_m: float = STANDOFF_M) -> dict[str, HandView]:
+    """For each gesture of :data:`OPERATOR_POSES`, where her hand is in the 960x720 picture
+    with the aircraft where the follow holds it: her face ``distance_m`` away, centred and
+    level with the lens (``step_frames`` pins it there; in the demo's flights the face
+    centre stays at x 0.50-0.51, y 0.49 of the frame through the gesture steps).  Computed
+    from the staging alone (the people catalogue's hand box, the arm's pose, the life-size
+    photo width, the emulator's focal length), no rendering: the demo SVM's training views
+    are placed here (``igate.demo.training``)."""
+    from igate.emulator.camera import EFFECTIVE_FOCAL_PX, HEIGHT_PX, WIDTH_PX
+    from igate.emulator.people import hand_affine, load_person
+
+    photo = load_person("operator")
+    k = EFFECTIVE_FOCAL_PX * (photo.width_m / photo.width_px) / distance_m
+    x0, y0, x1, y1 = photo.hand_box_px
+    out: dict[str, HandView] = {}
+    for gesture, arm in OPERATOR_POSES.items():
+        if gesture == "rest":
+            continue  # the forearm hangs out of the picture
+        hx, hy = hand_affine(photo, arm) @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
+        fx, fy = photo.face_center_px
+        rot = arm.elbow_deg + arm.wrist_deg
+        if arm.mirror:  # the whole photo flipped left to right
+            hx, fx, rot = photo.width_px - hx, photo.width_px - fx, -rot
+        u = WIDTH_PX / 2.0 + k * (hx - fx)
+        v = HEIGHT_PX / 2.0 + k * (hy - fy)
+        out[gesture] = HandView((float(u / WIDTH_PX), float(v / HEIGHT_PX)), float(rot % 360.0), float(k))
+    return out
+
+
 def hand_cutout(margin: float = 0.25) -> np.ndarray:
     """The pointing hand from the bundled photo (BGR), without the woman's face."""
     img = cv2.imread(str(ASSETS / "hands" / "pointing_up.jpg"), cv2.IMREAD_COLOR)

@@ -24,7 +24,9 @@ set, and the alternatives tried, are in docs/reliability.md.  Eight classes; the
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -35,15 +37,144 @@ PALM_CENTER = {0.0: "CENTER", 90.0: "CENTER", 180.0: "CENTER", 270.0: "CENTER"} 
 THUMB_OTHER = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
 CALL_OTHER = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
 JITTER_DEG = (-12.0, 0.0, 12.0)  # small real rotations of the same photos
-SCALES = (0.45, 0.55)  # photo height / canvas height
-POSITIONS = ((0.35, 0.5), (0.65, 0.5))
+CANVAS_WH_PX = (960, 720)
+#: Which way each pointing gesture points in the picture (x right, y down): obeyed, the
+#: aircraft moves that way, so the scene (her hand with it) moves the other way.
+GESTURE_IMAGE_DIR = {"UP": (0.0, -1.0), "DOWN": (0.0, 1.0), "LEFT": (-1.0, 0.0), "RIGHT": (1.0, 0.0)}
+#: The second view position per gesture: her hand once the aircraft has moved this far
+#: obeying it (0.05 m, the demo claims' least displacement per gesture, is 71 px at the
+#: 0.94 m standoff: 0.07 of the width, 0.10 of the height), so a reading does not fall off
+#: the trained region on the first frames of the motion.
+DRIFT_M = 0.05
+#: Palm length (wrist -> middle MCP) of a photo's hand: the median of MediaPipe's reading on
+#: the photo itself and placed at these scales of the canvas height (one reading is noisy:
+#: the pointing cut-out reads 36-51 px over scales 0.40-0.60; the small HaGRID crops need
+#: the canvas, the 640-px thumbs-down photo is found only at its own size or >= 0.9).
+_MEASURE_SCALES = (0.45, 0.55)
+_MEASURE_SCALES_MORE = (0.35, 0.65, 0.8, 1.0)  # only if none of the above finds the hand
+
+
+@dataclass(frozen=True)
+class DemoViews:
+    """Where every training view is placed: ``centres`` (x, y as fractions of the 960x720
+    frame) with every jitter rotation, ``drifted`` with the base rotation only; each hand
+    at ``palm_px`` (palm length in picture pixels: the operator's at the standoff)."""
+
+    centres: tuple[tuple[float, float], ...]
+    drifted: tuple[tuple[float, float], ...]
+    palm_px: float
+
+
+def demo_views() -> DemoViews:
+    """The view positions and hand size, derived from the demo scene's own staging
+    (:func:`igate.demo.scene.operator_hand_views`): the image features (the paper's Eq. 1)
+    are absolute coordinates, so a hand is read only where training views put hands."""
+    from igate.demo.scene import STANDOFF_M, hand_cutout, operator_hand_views
+    from igate.emulator.camera import EFFECTIVE_FOCAL_PX
+
+    views = operator_hand_views()
+    w, h = CANVAS_WH_PX
+    shift_px = EFFECTIVE_FOCAL_PX * DRIFT_M / STANDOFF_M
+    centres, drifted = [], []
+    for g, v in views.items():
+        dx, dy = GESTURE_IMAGE_DIR[g]
+        centres.append(v.centre_norm)
+        drifted.append((v.centre_norm[0] - dx * shift_px / w, v.centre_norm[1] - dy * shift_px / h))
+    k = {v.px_per_photo_px for v in views.values()}
+    if len(k) != 1:
+        raise ValueError(f"operator_hand_views: expected one life-size scale, got {sorted(k)}")
+    palm = _palm_px_of(hand_cutout())  # the cut-out keeps the photo's pixels
+    return DemoViews(tuple(centres), tuple(drifted), palm * k.pop())
+
+
+_DETECTOR: list[Any] = []
+
+
+def _detect(image: np.ndarray):
+    from igate.perception.types import Frame
+
+    det = _DETECTOR[0]
+    return det.detect(Frame(seq=0, image_bgr=image, t_rx=0.0, t_decoded=0.0, decode_ms=0.0))
+
+
+def _palm_px_of(image: np.ndarray) -> float:
+    """Palm length of the hand in ``image``, in the image's own pixels (MediaPipe; see _MEASURE_SCALES)."""
+    from igate.gesture.photos import place_on_canvas
+
+    found = []
+    with _hands():
+        for scales in ((None, *_MEASURE_SCALES), _MEASURE_SCALES_MORE):
+            for sc in scales:
+                s = 1.0 if sc is None else sc * CANVAS_WH_PX[1] / image.shape[0]
+                view = image if sc is None else place_on_canvas(image, canvas_wh_px=CANVAS_WH_PX, scale=sc,
+                                                                centre_norm=(0.5, 0.5))
+                hands = _detect(view)
+                if hands:
+                    lm = hands[0].landmarks_norm[:, :2] * np.array([view.shape[1], view.shape[0]], dtype=float)
+                    found.append(float(np.hypot(*(lm[9] - lm[0]))) / s)
+            if found:
+                break
+    if not found:
+        raise ValueError("demo training photo: MediaPipe finds no hand to measure its palm")
+    return float(np.median(found))
+
+
+class _hands:
+    """One static-mode MediaPipe Hands for all views (re-entrant)."""
+
+    def __enter__(self):
+        from igate.perception.hands import HandDetector
+
+        self.own = not _DETECTOR
+        if self.own:
+            _DETECTOR.append(HandDetector(static_image_mode=True, max_num_hands=1))
+        return self
+
+    def __exit__(self, *exc):
+        if self.own:
+            _DETECTOR.pop().close()
+
+
+def render_views(sources: Sequence[tuple[Any, ...]], views: DemoViews | None = None) -> list[dict[str, Any]]:
+    """MediaPipe landmarks of every view of each ``(image, {base rotation: label})`` source
+    (or ``(image, table, palm_px)`` when the hand's palm length in the image is known, e.g.
+    from tracking-mode landmarks): each photo rotated to each base rotation, resized so
+    that its palm is ``views.palm_px`` whatever the rotation, pasted on a plain 960x720
+    canvas at every centre (with each jitter rotation) and every drifted position (base
+    rotation).  Views with no hand are skipped.  Returns rows ``{landmarks, label,
+    handedness, rotation_deg, position, resize}``."""
+    from igate.gesture.photos import place_on_canvas, rotate_image
+
+    views = views or demo_views()
+    out: list[dict[str, Any]] = []
+    with _hands():
+        for image, table, *known in sources:
+            resize = views.palm_px / (float(known[0]) if known else _palm_px_of(image))
+            for base, label in table.items():
+                # Row order (the blocked protocols hold out contiguous blocks of a class): jitter
+                # by jitter, each drifted view beside its centre's, so a held-out block is
+                # mostly one jitter rotation whose positions stay trained at the other jitters.
+                plan = [(base + j, pos) for j in JITTER_DEG[:1] for pos in views.centres]
+                plan += [(base + j, pos) for j in JITTER_DEG[1:-1]
+                         for c, d in zip(views.centres, views.drifted) for pos in (c, d)]
+                plan += [(base + j, pos) for j in JITTER_DEG[-1:] for pos in views.centres]
+                for rot, pos in plan:
+                    rimg = rotate_image(image, rot)
+                    canvas = place_on_canvas(rimg, canvas_wh_px=CANVAS_WH_PX, scale=resize * rimg.shape[0] / CANVAS_WH_PX[1],
+                                             centre_norm=pos)
+                    hands = _detect(canvas)
+                    if hands:
+                        out.append({"landmarks": hands[0].landmarks_norm, "label": label, "handedness": hands[0].handedness,
+                                    "rotation_deg": float(rot), "position": [round(float(c), 4) for c in pos],
+                                    "resize": round(float(resize), 4)})
+    return out
 
 
 def demo_training_session():
     """A :class:`igate.gesture.dataset.Session` of landmarks from the bundled photos."""
     from igate.demo.scene import hand_cutout
     from igate.gesture.dataset import Session
-    from igate.gesture.photos import bundled_hand_photos, landmarks_from_images
+    from igate.gesture.photos import bundled_hand_photos
 
     import cv2
 
@@ -52,15 +183,10 @@ def demo_training_session():
     sources = [(hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)]
     sources += [(read(n), PALM_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
     sources += [(read(n), CALL_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
-    lms, labels, hands = [], [], []
-    for image, table in sources:
-        for base, label in table.items():
-            views = landmarks_from_images([image], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
-                                          canvas_wh_px=(960, 720), positions_norm=POSITIONS)
-            for v in views:
-                lms.append(v.landmarks_norm)
-                labels.append(label)
-                hands.append(v.handedness)
+    rows = render_views(sources)
+    lms = [r["landmarks"] for r in rows]
+    labels = [r["label"] for r in rows]
+    hands = [r["handedness"] for r in rows]
     extra = _extra_rows()
     lms += list(extra.landmarks)
     labels += [str(x) for x in extra.labels]
@@ -69,9 +195,10 @@ def demo_training_session():
     return Session(landmarks=np.asarray(lms, dtype=float), labels=np.asarray(labels), seq=np.arange(n),
                    t_s=np.arange(n, dtype=float), image_w_px=960, image_h_px=720, handedness=np.asarray(hands),
                    meta={"background": "plain canvas", "illumination": "photo", "session_id": "demo-photos",
-                         "notes": "MediaPipe landmarks of the bundled real hand photos (rotations, scales, "
-                                  "positions); CENTER = open palms, OTHER = thumbs and 'call' hands; plus "
-                                  "assets/hands/demo_extra_hands.npz (landmarks of two public photos)"})
+                         "notes": "MediaPipe landmarks of the bundled real hand photos (rotations, placed where the "
+                                  "demo scene shows the operator's hand, at her hand's size); CENTER = open palms, "
+                                  "OTHER = thumbs and 'call' hands; plus assets/hands/demo_extra_hands.npz "
+                                  "(landmarks of two public photos and a public video, the same views)"})
 
 
 EXTRA_ROWS = Path(__file__).resolve().parent.parent / "assets" / "hands" / "demo_extra_hands.npz"
@@ -87,11 +214,12 @@ def _extra_rows():
     return s
 
 
-def train_demo_svm(out_path: str | Path):
-    """Train and save the demo SVM; returns the artifact path."""
+def train_demo_svm(out_path: str | Path, *, session: Any = None):
+    """Train and save the demo SVM (on ``session``, default :func:`demo_training_session`); returns the artifact path."""
     from igate.gesture.train import train_from_sessions
 
-    res = train_from_sessions([demo_training_session()], out_path, feature_variant="image")
+    res = train_from_sessions([session if session is not None else demo_training_session()], out_path,
+                              feature_variant="image")
     return res.path
 
 

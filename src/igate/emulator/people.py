@@ -38,7 +38,7 @@ import numpy as np
 
 from igate.emulator.camera import Billboard, face_billboard, life_size_width_m
 
-__all__ = ["PEOPLE_DIR", "ArmPose", "Person", "PersonPhoto", "load_person", "person_names", "pose_image"]
+__all__ = ["PEOPLE_DIR", "ArmPose", "Person", "PersonPhoto", "hand_affine", "load_person", "person_names", "pose_image"]
 
 PEOPLE_DIR = Path(__file__).resolve().parent.parent / "assets" / "people"
 
@@ -168,8 +168,7 @@ def posed(p: PersonPhoto, arm: ArmPose) -> np.ndarray:
         hand_layer = src.copy()
         hand_layer[:, :, 3] = np.where(hand, alpha, 0)
         r_elbow = cv2.getRotationMatrix2D(tuple(map(float, p.elbow_px)), float(arm.elbow_deg), 1.0)
-        r_wrist = cv2.getRotationMatrix2D(tuple(map(float, p.wrist_px)), float(arm.wrist_deg), 1.0)
-        r_hand = _compose(r_elbow, r_wrist)
+        r_hand = hand_affine(p, arm)
         out = body
         for layer, m in ((fore_layer, r_elbow), (hand_layer, r_hand)):
             warped = cv2.warpAffine(layer, m, size, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT,
@@ -180,6 +179,14 @@ def posed(p: PersonPhoto, arm: ArmPose) -> np.ndarray:
     out = np.ascontiguousarray(out)
     out.flags.writeable = False
     return out
+
+
+def hand_affine(p: PersonPhoto, arm: ArmPose) -> np.ndarray:
+    """2x3 affine taking the photo's hand pixels to where ``arm`` holds them (before any
+    mirror): rotated ``wrist_deg`` about the wrist, then ``elbow_deg`` about the elbow."""
+    r_elbow = cv2.getRotationMatrix2D(tuple(map(float, p.elbow_px)), float(arm.elbow_deg), 1.0)
+    r_wrist = cv2.getRotationMatrix2D(tuple(map(float, p.wrist_px)), float(arm.wrist_deg), 1.0)
+    return _compose(r_elbow, r_wrist)
 
 
 def _compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:

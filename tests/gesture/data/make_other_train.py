@@ -1,6 +1,7 @@
 """Builds the auxiliary training sets of hands that are NOT gestures (issue 17: an SVM's OTHER class).
 
-Run ``IGATE_SHARED_DATA=/work/shared/data python tests/gesture/data/make_other_train.py``.
+Run ``IGATE_SHARED_DATA=/work/shared/data python tests/gesture/data/make_other_train.py`` (``--demo-only``:
+only ``demo_extra_hands.npz``).
 Writes two test sessions, both marked ``meta["auxiliary"] = True`` (``igate.gesture.train``: in
 every fold's training, never held out when the reject threshold is calibrated):
 
@@ -33,7 +34,9 @@ every fold's training, never held out when the reject threshold is calibrated):
     above -> ``OTHER`` (thumbs up, sideways and down).
 
 ``src/igate/assets/hands/demo_extra_hands.npz`` (3-D, 960x720; for the demo's SVM)
-    The same views of the two photos the demo does not bundle as images, both ``OTHER``:
+    The demo's own views (``igate.demo.training.render_views``; session 6: where the demo
+    scene shows the operator's hand, at her hand's size) of the two photos the demo does
+    not bundle as images, both ``OTHER``:
     Google's ``thumbs_up.jpg`` and the relaxed hands of ``google_sample_woman_hands.jpg``.
     Chosen over three alternatives (none; thumbs-up only; the woman's hands as CENTER) by
     leave-one-photo-out on the demo's own training photos and the blocked protocol of
@@ -69,8 +72,9 @@ SCALES = (0.45, 0.55)
 POSITIONS = ((0.35, 0.5), (0.65, 0.5))
 
 
-def _video_hand_crops(n: int) -> list[tuple[int, "np.ndarray"]]:
-    """``n`` hand crops (frame number, BGR crop) evenly spaced over the test video's hand frames."""
+def _video_hand_crops(n: int, *, with_palm: bool = False) -> list[tuple]:
+    """``n`` hand crops (frame number, BGR crop[, palm length in px by the tracking-mode
+    landmarks]) evenly spaced over the test video's hand frames."""
     from igate.gesture.capture import video_frames
     from igate.perception.hands import HandDetector
 
@@ -86,8 +90,46 @@ def _video_hand_crops(n: int) -> list[tuple[int, "np.ndarray"]]:
         h, w = img.shape[:2]
         x0, y0, x1, y1 = lm[:, 0].min() * w, lm[:, 1].min() * h, lm[:, 0].max() * w, lm[:, 1].max() * h
         m = 0.4 * max(x1 - x0, y1 - y0)
-        out.append((seq, img[int(max(0, y0 - m)):int(min(h, y1 + m)), int(max(0, x0 - m)):int(min(w, x1 + m))].copy()))
+        crop = img[int(max(0, y0 - m)):int(min(h, y1 + m)), int(max(0, x0 - m)):int(min(w, x1 + m))].copy()
+        palm = float(np.hypot((lm[9, 0] - lm[0, 0]) * w, (lm[9, 1] - lm[0, 1]) * h))
+        out.append((seq, crop, palm) if with_palm else (seq, crop))
     return out
+
+
+def demo_extra(video_crops: "list[tuple] | None" = None) -> None:
+    """``demo_extra_hands.npz``: thumbs_up.jpg, the woman's relaxed hands and the video's crops,
+    all OTHER, in the demo's own views (``igate.demo.training.render_views``: placed where the
+    demo scene shows the operator's hand, at her hand's size), not the views above."""
+    import cv2
+
+    from igate.demo.training import render_views
+    from igate.gesture.dataset import Session, save_session
+
+    all_rot = {0.0: "OTHER", 90.0: "OTHER", 180.0: "OTHER", 270.0: "OTHER"}
+    named = [(f"{n}", (cv2.imread(str(data_path("images", "google_samples", n))), all_rot)) for n in
+             ("thumbs_up.jpg", "google_sample_woman_hands.jpg")]
+    # The video's crops: static-mode palm readings on them scatter 25-136 px, so their hand
+    # size is the tracking-mode landmarks' palm on the frame (the crop keeps its pixels).
+    named += [(f"gesture_recognizer_test_video.mp4 frame {seq}", (crop, all_rot, palm)) for seq, crop, palm in
+              (video_crops if video_crops is not None else _video_hand_crops(VIDEO_CROPS, with_palm=True))]
+    drows, dlms = [], []
+    for source, src in named:
+        video = "frame" in source
+        for r in render_views([src]):
+            dlms.append(r.pop("landmarks"))
+            drows.append(dict(r, source=source, pose="thumbs-up (video)" if video else
+                              ("thumbs-up" if source.startswith("thumbs") else "relaxed open hand"),
+                              licence=APACHE_VIDEO if video else APACHE_GOOGLE))
+    demo = Session(landmarks=np.asarray(dlms), labels=np.array([r["label"] for r in drows]), seq=np.arange(len(drows)),
+                   t_s=np.arange(len(drows)) / 15.0, image_w_px=960, image_h_px=720,
+                   handedness=np.array([r["handedness"] for r in drows]),
+                   meta={"session_id": "demo-extra-hands", "source": "public photos (tests/gesture/data/make_other_train.py)",
+                         "background": "plain canvas", "illumination": "photo", "rows": drows,
+                         "notes": "MediaPipe landmarks (no pixels) of Google's thumbs_up.jpg and "
+                                  "google_sample_woman_hands.jpg and of the shared test video's thumbs-up hand, "
+                                  "all OTHER, for the demo SVM, in its own views; Apache-2.0"})
+    out = save_session(HERE.parents[2] / "src" / "igate" / "assets" / "hands" / "demo_extra_hands.npz", demo)
+    print(out, demo.n, json.dumps({k: int(v) for k, v in zip(*np.unique(demo.labels, return_counts=True))}))
 
 
 def main() -> None:
@@ -131,7 +173,8 @@ def main() -> None:
     print(out, n, json.dumps(counts))
 
     vlms, vrows = [], []
-    for seq, crop in _video_hand_crops(VIDEO_CROPS):
+    crops = _video_hand_crops(VIDEO_CROPS, with_palm=True)
+    for seq, crop, _palm in crops:
         for base in (0.0, 90.0, 180.0, 270.0):
             for v in landmarks_from_images([crop], rotations_deg=[base + j for j in JITTER_DEG], scales=SCALES,
                                            canvas_wh_px=(960, 720), positions_norm=POSITIONS):
@@ -150,20 +193,7 @@ def main() -> None:
     out = save_session(HERE / "other_train_video.npz", video)
     print(out, nv)
 
-    demo_labels = {"thumbs_up.jpg": "OTHER", "google_sample_woman_hands.jpg": "OTHER"}
-    keep = [i for i, r in enumerate(rows) if r["source"] in demo_labels]
-    drows = [dict(rows[i], label=demo_labels[rows[i]["source"]]) for i in keep] + [dict(r, label="OTHER") for r in vrows]
-    dlms = np.concatenate([np.asarray(lms)[keep], np.asarray(vlms)])
-    demo = Session(landmarks=dlms, labels=np.array([r["label"] for r in drows]), seq=np.arange(len(drows)),
-                   t_s=np.arange(len(drows)) / 15.0, image_w_px=960, image_h_px=720,
-                   handedness=np.array([r["handedness"] for r in drows]),
-                   meta={"session_id": "demo-extra-hands", "source": "public photos (tests/gesture/data/make_other_train.py)",
-                         "background": "plain canvas", "illumination": "photo", "rows": drows,
-                         "notes": "MediaPipe landmarks (no pixels) of Google's thumbs_up.jpg and "
-                                  "google_sample_woman_hands.jpg and of the shared test video's thumbs-up hand, "
-                                  "all OTHER, for the demo SVM; Apache-2.0"})
-    out = save_session(HERE.parents[2] / "src" / "igate" / "assets" / "hands" / "demo_extra_hands.npz", demo)
-    print(out, demo.n, json.dumps({k: int(v) for k, v in zip(*np.unique(demo.labels, return_counts=True))}))
+    demo_extra(crops)
 
     kz = import_kinivi_csv(HERE / "kazuhito00" / "keypoint.csv", label_names=HERE / "kazuhito00" / "keypoint_classifier_label.csv",
                            label_map="kazuhito00")
@@ -174,4 +204,9 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if sys.argv[1:] == ["--demo-only"]:  # only demo_extra_hands.npz (the other files unchanged)
+        demo_extra()
+    elif sys.argv[1:]:
+        raise SystemExit("usage: make_other_train.py [--demo-only]")
+    else:
+        main()
