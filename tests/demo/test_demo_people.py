@@ -127,6 +127,25 @@ def test_people_are_life_size_at_their_depth(detections) -> None:
     assert 0.12 <= length_m <= 0.21, length_m
 
 
+def test_the_staged_hand_positions_are_where_the_frames_show_the_hand(detections) -> None:
+    """``operator_hand_views`` (the demo SVM's training positions) is computed from the staging
+    alone; here it meets MediaPipe's hand on the rendered frames: the landmark box's centre
+    within 0.01 of the frame, the hand's turn as the script's gesture says (no extra cost:
+    the detections are the module's)."""
+    from igate.demo.scene import operator_hand_views
+    from igate.demo.training import POINTING
+
+    views = operator_hand_views()
+    assert {POINTING[v.rotation_deg] for v in views.values()} == set(views) == {"UP", "LEFT", "RIGHT", "DOWN"}
+    assert {g: POINTING[v.rotation_deg] for g, v in views.items()} == {g: g for g in views}
+    for step, gesture in (("gesture-UP", "UP"), ("gesture-LEFT", "LEFT"), ("gesture-RIGHT", "RIGHT"),
+                          ("gesture-DOWN", "DOWN"), ("side-operator", "RIGHT")):
+        (hand,) = detections[step][1]
+        lm = hand.landmarks_norm[:, :2]
+        centre = (lm.min(axis=0) + lm.max(axis=0)) / 2.0
+        assert np.allclose(centre, views[gesture].centre_norm, atol=0.01), (step, centre, views[gesture])
+
+
 def _pose_wrists(probe, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:
     """The product's body evidence (:class:`igate.perception.pose.PoseProbe`: the face's reach
     envelope, her own cell of the picture, other faces greyed) for face ``i`` of ``faces``.  A

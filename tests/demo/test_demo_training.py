@@ -11,15 +11,23 @@ import numpy as np
 from igate.demo.training import demo_training_session, train_demo_svm
 
 
-@pytest.mark.slow  # ~26 s on an idle 2-core host: trains the demo SVM on MediaPipe landmarks
+@pytest.mark.slow  # ~20 s on an idle 2-core host: MediaPipe on every training view, the SVM, the scene's frames
 def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
+    """The SVM `igate demo --classifier svm` trains, on the frames of the scene the demo flies
+    (``step_frames``: the real script, the operator's own arm, the follow's standoff).  Before
+    session 6 this test only re-read the training views, and every hand of the restaged scene
+    read OTHER (its image features are absolute coordinates; no training view was there)."""
     sess = demo_training_session()
     counts = Counter(sess.labels.tolist())
     assert set(counts) == {"UP", "LEFT", "RIGHT", "DOWN", "FORWARD", "BACK", "CENTER", "OTHER"}
     assert min(counts.values()) >= 6  # every class has several real views
-    path = train_demo_svm(tmp_path / "demo-svm.npz")
+    path = train_demo_svm(tmp_path / "demo-svm.npz", session=sess)
+    from igate.demo.scene import step_frames
     from igate.gesture.artifact import load_artifact
     from igate.gesture.features import image_features
+    from igate.gesture.svm import SvmClassifier
+    from igate.perception.hands import HandDetector
+    from igate.perception.types import Frame
 
     model, meta = load_artifact(path)
     assert meta["feature_variant"] == "image"
@@ -30,6 +38,21 @@ def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     # issue 17: the open-set reject was chosen on held-out blocks and is in the artifact
     rej = meta["reject"]
     assert 0.0 < rej["min_kernel"] < 1.0 and "block" in rej["chosen_on"] and rej["mode"] == "auto"
+    # The scene as flown: each step's operator hand reads its direction, reject included; the
+    # bystander's raised open hand (side by side, and alone) never reads a motion.
+    clf = SvmClassifier.from_artifact(str(path))
+    frames = step_frames()
+    want = {"gesture-UP": "UP", "gesture-LEFT": "LEFT", "gesture-RIGHT": "RIGHT", "gesture-DOWN": "DOWN",
+            "side-operator": "RIGHT", "side-bystander": None, "bystander": None}
+    with HandDetector(max_num_hands=4, static_image_mode=True) as hd:
+        for i, (step, expected) in enumerate(want.items()):
+            hands = hd.detect(Frame(seq=i, image_bgr=frames[step], t_rx=float(i), t_decoded=float(i), decode_ms=0.0))
+            assert len(hands) == 1, step
+            p = clf.update(hands[0], t_s=float(i))
+            if expected is None:
+                assert p.label in ("CENTER", "OTHER"), (step, p)
+            else:
+                assert p.label == expected and p.reason is None, (step, p)
 
 
 def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:

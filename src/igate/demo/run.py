@@ -94,6 +94,9 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
     model_path = None
     if opts.classifier == "svm":
         model_path = str(_train_svm_from_bundled(runs_dir, say))
+        # The manifest's config says which classifier flew (`igate check` compares the two;
+        # before session 6 it read 'rule' here and check failed every SVM demo).
+        cfg = replace(cfg, gesture=replace(cfg.gesture, classifier="svm", model_path=model_path))
     holder: dict[str, Any] = {}
     done = threading.Event()
 

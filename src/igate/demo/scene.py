@@ -140,6 +140,7 @@ class HandView:
     centre_norm: tuple[float, float]  # the hand's landmark-box centre, fractions of the 960x720 frame
     rotation_deg: float  # in-plane turn of her hand from the photo (counter-clockwise on screen)
     px_per_photo_px: float  # picture pixels per pixel of the bundled photo (life size at the standoff)
+    mirrored: bool = False  # the photo is flipped: her other hand (e.g. the operator's RIGHT is her left hand)
 
 
 def operator_hand_views(*, distance_m: float = STANDOFF_M) -> dict[str, HandView]:
@@ -150,25 +151,40 @@ def operator_hand_views(*, distance_m: float = STANDOFF_M) -> dict[str, HandView
     from the staging alone (the people catalogue's hand box, the arm's pose, the life-size
     photo width, the emulator's focal length), no rendering: the demo SVM's training views
     are placed here (``igate.demo.training``)."""
+    from igate.emulator.camera import HEIGHT_PX, WIDTH_PX
+
+    return {g: _hand_view("operator", arm, (WIDTH_PX / 2.0, HEIGHT_PX / 2.0), distance_m)
+            for g, arm in OPERATOR_POSES.items() if g != "rest"}  # at rest the forearm hangs out of the picture
+
+
+def bystander_side_hand_view(*, distance_m: float = STANDOFF_M) -> HandView:
+    """Where the bystander's raised hand is in the picture side by side (step 4): the
+    aircraft holds the operator at ``distance_m`` (as in :func:`operator_hand_views`) and the
+    bystander's face is :data:`SIDE_BY_SIDE_OFFSET_M` from hers in the camera's frame."""
+    from igate.emulator.camera import EFFECTIVE_FOCAL_PX, HEIGHT_PX, WIDTH_PX
+
+    dr, dfw, dz = SIDE_BY_SIDE_OFFSET_M
+    d = distance_m + dfw
+    face = (WIDTH_PX / 2.0 + EFFECTIVE_FOCAL_PX * dr / d, HEIGHT_PX / 2.0 - EFFECTIVE_FOCAL_PX * dz / d)
+    return _hand_view("bystander", BYSTANDER_POSES["UP"], face, d)
+
+
+def _hand_view(person: str, arm: ArmPose, face_px: tuple[float, float], distance_m: float) -> HandView:
+    """The hand of ``person`` held as ``arm``, her face centre at ``face_px`` of the picture, ``distance_m`` away."""
     from igate.emulator.camera import EFFECTIVE_FOCAL_PX, HEIGHT_PX, WIDTH_PX
     from igate.emulator.people import hand_affine, load_person
 
-    photo = load_person("operator")
+    photo = load_person(person)
     k = EFFECTIVE_FOCAL_PX * (photo.width_m / photo.width_px) / distance_m
     x0, y0, x1, y1 = photo.hand_box_px
-    out: dict[str, HandView] = {}
-    for gesture, arm in OPERATOR_POSES.items():
-        if gesture == "rest":
-            continue  # the forearm hangs out of the picture
-        hx, hy = hand_affine(photo, arm) @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
-        fx, fy = photo.face_center_px
-        rot = arm.elbow_deg + arm.wrist_deg
-        if arm.mirror:  # the whole photo flipped left to right
-            hx, fx, rot = photo.width_px - hx, photo.width_px - fx, -rot
-        u = WIDTH_PX / 2.0 + k * (hx - fx)
-        v = HEIGHT_PX / 2.0 + k * (hy - fy)
-        out[gesture] = HandView((float(u / WIDTH_PX), float(v / HEIGHT_PX)), float(rot % 360.0), float(k))
-    return out
+    hx, hy = hand_affine(photo, arm) @ np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0, 1.0])
+    fx, fy = photo.face_center_px
+    rot = arm.elbow_deg + arm.wrist_deg
+    if arm.mirror:  # the whole photo flipped left to right
+        hx, fx, rot = photo.width_px - hx, photo.width_px - fx, -rot
+    u = face_px[0] + k * (hx - fx)
+    v = face_px[1] + k * (hy - fy)
+    return HandView((float(u / WIDTH_PX), float(v / HEIGHT_PX)), float(rot % 360.0), float(k), bool(arm.mirror))
 
 
 def hand_cutout(margin: float = 0.25) -> np.ndarray:

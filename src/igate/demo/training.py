@@ -2,8 +2,23 @@
 
 Training data are MediaPipe landmarks extracted from the bundled real photographs
 (``igate/assets/hands``) — the pointing hand cut out of ``pointing_up.jpg`` and the
-V-sign of ``victory.jpg`` — under rotations, scales and positions on a 960×720
-canvas (views of real photos; no coordinate is jittered synthetically).
+V-sign of ``victory.jpg`` — under rotations, on a 960×720 canvas (views of real photos;
+no coordinate is jittered synthetically).
+
+Where the views are (session 6).  The SVM's features are the paper's Eq. 1 (variant
+``image``): absolute image coordinates, on purpose invariant to nothing
+(``igate.gesture.features``; the paper's scale-dependence finding is about exactly these
+features), so the SVM reads a hand only where training views put hands.  The views are
+therefore placed where the demo scene shows the operator's hand, derived from the scene's
+own staging (:func:`igate.demo.scene.operator_hand_views`: the people catalogue, the arm
+poses, the 0.94 m standoff, the emulator's focal length): each gesture's hand centre, with
+every jitter rotation, and the same point moved by the first ``DRIFT_M`` of the motion the
+gesture commands.  **Every class is placed at every one of these positions** (else the
+position alone would tell a pointing hand from a thumb), and every photo is resized so
+that its palm is the operator's at the standoff (the palm length, MediaPipe's, not the
+photo's height: a rotated photo keeps its hand's size).  Before session 6 the views sat at
+y 0.5 of the frame at two x positions and the restaged scene (her own arm: the wrist at y
+0.82 for LEFT/RIGHT) read OTHER on every hand.
 
 Vocabulary: the pointing hand rotated gives UP / LEFT / DOWN / RIGHT (what the demo's
 scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbowen
@@ -11,12 +26,13 @@ convention), three open palms (HaGRID "four" crops, four rotations: a palm is a 
 at any tilt) give CENTER, and OTHER — hands that are not gestures — comes from the
 thumbs-down photo in four rotations (so also thumbs-up and sideways thumbs) and three
 HaGRID "call" crops in four rotations (see the assets' ATTRIBUTION.md).  Issue 17 adds
-real landmark rows of two more public photos, stored as landmarks only
-(``assets/hands/demo_extra_hands.npz``, built by ``tests/gesture/data/make_other_train.py``
-with the same views), both OTHER: Google's thumbs-up and the relaxed hands of
-``google_sample_woman_hands.jpg``.  The false-command rate on the shipped non-vocabulary
-set, and the alternatives tried, are in docs/reliability.md.  Eight classes; the open-set reject threshold is chosen by
-``igate train``'s leave-one-block-out over these views.
+real landmark rows of public photos and a public video, stored as landmarks only
+(``assets/hands/demo_extra_hands.npz``, built by ``tests/gesture/data/make_other_train.py
+--demo-only`` with :func:`render_views`, the same views), all OTHER: Google's thumbs-up,
+the relaxed hands of ``google_sample_woman_hands.jpg`` and the shared test video's
+thumbs-up hand.  The false-command rate on the shipped non-vocabulary set, and the
+alternatives tried, are in docs/reliability.md.  Eight classes; the open-set reject
+threshold is chosen by ``igate train``'s leave-one-block-out over these views.
 
 ``python -m igate.demo.training OUT.npz`` writes this training session (for
 ``igate eval gesture OUT.npz --blocks 4 --nonvocab ...``).
@@ -57,8 +73,9 @@ _MEASURE_SCALES_MORE = (0.35, 0.65, 0.8, 1.0)  # only if none of the above finds
 @dataclass(frozen=True)
 class DemoViews:
     """Where every training view is placed: ``centres`` (x, y as fractions of the 960x720
-    frame) with every jitter rotation, ``drifted`` with the base rotation only; each hand
-    at ``palm_px`` (palm length in picture pixels: the operator's at the standoff)."""
+    frame) with every jitter rotation, ``drifted`` (one per leading centre: the operator's
+    gestures) with the base rotation only; each hand at ``palm_px`` (palm length in picture
+    pixels: the operator's at the standoff)."""
 
     centres: tuple[tuple[float, float], ...]
     drifted: tuple[tuple[float, float], ...]
@@ -67,9 +84,12 @@ class DemoViews:
 
 def demo_views() -> DemoViews:
     """The view positions and hand size, derived from the demo scene's own staging
-    (:func:`igate.demo.scene.operator_hand_views`): the image features (the paper's Eq. 1)
-    are absolute coordinates, so a hand is read only where training views put hands."""
-    from igate.demo.scene import STANDOFF_M, hand_cutout, operator_hand_views
+    (:func:`igate.demo.scene.operator_hand_views`, :func:`~igate.demo.scene.bystander_side_hand_view`):
+    the image features (the paper's Eq. 1) are absolute coordinates, so a hand is read only
+    where training views put hands.  The bystander's raised hand side by side is a centre
+    too (no drift: she is never obeyed), so that her open palm reads CENTER there, the
+    vocabulary gesture the binding claims need her to show."""
+    from igate.demo.scene import STANDOFF_M, bystander_side_hand_view, hand_cutout, operator_hand_views
     from igate.emulator.camera import EFFECTIVE_FOCAL_PX
 
     views = operator_hand_views()
@@ -80,6 +100,7 @@ def demo_views() -> DemoViews:
         dx, dy = GESTURE_IMAGE_DIR[g]
         centres.append(v.centre_norm)
         drifted.append((v.centre_norm[0] - dx * shift_px / w, v.centre_norm[1] - dy * shift_px / h))
+    centres.append(bystander_side_hand_view().centre_norm)
     k = {v.px_per_photo_px for v in views.values()}
     if len(k) != 1:
         raise ValueError(f"operator_hand_views: expected one life-size scale, got {sorted(k)}")
@@ -155,8 +176,8 @@ def render_views(sources: Sequence[tuple[Any, ...]], views: DemoViews | None = N
                 # by jitter, each drifted view beside its centre's, so a held-out block is
                 # mostly one jitter rotation whose positions stay trained at the other jitters.
                 plan = [(base + j, pos) for j in JITTER_DEG[:1] for pos in views.centres]
-                plan += [(base + j, pos) for j in JITTER_DEG[1:-1]
-                         for c, d in zip(views.centres, views.drifted) for pos in (c, d)]
+                plan += [(base + j, pos) for j in JITTER_DEG[1:-1] for i, c in enumerate(views.centres)
+                         for pos in ((c, views.drifted[i]) if i < len(views.drifted) else (c,))]
                 plan += [(base + j, pos) for j in JITTER_DEG[-1:] for pos in views.centres]
                 for rot, pos in plan:
                     rimg = rotate_image(image, rot)
@@ -180,7 +201,11 @@ def demo_training_session():
 
     photos = bundled_hand_photos()
     read = lambda name: cv2.imread(str(photos[name]), cv2.IMREAD_COLOR)  # noqa: E731
-    sources = [(hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)]
+    # Each of these also mirrored: the same hand as a left hand (the scene's RIGHT is the
+    # operator's left hand: her photo flipped), so handedness is no cue for any class.
+    sources = []
+    for image, table in ((hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)):
+        sources += [(image, table), (cv2.flip(image, 1), table)]
     sources += [(read(n), PALM_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
     sources += [(read(n), CALL_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
     rows = render_views(sources)
