@@ -69,8 +69,18 @@ def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:
     frames = {r["source"] for r in s.meta["rows"] if "frame" in r["source"]}
     assert len(frames) == 6 and {round(r["rotation_deg"] / 90) % 4 for r in s.meta["rows"] if "frame" in r["source"]} == {0, 1, 2, 3}
     assert all("Apache-2.0" in r["licence"] for r in s.meta["rows"])
-    # MediaPipe output on real views: every point inside the frame, a hand of >= 48 px (0.05 x 960).
+    # MediaPipe output on real views, a hand of >= 48 px (0.05 x 960); every point in or near the
+    # frame: the views are where the demo scene shows hands, and there the DOWN hand and the
+    # bystander's raised hand cross the picture's edge (MediaPipe places the hidden joints
+    # beyond it: up to 1.12 of the height on these rows; the scene's own DOWN hand reads 1.02).
     xy = s.landmarks[:, :, :2]
-    assert np.all((xy > -0.05) & (xy < 1.05))
+    assert np.all((xy > -0.15) & (xy < 1.15))
+    assert np.mean(np.all((xy > 0.0) & (xy < 1.0), axis=(1, 2))) > 0.5  # 0.67 of the rows
+    # placed at the demo's own view positions (derived from the scene's staging)
+    from igate.demo.training import demo_view_positions
+
+    centres, drifted = demo_view_positions()
+    allowed = {tuple(round(c, 4) for c in p) for p in centres + drifted}
+    assert {tuple(r["position"]) for r in s.meta["rows"]} <= allowed
     span = xy.max(axis=1) - xy.min(axis=1)
     assert np.all(span.max(axis=1) > 0.05)

@@ -83,29 +83,38 @@ class DemoViews:
 
 
 def demo_views() -> DemoViews:
-    """The view positions and hand size, derived from the demo scene's own staging
+    """The view positions (:func:`demo_view_positions`) and the hand size: the operator's
+    palm at the standoff (the cut-out's palm, measured by MediaPipe, times the scene's
+    life-size scale)."""
+    from igate.demo.scene import hand_cutout, operator_hand_views
+
+    centres, drifted = demo_view_positions()
+    k = {v.px_per_photo_px for v in operator_hand_views().values()}
+    if len(k) != 1:
+        raise ValueError(f"operator_hand_views: expected one life-size scale, got {sorted(k)}")
+    palm = _palm_px_of(hand_cutout())  # the cut-out keeps the photo's pixels
+    return DemoViews(centres, drifted, palm * k.pop())
+
+
+def demo_view_positions() -> tuple[tuple[tuple[float, float], ...], tuple[tuple[float, float], ...]]:
+    """(centres, drifted), derived from the demo scene's own staging
     (:func:`igate.demo.scene.operator_hand_views`, :func:`~igate.demo.scene.bystander_side_hand_view`):
     the image features (the paper's Eq. 1) are absolute coordinates, so a hand is read only
     where training views put hands.  The bystander's raised hand side by side is a centre
     too (no drift: she is never obeyed), so that her open palm reads CENTER there, the
     vocabulary gesture the binding claims need her to show."""
-    from igate.demo.scene import STANDOFF_M, bystander_side_hand_view, hand_cutout, operator_hand_views
+    from igate.demo.scene import STANDOFF_M, bystander_side_hand_view, operator_hand_views
     from igate.emulator.camera import EFFECTIVE_FOCAL_PX
 
-    views = operator_hand_views()
     w, h = CANVAS_WH_PX
     shift_px = EFFECTIVE_FOCAL_PX * DRIFT_M / STANDOFF_M
     centres, drifted = [], []
-    for g, v in views.items():
+    for g, v in operator_hand_views().items():
         dx, dy = GESTURE_IMAGE_DIR[g]
         centres.append(v.centre_norm)
         drifted.append((v.centre_norm[0] - dx * shift_px / w, v.centre_norm[1] - dy * shift_px / h))
     centres.append(bystander_side_hand_view().centre_norm)
-    k = {v.px_per_photo_px for v in views.values()}
-    if len(k) != 1:
-        raise ValueError(f"operator_hand_views: expected one life-size scale, got {sorted(k)}")
-    palm = _palm_px_of(hand_cutout())  # the cut-out keeps the photo's pixels
-    return DemoViews(tuple(centres), tuple(drifted), palm * k.pop())
+    return tuple(centres), tuple(drifted)
 
 
 _DETECTOR: list[Any] = []
