@@ -96,7 +96,7 @@ def _video_hand_crops(n: int, *, with_palm: bool = False) -> list[tuple]:
     return out
 
 
-def demo_extra(video_crops: "list[tuple] | None" = None) -> None:
+def demo_extra(video_crops: list[tuple] | None = None) -> None:
     """``demo_extra_hands.npz``: thumbs_up.jpg, the woman's relaxed hands and the video's crops,
     all OTHER, in the demo's own views (``igate.demo.training.render_views``: placed where the
     demo scene shows the operator's hand, at her hand's size), not the views above."""
