@@ -11,9 +11,11 @@ Where the views are (session 6).  The SVM's features are the paper's Eq. 1 (vari
 features), so the SVM reads a hand only where training views put hands.  The views are
 therefore placed where the demo scene shows the operator's hand, derived from the scene's
 own staging (:func:`igate.demo.scene.operator_hand_views`: the people catalogue, the arm
-poses, the 0.94 m standoff, the emulator's focal length): each gesture's hand centre, with
-every jitter rotation, and the same point moved by the first ``DRIFT_M`` of the motion the
-gesture commands.  **Every class is placed at every one of these positions** (else the
+poses, the 0.94 m standoff, the emulator's focal length): each gesture's hand centre and
+the bystander's raised hand side by side, with every jitter rotation, and each gesture's
+centre moved by the first ``DRIFT_M`` of the motion the gesture commands.  The pointing,
+victory and thumbs photos are also used mirrored (a left hand: the scene's RIGHT is the
+operator's left hand, and without it the obeyed RIGHT's drifting hand read DOWN).  **Every class is placed at every one of these positions** (else the
 position alone would tell a pointing hand from a thumb), and every photo is resized so
 that its palm is the operator's at the standoff (the palm length, MediaPipe's, not the
 photo's height: a rotated photo keeps its hand's size).  Before session 6 the views sat at
