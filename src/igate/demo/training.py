@@ -70,6 +70,14 @@ DRIFT_M = 0.05
 #: the canvas, the 640-px thumbs-down photo is found only at its own size or >= 0.9).
 _MEASURE_SCALES = (0.45, 0.55)
 _MEASURE_SCALES_MORE = (0.35, 0.65, 0.8, 1.0)  # only if none of the above finds the hand
+#: The views of before session 6, kept beside the scene's (the union): the rotated photo's
+#: height at these fractions of the frame's, centred at these positions.  A user of the demo
+#: SVM may hold a hand anywhere in view, and the evaluation stills sit there
+#: (``nonvocab_hands.npz``: x 0.35/0.5/0.65, y 0.5, height 0.5): with the scene's views
+#: alone the shipped SVM's false commands on that set rose from 3 / 138 to 18 / 138
+#: (docs/reliability.md).
+FRAME_SCALES = (0.45, 0.55)
+FRAME_POSITIONS = ((0.35, 0.5), (0.65, 0.5))
 
 
 @dataclass(frozen=True)
@@ -77,11 +85,15 @@ class DemoViews:
     """Where every training view is placed: ``centres`` (x, y as fractions of the 960x720
     frame) with every jitter rotation, ``drifted`` (one per leading centre: the operator's
     gestures) with the base rotation only; each hand at ``palm_px`` (palm length in picture
-    pixels: the operator's at the standoff)."""
+    pixels: the operator's at the standoff); and ``frame_positions`` x ``frame_scales`` (the
+    views of before session 6: the rotated photo's height as a fraction of the frame's) with
+    every jitter rotation."""
 
     centres: tuple[tuple[float, float], ...]
     drifted: tuple[tuple[float, float], ...]
     palm_px: float
+    frame_positions: tuple[tuple[float, float], ...] = FRAME_POSITIONS
+    frame_scales: tuple[float, ...] = FRAME_SCALES
 
 
 def demo_views() -> DemoViews:
@@ -186,19 +198,22 @@ def render_views(sources: Sequence[tuple[Any, ...]], views: DemoViews | None = N
                 # Row order (the blocked protocols hold out contiguous blocks of a class): jitter
                 # by jitter, each drifted view beside its centre's, so a held-out block is
                 # mostly one jitter rotation whose positions stay trained at the other jitters.
-                plan = [(base + j, pos) for j in JITTER_DEG[:1] for pos in views.centres]
-                plan += [(base + j, pos) for j in JITTER_DEG[1:-1] for i, c in enumerate(views.centres)
-                         for pos in ((c, views.drifted[i]) if i < len(views.drifted) else (c,))]
-                plan += [(base + j, pos) for j in JITTER_DEG[-1:] for pos in views.centres]
-                for rot, pos in plan:
+                # The frame views (None: the scene's palm size) follow each jitter's scene views.
+                plan = []
+                for j in JITTER_DEG:
+                    mid = j not in (JITTER_DEG[0], JITTER_DEG[-1])
+                    plan += [(base + j, pos, None) for i, c in enumerate(views.centres)
+                             for pos in ((c, views.drifted[i]) if mid and i < len(views.drifted) else (c,))]
+                    plan += [(base + j, pos, sc) for sc in views.frame_scales for pos in views.frame_positions]
+                for rot, pos, sc in plan:
                     rimg = rotate_image(image, rot)
-                    canvas = place_on_canvas(rimg, canvas_wh_px=CANVAS_WH_PX, scale=resize * rimg.shape[0] / CANVAS_WH_PX[1],
-                                             centre_norm=pos)
+                    scale = resize * rimg.shape[0] / CANVAS_WH_PX[1] if sc is None else sc
+                    canvas = place_on_canvas(rimg, canvas_wh_px=CANVAS_WH_PX, scale=scale, centre_norm=pos)
                     hands = _detect(canvas)
                     if hands:
                         out.append({"landmarks": hands[0].landmarks_norm, "label": label, "handedness": hands[0].handedness,
                                     "rotation_deg": float(rot), "position": [round(float(c), 4) for c in pos],
-                                    "resize": round(float(resize), 4)})
+                                    "resize": round(float(scale * CANVAS_WH_PX[1] / rimg.shape[0]), 4)})
     return out
 
 
