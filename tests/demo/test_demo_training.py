@@ -80,7 +80,9 @@ def test_demo_extra_other_rows_are_real_landmarks_with_their_source() -> None:
     from igate.demo.training import demo_view_positions
 
     centres, drifted = demo_view_positions()
-    allowed = {tuple(round(c, 4) for c in p) for p in centres + drifted}
+    from igate.demo.training import FRAME_POSITIONS
+
+    allowed = {tuple(round(c, 4) for c in p) for p in centres + drifted + FRAME_POSITIONS}
     assert {tuple(r["position"]) for r in s.meta["rows"]} <= allowed
     span = xy.max(axis=1) - xy.min(axis=1)
     assert np.all(span.max(axis=1) > 0.05)

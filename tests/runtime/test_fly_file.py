@@ -21,14 +21,16 @@ TEMPLATES: list = []
 @pytest.fixture(scope="module")
 def video_run(tmp_path_factory, shared_data: Path) -> Path:
     out = tmp_path_factory.mktemp("runs")
-    cfg = load_config(overrides=[f"run.runs_dir={str(out)!r}"])
+    # The config names the SVM and --classifier rule overrides it: the manifest's config must
+    # record the classifier flown (igate check compares the two).
+    cfg = load_config(overrides=[f"run.runs_dir={str(out)!r}", "gesture.classifier='svm'"])
     video = shared_data / "videos" / "gesture_recognizer_test_video.mp4"
 
     def grab(session) -> None:  # the test (not the product) looks at the in-memory template
         TEMPLATES.append(session.identity.template.vector.copy())
 
-    return run_fly(cfg, FlyOptions(drone="none", camera=str(video), headless=True, command_line=["test"]),
-                   session_hook=grab)
+    return run_fly(cfg, FlyOptions(drone="none", camera=str(video), classifier="rule", headless=True,
+                                   command_line=["test"]), session_hook=grab)
 
 
 def test_one_frames_row_per_decoded_frame(video_run: Path) -> None:
@@ -75,6 +77,11 @@ def test_manifest_and_no_template_in_the_run(video_run: Path) -> None:
 
     m = json.loads((video_run / "manifest.json").read_text())
     assert m["classifier"]["name"] == "rule"
+    # --classifier rule over a config naming svm: the recorded config says what flew, so check passes
+    assert m["config"]["gesture"]["classifier"] == "rule"
+    from igate.analysis.check import check_run
+
+    assert "classifier" not in {f.check for f in check_run(video_run).failures}
     assert m["embedder"]["name"] == "dlib" and len(m["embedder"]["model_sha256"]) == 64
     assert (video_run / "summary.json").exists()
     from igate.analysis.faces.scan import scan_for_template

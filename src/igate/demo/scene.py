@@ -169,6 +169,16 @@ def bystander_side_hand_view(*, distance_m: float = STANDOFF_M) -> HandView:
     return _hand_view("bystander", BYSTANDER_POSES["UP"], face, d)
 
 
+def bystander_alone_hand_view(*, distance_m: float = STANDOFF_M) -> HandView:
+    """Where the bystander's raised hand is in the picture alone (step 5): she steps into
+    the operator's place (:meth:`DemoScript._start_bystander`: the same face position,
+    :data:`BYSTANDER_TALLER_M` higher), the aircraft still where it held the operator."""
+    from igate.emulator.camera import EFFECTIVE_FOCAL_PX, HEIGHT_PX, WIDTH_PX
+
+    face = (WIDTH_PX / 2.0, HEIGHT_PX / 2.0 - EFFECTIVE_FOCAL_PX * BYSTANDER_TALLER_M / distance_m)
+    return _hand_view("bystander", BYSTANDER_POSES["UP"], face, distance_m)
+
+
 def _hand_view(person: str, arm: ArmPose, face_px: tuple[float, float], distance_m: float) -> HandView:
     """The hand of ``person`` held as ``arm``, her face centre at ``face_px`` of the picture, ``distance_m`` away."""
     from igate.emulator.camera import EFFECTIVE_FOCAL_PX, HEIGHT_PX, WIDTH_PX

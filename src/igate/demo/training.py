@@ -78,6 +78,10 @@ _MEASURE_SCALES_MORE = (0.35, 0.65, 0.8, 1.0)  # only if none of the above finds
 #: (docs/reliability.md).
 FRAME_SCALES = (0.45, 0.55)
 FRAME_POSITIONS = ((0.35, 0.5), (0.65, 0.5))
+#: The frame views' rotations: the base rotation only (before session 6 also the jitters;
+#: with them the render cost rose by 12 views per base rotation, and the demo-SVM test past
+#: its 31 s budget).
+FRAME_JITTER_DEG = (0.0,)
 
 
 @dataclass(frozen=True)
@@ -87,7 +91,7 @@ class DemoViews:
     gestures) with the base rotation only; each hand at ``palm_px`` (palm length in picture
     pixels: the operator's at the standoff); and ``frame_positions`` x ``frame_scales`` (the
     views of before session 6: the rotated photo's height as a fraction of the frame's) with
-    every jitter rotation."""
+    the base rotation (:data:`FRAME_JITTER_DEG`)."""
 
     centres: tuple[tuple[float, float], ...]
     drifted: tuple[tuple[float, float], ...]
@@ -116,8 +120,10 @@ def demo_view_positions() -> tuple[tuple[tuple[float, float], ...], tuple[tuple[
     the image features (the paper's Eq. 1) are absolute coordinates, so a hand is read only
     where training views put hands.  The bystander's raised hand side by side is a centre
     too (no drift: she is never obeyed), so that her open palm reads CENTER there, the
-    vocabulary gesture the binding claims need her to show."""
-    from igate.demo.scene import STANDOFF_M, bystander_side_hand_view, operator_hand_views
+    vocabulary gesture the binding claims need her to show; and her hand alone (step 5),
+    where with the frame views (:data:`FRAME_POSITIONS`) but not this one her open palm
+    read FORWARD (kernel 0.88: an open palm of a bystander as a motion)."""
+    from igate.demo.scene import STANDOFF_M, bystander_alone_hand_view, bystander_side_hand_view, operator_hand_views
     from igate.emulator.camera import EFFECTIVE_FOCAL_PX
 
     w, h = CANVAS_WH_PX
@@ -128,6 +134,7 @@ def demo_view_positions() -> tuple[tuple[tuple[float, float], ...], tuple[tuple[
         centres.append(v.centre_norm)
         drifted.append((v.centre_norm[0] - dx * shift_px / w, v.centre_norm[1] - dy * shift_px / h))
     centres.append(bystander_side_hand_view().centre_norm)
+    centres.append(bystander_alone_hand_view().centre_norm)
     return tuple(centres), tuple(drifted)
 
 
@@ -204,7 +211,8 @@ def render_views(sources: Sequence[tuple[Any, ...]], views: DemoViews | None = N
                     mid = j not in (JITTER_DEG[0], JITTER_DEG[-1])
                     plan += [(base + j, pos, None) for i, c in enumerate(views.centres)
                              for pos in ((c, views.drifted[i]) if mid and i < len(views.drifted) else (c,))]
-                    plan += [(base + j, pos, sc) for sc in views.frame_scales for pos in views.frame_positions]
+                    if j in FRAME_JITTER_DEG:
+                        plan += [(base + j, pos, sc) for sc in views.frame_scales for pos in views.frame_positions]
                 for rot, pos, sc in plan:
                     rimg = rotate_image(image, rot)
                     scale = resize * rimg.shape[0] / CANVAS_WH_PX[1] if sc is None else sc
@@ -232,7 +240,12 @@ def demo_training_session():
     sources = []
     for image, table in ((hand_cutout(), POINTING), (read("victory"), VICTORY), (read("thumbs_down"), THUMB_OTHER)):
         sources += [(image, table), (cv2.flip(image, 1), table)]
-    sources += [(read(n), PALM_CENTER) for n in sorted(photos) if n.startswith("hagrid_four_")]
+    # The open palms too (session 6, with the frame views): the bystander is staged mirrored
+    # (her right hand, a left hand in the picture) and alone her open palm read FORWARD
+    # (kernel 0.88, nearest the mirrored V-signs) while only right-hand palms were CENTER.
+    for n in sorted(photos):
+        if n.startswith("hagrid_four_"):
+            sources += [(read(n), PALM_CENTER), (cv2.flip(read(n), 1), PALM_CENTER)]
     sources += [(read(n), CALL_OTHER) for n in sorted(photos) if n.startswith("hagrid_call_")]
     rows = render_views(sources)
     lms = [r["landmarks"] for r in rows]

@@ -313,6 +313,22 @@ def preflight(cfg: Config, opts: FlyOptions) -> Preflight:
                      spec=spec, emb_info=emb_info, recording=recording)
 
 
+def flown_config(cfg: Config, opts: FlyOptions, clf_info: dict[str, Any]) -> Config:
+    """``cfg`` with ``--classifier`` / ``--model`` / ``--model-sha256`` applied, so that the
+    manifest's config records the classifier actually flown (``igate check`` compares
+    ``config.gesture.classifier`` with ``manifest.classifier.name``: before session 6,
+    ``igate fly --classifier svm`` wrote ``rule`` there and failed its own check).  The
+    sha256 pin stays the user's (``--model-sha256``, else the config's), never the model's
+    own hash, so check still compares a pin with the model."""
+    from dataclasses import replace
+
+    g = cfg.gesture
+    g = replace(g, classifier=clf_info["name"],
+                model_path=clf_info["model_path"] if clf_info["name"] == "svm" else g.model_path,
+                model_sha256=opts.model_sha256 or g.model_sha256)
+    return replace(cfg, gesture=g)
+
+
 @dataclass
 class _Parts:
     """What the assembly built so far (the shutdown callbacks read it)."""
@@ -355,6 +371,7 @@ def _run_fly(cfg: Config, opts: FlyOptions, *, progress: Callable[[str], None] |
 
     say = progress or (lambda msg: log.info(msg))
     pf = preflight(cfg, opts)
+    cfg = flown_config(cfg, opts, pf.clf_info)  # the manifest's config names the classifier that flies
     kind, cam, clock, deterministic = pf.kind, pf.cam, pf.clock, pf.deterministic
     parts = _Parts()
     holds = None
