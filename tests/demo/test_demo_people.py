@@ -144,6 +144,14 @@ def test_the_staged_hand_positions_are_where_the_frames_show_the_hand(detections
         lm = hand.landmarks_norm[:, :2]
         centre = (lm.min(axis=0) + lm.max(axis=0)) / 2.0
         assert np.allclose(centre, views[gesture].centre_norm, atol=0.01), (step, centre, views[gesture])
+    # the bystander's raised hand, side by side and alone (also training positions)
+    from igate.demo.scene import bystander_alone_hand_view, bystander_side_hand_view
+
+    for step, view in (("side-bystander", bystander_side_hand_view()), ("bystander", bystander_alone_hand_view())):
+        (hand,) = detections[step][1]
+        lm = hand.landmarks_norm[:, :2]
+        centre = (lm.min(axis=0) + lm.max(axis=0)) / 2.0
+        assert np.allclose(centre, view.centre_norm, atol=0.01), (step, centre, view)
 
 
 def _pose_wrists(probe, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:

@@ -11,7 +11,7 @@ import numpy as np
 from igate.demo.training import demo_training_session, train_demo_svm
 
 
-@pytest.mark.slow  # 31 s at load 4.4-4.9 on 2 cores (was 31 s: two MediaPipe passes, now one, plus the scene)
+@pytest.mark.slow  # 63 s at load 5.1 on 2 cores (session 6 union of views: 1764 rows; the scene views alone: 31 s at load 4.4-4.9)
 def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     """The SVM `igate demo --classifier svm` trains, on the frames of the scene the demo flies
     (``step_frames``: the real script, the operator's own arm, the follow's standoff).  Before
