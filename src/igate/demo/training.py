@@ -20,7 +20,11 @@ position alone would tell a pointing hand from a thumb), and every photo is resi
 that its palm is the operator's at the standoff (the palm length, MediaPipe's, not the
 photo's height: a rotated photo keeps its hand's size).  Before session 6 the views sat at
 y 0.5 of the frame at two x positions and the restaged scene (her own arm: the wrist at y
-0.82 for LEFT/RIGHT) read OTHER on every hand.
+0.82 for LEFT/RIGHT) read OTHER on every hand.  Those views are kept beside the scene's
+(the union, :data:`FRAME_POSITIONS` x :data:`FRAME_SCALES`, base rotation): a user may
+hold a hand anywhere in view, and with the scene's views alone an open palm at the
+frame's centre read BACK (docs/reliability.md).  The bystander's hand alone (step 5) is a
+centre too, and the open palms are also mirrored (her left-hand palm read FORWARD there).
 
 Vocabulary: the pointing hand rotated gives UP / LEFT / DOWN / RIGHT (what the demo's
 scene shows), the V-sign upright and upside down gives FORWARD / BACK (the notbowen

@@ -35,7 +35,8 @@ every fold's training, never held out when the reject threshold is calibrated):
 
 ``src/igate/assets/hands/demo_extra_hands.npz`` (3-D, 960x720; for the demo's SVM)
     The demo's own views (``igate.demo.training.render_views``; session 6: where the demo
-    scene shows the operator's hand, at her hand's size) of the two photos the demo does
+    scene shows the operator's hand, at her hand's size, and the frame views of before:
+    ``FRAME_POSITIONS`` x ``FRAME_SCALES``) of the two photos the demo does
     not bundle as images, both ``OTHER``:
     Google's ``thumbs_up.jpg`` and the relaxed hands of ``google_sample_woman_hands.jpg``.
     Chosen over three alternatives (none; thumbs-up only; the woman's hands as CENTER) by
