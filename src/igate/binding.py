@@ -116,6 +116,7 @@ D_UNSEEN_FACE = "unseen_face_in_reach"  # the close-up re-check found a face no 
 D_POSE_NO_MATCH = "pose_no_match"
 D_POSE_AMBIGUOUS = "pose_ambiguous"
 D_TOO_MANY = "too_many_hands"
+D_HAND_OVER_FACE = "hand_over_face"  # the hand lies over a face box (its own included): whose it is cannot be seen
 E_GEOMETRY, E_POSE, E_TEMPORAL, E_NONE = "geometry", "pose", "temporal", "none"
 
 
@@ -126,12 +127,20 @@ class FaceRef:
     track_id: int
     centre_px: tuple[float, float]
     width_px: float
+    box_px: tuple[float, float, float, float] | None = None  # (x0, y0, x1, y1); None: a square of width_px
 
     @classmethod
     def from_track(cls, track: Any) -> "FaceRef":
         """From an :class:`igate.perception.tracks.Track` of faces (its latest detection's geometry)."""
         g = track.geometry
-        return cls(track_id=int(track.id), centre_px=g.centre_px, width_px=float(g.size_px))
+        return cls(track_id=int(track.id), centre_px=g.centre_px, width_px=float(g.size_px),
+                   box_px=tuple(float(v) for v in g.box_px))
+
+    def box(self) -> tuple[float, float, float, float]:
+        if self.box_px is not None:
+            return self.box_px
+        (cx, cy), h = self.centre_px, self.width_px / 2.0
+        return (cx - h, cy - h, cx + h, cy + h)
 
 
 @dataclass(frozen=True, slots=True)
@@ -144,6 +153,7 @@ class HandRef:
     handedness: str
     handedness_score: float
     direction: tuple[float, float] | None = None  # unit vector wrist -> middle MCP (pixels); None: unknown
+    box_px: tuple[float, float, float, float] | None = None  # landmark box (x0, y0, x1, y1); None: unknown
 
     @classmethod
     def from_reading(cls, track_id: int, hand: Any, image_wh_px: tuple[int, int]) -> "HandRef":
@@ -153,8 +163,10 @@ class HandRef:
         wrist = (float(lm[0, 0] * w), float(lm[0, 1] * h))
         vx, vy = float((lm[9, 0] - lm[0, 0]) * w), float((lm[9, 1] - lm[0, 1]) * h)
         n = math.hypot(vx, vy)
+        x0, y0, x1, y1 = hand.box_norm
         return cls(track_id=int(track_id), wrist_px=wrist, palm_px=max(n, 1e-6), handedness=str(hand.handedness),
-                   handedness_score=float(hand.score), direction=(vx / n, vy / n) if n > 0 else None)
+                   handedness_score=float(hand.score), direction=(vx / n, vy / n) if n > 0 else None,
+                   box_px=(float(x0 * w), float(y0 * h), float(x1 * w), float(y1 * h)))
 
     @classmethod
     def from_track(cls, track: Any, image_wh_px: tuple[int, int]) -> "HandRef":
@@ -331,6 +343,35 @@ def _forearm_fits(fx: float, fy: float, hand_dir: tuple[float, float], cfg: Any)
     return "folded" if folded and fy < 0.0 and hand_dir[1] >= math.cos(math.radians(45.0)) else None
 
 
+def hand_over_face(hand: HandRef, face: FaceRef, cfg: Any = None) -> tuple[float, bool]:
+    """How much of ``face``'s box the hand's box covers (0..1), and whether the wrist lies over the
+    face: inside its box widened to ``hand_over_face_half_width_fw`` each side of its centre and
+    extended ``hand_over_face_below_fw`` below it (the chin and neck a hand held up in front of
+    the face rests its wrist on).  Without ``cfg``: the plain box."""
+    fx0, fy0, fx1, fy1 = face.box()
+    wx, wy = hand.wrist_px
+    cx, f = face.centre_px[0], face.width_px
+    half = f * (cfg.hand_over_face_half_width_fw if cfg is not None else 0.5)
+    below = f * (cfg.hand_over_face_below_fw if cfg is not None else 0.0)
+    wrist_in = cx - half <= wx <= cx + half and fy0 <= wy <= fy1 + below
+    if hand.box_px is None:
+        return 0.0, wrist_in
+    hx0, hy0, hx1, hy1 = hand.box_px
+    iw, ih = min(fx1, hx1) - max(fx0, hx0), min(fy1, hy1) - max(fy0, hy0)
+    area = max((fx1 - fx0) * (fy1 - fy0), 1e-9)
+    return (iw * ih / area if iw > 0 and ih > 0 else 0.0), wrist_in
+
+
+def _over_a_face(hand: HandRef, faces: Sequence[FaceRef], cfg: Any) -> bool:
+    if not getattr(cfg, "hand_over_face_refuse", False):
+        return False
+    for fc in faces:
+        cover, wrist_in = hand_over_face(hand, fc, cfg)
+        if wrist_in or (cfg.hand_over_face_min_cover > 0 and cover >= cfg.hand_over_face_min_cover):
+            return True
+    return False
+
+
 def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any,
                           candidate_width_px: float = 0.0) -> bool:
     """Did the close-up re-check find a face no track has, whose envelope holds the hand?
@@ -372,6 +413,10 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     def unbound(detail: str) -> Binding:
         return Binding(hand.track_id, None, 0.0, 0.0, R_NOT_BOUND, detail, cand_ids)
 
+    if _over_a_face(hand, faces, cfg):
+        # Before the temporal rule too: a hand held over a face hides it, and whose hand it is
+        # cannot be told from that face's geometry (``hand_over_face_refuse``).
+        return unbound(D_HAND_OVER_FACE)
     prev = previous.get(hand.track_id)
     if prev is not None:
         for i, (fc, s) in enumerate(cands):

@@ -31,7 +31,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from igate.analysis.people_composites import Composite, Person, load_people, place_hand_on_face, place_side_by_side
-from igate.binding import FaceRef, HandRef, bind_hands, geometry_score
+from igate.binding import FaceRef, HandRef, bind_hands, geometry_score, hand_over_face
 from igate.perception.tracks import face_geometry
 
 __all__ = ["BIN_EDGES_FW", "CompositeSpec", "HandOutcome", "bind_composite", "build_composite", "composite_plan",
@@ -69,6 +69,9 @@ class HandOutcome:
     detail: str
     unambiguous: bool  # the wrist lay in exactly one detected face's reach envelope (its owner's)
     unambiguous_truth: bool = False  # ... in exactly one true face's envelope (its owner's), detected or not
+    face_cover: float = 0.0  # largest fraction of a detected face box the hand's box covers
+    wrist_in_face: bool = False  # the wrist lies over a detected face (binding.hand_over_face: box, chin band)
+    faces_rel: tuple = ()  # per detected face: person, wrist dx dy, hand box, face box height (its widths)
 
     @property
     def bystander_to_operator(self) -> bool:
@@ -110,6 +113,15 @@ def _match(points: Sequence[tuple[float, float]], truth: Sequence[tuple[int, tup
     return out
 
 
+def _rel(hr: HandRef, fr: FaceRef, person: int | None) -> list[Any]:
+    """The hand relative to one detected face, in its widths: person, wrist (dx, dy), hand box, face box height."""
+    f, (cx, cy) = fr.width_px, fr.centre_px
+    b = hr.box_px or (*hr.wrist_px, *hr.wrist_px)
+    x0, y0, x1, y1 = fr.box()
+    return [person, round((hr.wrist_px[0] - cx) / f, 3), round((hr.wrist_px[1] - cy) / f, 3),
+            *[round((v - c) / f, 3) for v, c in zip(b, (cx, cy, cx, cy))], round((y1 - y0) / f, 3)]
+
+
 def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, pose_probe: Any | None, cfg: Any,
                    timings: dict[str, list[float]] | None = None, hidden_detector: Any | None = None) -> dict[str, Any]:
     """Detect, bind (Pose where needed) and match to the known people.  Returns per-hand facts.
@@ -124,7 +136,7 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
     wh = (frame.width_px, frame.height_px)
     faces = face_detector.detect(frame)
     hands = hand_detector.detect(frame)
-    face_refs = [FaceRef(track_id=i + 1, centre_px=g.centre_px, width_px=g.size_px)
+    face_refs = [FaceRef(track_id=i + 1, centre_px=g.centre_px, width_px=g.size_px, box_px=g.box_px)
                  for i, g in enumerate(face_geometry(f) for f in faces)]
     hand_refs = [HandRef.from_reading(i + 1, h, wh) for i, h in enumerate(hands)]
     t0 = time.perf_counter()
@@ -181,8 +193,12 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
         # frame-wide detector found.
         in_env = [who for who, c, s in face_truth
                   if geometry_score(hr, FaceRef(track_id=0, centre_px=c, width_px=s), cfg.binding) is not None]
+        over = [hand_over_face(hr, fr, cfg.binding) for fr in face_refs]
         out_hands.append({"owner": owner, "bound_to": bound_person, "bound_face_unmatched": b.bound and bound_person is None,
-                          "detail": b.detail, "unambiguous": unamb, "unambiguous_truth": in_env == [owner]})
+                          "detail": b.detail, "unambiguous": unamb, "unambiguous_truth": in_env == [owner],
+                          "face_cover": round(max((c for c, _ in over), default=0.0), 3),
+                          "wrist_in_face": any(w for _, w in over),
+                          "faces_rel": [_rel(hr, fr, face_person.get(fr.track_id)) for fr in face_refs]})
     return {"faces_found": sorted(p for p in face_person.values() if p is not None), "hands": out_hands,
             "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous}
 
@@ -379,7 +395,9 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                     outcomes.append(HandOutcome(composite=ci, bin=b, operator=op, owner=h["owner"],
                                                 operator_face_found=op in r["faces_found"], bound_to=h["bound_to"],
                                                 detail=h["detail"], unambiguous=h["unambiguous"],
-                                                unambiguous_truth=h["unambiguous_truth"]))
+                                                unambiguous_truth=h["unambiguous_truth"],
+                                                face_cover=h["face_cover"], wrist_in_face=h["wrist_in_face"],
+                                                faces_rel=tuple(map(tuple, h["faces_rel"]))))
     rows = summarize(outcomes, min_count=min_count)
     # Every bystander hand bound to an operator, named, so a failure can be looked at.
     leaks = [{"composite": o.composite, "bin": o.bin, "operator": people[plan[o.composite].people[o.operator]].name,
@@ -409,6 +427,11 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
         "config_binding": asdict(cfg.binding),
     }
     (out_dir / "binding_eval.json").write_text(json.dumps(summary, indent=2))
+    # Every (hand, operator) outcome, one a line (no pixels): to re-score a threshold of a rule
+    # that only refuses (e.g. binding.hand_over_face_*) without running the detectors again.
+    with open(out_dir / "binding_outcomes.jsonl", "w") as fh:
+        for o in outcomes:
+            fh.write(json.dumps(asdict(o)) + "\n")
     (out_dir / "binding_eval.md").write_text(render_markdown(summary))
     _plot(rows, out_dir / "binding_eval.png")
     return summary
