@@ -21,6 +21,15 @@ track (centre c, width f):
      ``dx <= +cross_body_max_fw``; applied only when the handedness score >= 0.8.
 
    The geometric score is ``1 - r`` (1 at the envelope centre, 0 at its edge).
+   *Over a face* (``hand_over_face_refuse``, off by default: it refused the demo operator's own
+   gestures across her chest).  A hand whose wrist lies over a face (any face track's, the
+   candidate's own too) is not bound, before any other rule (``hand_over_face``): in the face box, widened to
+   ``hand_over_face_half_width_fw`` (0.5) each side of its centre and extended
+   ``hand_over_face_below_fw`` (0.6) below it (the chin and neck a hand held up in front of a
+   face rests its wrist on).  Such a hand hides the face, and whose hand it is cannot be told
+   from that face's geometry; Pose extended the operator's arm to a bystander's hand held there
+   (igate eval binding, session 6b).  ``hand_over_face_min_cover`` (off) refuses on the hand's
+   box covering a face box instead: it refused the operator's own hand beside her face.
 2. **Temporal.**  A hand track bound on an earlier frame keeps its binding while both
    tracks live and the face is still a candidate (evidence ``temporal``).  Tracks end on
    gaps and jumps (:mod:`igate.perception.tracks`), so a binding never survives a
@@ -116,7 +125,7 @@ D_UNSEEN_FACE = "unseen_face_in_reach"  # the close-up re-check found a face no 
 D_POSE_NO_MATCH = "pose_no_match"
 D_POSE_AMBIGUOUS = "pose_ambiguous"
 D_TOO_MANY = "too_many_hands"
-D_HAND_OVER_FACE = "hand_over_face"  # the hand lies over a face box (its own included): whose it is cannot be seen
+D_HAND_OVER_FACE = "hand_over_face"  # the wrist lies over a face (its own included): whose hand it is cannot be seen
 E_GEOMETRY, E_POSE, E_TEMPORAL, E_NONE = "geometry", "pose", "temporal", "none"
 
 

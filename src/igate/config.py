@@ -452,19 +452,22 @@ class BindingConfig:
     # unambiguous operator hand on A (<= 1 fw, 14.3 -> 11.4%).
     unseen_face_as_wide_as_candidate: bool = _f(True, bool, "a face the re-check finds is judged at least as wide as the candidate face, without the palm test")
     # A hand over a face (session 6b).  On validation sets B / C (igate eval binding --split 1
-    # --pairs 100 / 50) 4 of the 8 / 4 bystander hands bound to the operator had their wrist on
+    # --pairs 100 / 50) 2 of the 8 and 3 of the 4 bystander hands bound to the operator had their wrist on
     # her face or just below it (0.8-1.0 fw below its centre, within 0.43 fw of it sideways: the
     # bystander's hand held up in front of her chin, or beside it), and Pose extended her arm to
     # it.  A hand there hides the face it is over, and whose hand it is cannot be told from that
     # face's geometry: a hand whose wrist lies in a face box (any face, its own too) widened to
     # half_width each side of its centre and extended below_fw below it is not bound (detail
-    # hand_over_face).  Bystander hands bound A/B/C 0/8/4 -> 0/6/1 (two of B, under one face
-    # whose owner no detector finds, are not over a face); operator hands bound lose 0-3 per bin.
+    # hand_over_face).  On, bystander hands bound A/B/C 0/8/4 -> 0/6/1 (the 6 / 1 left are not over
+    # a face: their owners' faces no detector finds); operator hands bound lose 0-3 per bin.
     # below 0.5 keeps C's two (wrists 1.00 fw below the centre of a 1 fw box); 0.6 takes them.
     # The box test (hand box covering >= min_cover of a face box) closes 1-2 of B's and costs
     # far more (>= 0.25: unambiguous operator hands bound on B, (3, 4.5] fw, 216 -> 201 of 228;
-    # the operator's own hand beside her face overlaps its box): off (0).  docs/binding.md.
-    hand_over_face_refuse: bool = _f(True, bool, "a hand whose wrist lies over a face (its box, or the chin below it) is not bound")
+    # the operator's own hand beside her face overlaps its box): off (0).  The rule itself is OFF
+    # by default: it refuses the demo operator's own LEFT, RIGHT (pointing across her chest at face
+    # height) and DOWN (beside her face) gestures, igate demo --speed 0.5: 24/27 + 9/9 claims
+    # (gesture-episodes, -left-, -down-moves not reproduced).  docs/binding.md.
+    hand_over_face_refuse: bool = _f(False, bool, "a hand whose wrist lies over a face (its box, or the chin below it) is not bound")
     hand_over_face_half_width_fw: float = _f(0.5, float, "the over-face zone's half-width about the face centre, face widths", lo=0.0)
     hand_over_face_below_fw: float = _f(0.6, float, "the over-face zone extends this far below the face box (chin, neck), face widths", lo=0.0)
     hand_over_face_min_cover: float = _f(0.0, float, "also refuse a hand whose box covers at least this fraction of a face box (0 = off)", lo=0.0, hi=1.0)
