@@ -14,22 +14,17 @@ from dataclasses import replace
 
 import pytest
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
+from test_binding import (  # the constructed hand and face refs of the binding unit tests
+    face,
+    hand,
+)
 
-from igate.binding import FaceRef, HandRef, PoseEvidence, bind_hands
+from igate.binding import PoseEvidence, bind_hands
 from igate.config import Config
 
 pytestmark = MEDIAPIPE_WARNINGS
 CFG = Config()
 BC = CFG.binding
-
-
-def hand(tid, x, y, *, palm=40.0, label="Right", score=0.99, direction=(0.0, -1.0)):
-    return HandRef(track_id=tid, wrist_px=(x, y), palm_px=palm, handedness=label, handedness_score=score,
-                   direction=direction)
-
-
-def face(tid, x, y, w=80.0):
-    return FaceRef(track_id=tid, centre_px=(x, y), width_px=w)
 
 
 def pose_at(fc, wrist, *, vis=0.99, elbow_dy=60.0):

@@ -135,6 +135,24 @@ node {{
 }}
 """
 
+def _rects_fed_back(batch_end: str) -> str:
+    """The stock ending of both loops: the per-hand ROIs gathered and fed back to the next image."""
+    return f"""node {{
+  calculator: "EndLoopNormalizedRectCalculator"
+  input_stream: "ITEM:single_hand_rect_from_landmarks"
+  input_stream: "BATCH_END:{batch_end}"
+  output_stream: "ITERABLE:hand_rects_from_landmarks"
+}}
+node {{
+  calculator: "PreviousLoopbackCalculator"
+  input_stream: "MAIN:image"
+  input_stream: "LOOP:hand_rects_from_landmarks"
+  input_stream_info: {{ tag_index: "LOOP" back_edge: true }}
+  output_stream: "PREV_LOOP:prev_hand_rects_from_landmarks"
+}}
+"""
+
+
 _LOOP = """
 # Stock (parallel = False): one HandLandmarkCpu node looping over hand_rects, sequentially.
 node {
@@ -180,20 +198,7 @@ node {
   input_stream: "BATCH_END:hand_rects_timestamp"
   output_stream: "ITERABLE:multi_hand_world_landmarks"
 }
-node {
-  calculator: "EndLoopNormalizedRectCalculator"
-  input_stream: "ITEM:single_hand_rect_from_landmarks"
-  input_stream: "BATCH_END:hand_rects_timestamp"
-  output_stream: "ITERABLE:hand_rects_from_landmarks"
-}
-node {
-  calculator: "PreviousLoopbackCalculator"
-  input_stream: "MAIN:image"
-  input_stream: "LOOP:hand_rects_from_landmarks"
-  input_stream_info: { tag_index: "LOOP" back_edge: true }
-  output_stream: "PREV_LOOP:prev_hand_rects_from_landmarks"
-}
-"""
+""" + _rects_fed_back("hand_rects_timestamp")
 
 _TAIL = """
 # Stock: rects from landmarks for the next image, fed back.
@@ -211,20 +216,7 @@ node {
   input_stream: "LANDMARKS:single_hand_landmarks"
   output_stream: "ROI:single_hand_rect_from_landmarks"
 }
-node {
-  calculator: "EndLoopNormalizedRectCalculator"
-  input_stream: "ITEM:single_hand_rect_from_landmarks"
-  input_stream: "BATCH_END:hand_landmarks_timestamp"
-  output_stream: "ITERABLE:hand_rects_from_landmarks"
-}
-node {
-  calculator: "PreviousLoopbackCalculator"
-  input_stream: "MAIN:image"
-  input_stream: "LOOP:hand_rects_from_landmarks"
-  input_stream_info: { tag_index: "LOOP" back_edge: true }
-  output_stream: "PREV_LOOP:prev_hand_rects_from_landmarks"
-}
-"""
+""" + _rects_fed_back("hand_landmarks_timestamp")
 
 
 def _concat(calculator: str, prefix: str, out: str, n: int) -> str:
