@@ -38,6 +38,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -56,6 +57,18 @@ HAGRID_FOUR = ["077fa4bf-a99e-496b-b895-709afc614eec", "07fdea90-1102-4419-a3af-
                "25bb4c45-e40b-482c-b588-04db60b7e450"]
 CC_BY_SA = "HaGRID sample, CC BY-SA 4.0 (hukenovs/hagrid via google-ai-edge/mediapipe testdata)"
 APACHE = "google-ai-edge/mediapipe-samples test image, Apache-2.0 (Pixabay photo)"
+
+
+def _other_session(lms: list, rows: list[dict], *, session_id: str, source: str, notes: str) -> Any:
+    """A ``Session``: every row OTHER, one independent still per row, on the 960x720 canvas."""
+    from igate.gesture.dataset import Session
+
+    n = len(rows)
+    return Session(landmarks=np.asarray(lms), labels=np.full(n, "OTHER"), seq=np.arange(n), t_s=np.arange(n) / 15.0,
+                   image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
+                   meta={"session_id": session_id, "source": source, "background": "various",
+                         "illumination": "various", "rows": rows, "pose": sorted({r["pose"] for r in rows}),
+                         "notes": notes})
 
 
 def _crop_hand(path: Path):
@@ -102,19 +115,15 @@ def blind_hagrid(raw_dir: Path, out: Path, pointing_out: Path | None = None) -> 
                        "licence": CC_BY_SA, "handedness": v.handedness}
                 (plms if pointing else lms).append(v.landmarks_norm)
                 (prows if pointing else rows).append(row)
-    n = len(rows)
-    sess = Session(landmarks=np.asarray(lms), labels=np.full(n, "OTHER"), seq=np.arange(n), t_s=np.arange(n) / 15.0,
-                   image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
-                   meta={"session_id": "nonvocab-blind-hagrid", "source": "HaGRID none/rock samples (make_nonvocab.py)",
-                         "background": "various", "illumination": "various", "rows": rows,
-                         "pose": sorted({r["pose"] for r in rows}),
-                         "notes": "blind test set: hands that are not vocabulary gestures; every row is OTHER; "
-                                  "each row an independent still"})
+    sess = _other_session(lms, rows, session_id="nonvocab-blind-hagrid",
+                          source="HaGRID none/rock samples (make_nonvocab.py)",
+                          notes="blind test set: hands that are not vocabulary gestures; every row is OTHER; "
+                                "each row an independent still")
     save_session(out, sess)
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["source"].split()[1]] = counts.get(r["source"].split()[1], 0) + 1
-    print(out, n, len({r["source"] for r in rows}), "photos", json.dumps(counts))
+    print(out, len(rows), len({r["source"] for r in rows}), "photos", json.dumps(counts))
     if pointing_out is not None and prows:
         labels = np.array([POINTING_BY_ROTATION[r["rotation_deg"]] for r in prows])
         ps = Session(landmarks=np.asarray(plms), labels=labels, seq=np.arange(len(prows)), t_s=np.arange(len(prows)) / 15.0,
@@ -138,7 +147,7 @@ def main() -> None:
         if a.out is None:
             raise SystemExit("make_nonvocab.py: --hagrid-raw needs --out FILE")
         return blind_hagrid(a.hagrid_raw, a.out, a.pointing_out)
-    from igate.gesture.dataset import Session, save_session
+    from igate.gesture.dataset import save_session
     from igate.gesture.photos import landmarks_from_images
 
     import cv2
@@ -165,19 +174,14 @@ def main() -> None:
     lms.append(fist)
     rows.append({"source": "mediapipe testdata fist.jpg (expected landmarks)", "rotation_deg": 0.0, "pose": "fist",
                  "licence": "google-ai-edge/mediapipe testdata, Apache-2.0", "handedness": "Right"})
-    n = len(rows)
-    sess = Session(landmarks=np.asarray(lms), labels=np.full(n, "OTHER"), seq=np.arange(n), t_s=np.arange(n) / 15.0,
-                   image_w_px=960, image_h_px=720, handedness=np.array([r["handedness"] for r in rows]),
-                   meta={"session_id": "nonvocab-public-photos", "source": "public photos (see make_nonvocab.py)",
-                         "background": "various", "illumination": "various", "rows": rows,
-                         "pose": sorted({r["pose"] for r in rows}),
-                         "notes": "hands that are not vocabulary gestures; every row is OTHER; each row is an "
-                                  "independent still (rows are not consecutive frames)"})
+    sess = _other_session(lms, rows, session_id="nonvocab-public-photos", source="public photos (see make_nonvocab.py)",
+                          notes="hands that are not vocabulary gestures; every row is OTHER; each row is an "
+                                "independent still (rows are not consecutive frames)")
     out = save_session(HERE / "nonvocab_hands.npz", sess)
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["pose"]] = counts.get(r["pose"], 0) + 1
-    print(out, n, json.dumps(counts))
+    print(out, len(rows), json.dumps(counts))
 
 
 if __name__ == "__main__":
