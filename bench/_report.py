@@ -35,6 +35,70 @@ def _met(v: Any, lim: float, *, le: bool = True) -> str:
     return "met" if ok else "**missed**"
 
 
+GRAPH_LABELS = (("stock", "stock MediaPipe graph"), ("igate_seq", "igate graph, sequential branches"),
+                ("igate", "igate graph, parallel branches (deployed)"))
+
+
+def _load1(v: Any) -> str:
+    """The 1-minute load average of a /proc/loadavg triple (strings or floats)."""
+    try:
+        return f"{float(v[0]):.2f}"
+    except (TypeError, ValueError, IndexError):
+        return "–"
+
+
+def _hands_section(hb: dict[str, Any], eh: dict[str, Any]) -> list[str]:
+    """Issue 16's hand figures: two hands in view against one, the binding's own cost."""
+    L: list[str] = []
+    ht = hb.get("hands_targets") or {}
+    et = eh.get("targets") or {}
+    if not (ht or et or hb.get("binding")):
+        return L
+    L += ["## Two hands in view, and the binding (bench/binding.py, bench/e2e_hands.py; issue 16)", "",
+          "Targets at `perception.max_num_hands = 2`: with two hands in view, camera-to-command <= hand model "
+          "+ decode + 3 ms and <= 1.15x the one-hand figure of the same run; binding <= 0.5 ms per frame. "
+          "Hand model = `HandLandmarkCpu` alone on an ROI (the floor), measured interleaved in the same run.", ""]
+    if ht:
+        L += [f"Hand stage alone (bench/binding.py, interleaved frame by frame): floor "
+              f"{_f(ht.get('floor_hand_model_median_ms'), 2)} ms, decode {_f(ht.get('decode_median_ms'), 2)} ms.", "",
+              "| graph | one hand in view, median ms | two hands, median ms | two / one | two − floor, ms "
+              "| worker CPU ms | busiest thread ms | run-queue wait ms |", "|---|---|---|---|---|---|---|---|"]
+        for key, label in GRAPH_LABELS:
+            r = ht.get(key) or {}
+            if r:
+                L.append(f"| {label} | {_f(r.get('median_one_in_view_ms'), 2)} | {_f(r.get('median_two_in_view_ms'), 2)} | "
+                         f"{_f(r.get('ratio_two_over_one'), 2)} ({'met' if r.get('ratio_le_1.15') else '**missed**'}) | "
+                         f"{_f(r.get('two_in_view_minus_floor_ms'), 2)} | {_f(r.get('two_in_view_worker_cpu_ms'), 2)} | "
+                         f"{_f(r.get('two_in_view_busiest_thread_cpu_ms'), 2)} | {_f(r.get('two_in_view_runqueue_wait_ms'), 2)} |")
+        L.append("")
+    if et:
+        fl = _g(et, "floor_hand_model.median_ms")
+        L += [f"In the loop (bench/e2e_hands.py: `run_fly` on the emulator, {eh.get('rounds')} rounds x "
+              f"{eh.get('window_s')} s per condition, on the ground; load average "
+              f"{_load1(eh.get('loadavg_before'))} -> {_load1(eh.get('loadavg_after'))}); camera-to-command on hand frames, floor {_f(fl, 2)} ms.", "",
+              "| graph | c2c one hand, median ms | c2c two hands | two / one (<= 1.15) | bound: floor + decode + 3 ms "
+              "| two hands within the bound |", "|---|---|---|---|---|---|"]
+        for key, label in GRAPH_LABELS:
+            r = et.get(key) or {}
+            if r:
+                L.append(f"| {label} | {_f(r.get('c2c_one_median_ms'), 2)} | {_f(r.get('c2c_two_median_ms'), 2)} | "
+                         f"{_f(r.get('ratio_two_over_one'), 2)} ({'met' if r.get('ratio_le_1.15') else '**missed**'}) | "
+                         f"{_f(r.get('bound_floor_plus_decode_plus_3ms'), 2)} | "
+                         f"{'met' if r.get('c2c_two_le_bound') else '**missed**'} |")
+        L.append("")
+    bd = hb.get("binding") or {}
+    if bd:
+        L += [f"Binding on {bd.get('composites')} real-photo composites ({_f(bd.get('mean_faces'), 2)} faces, "
+              f"{_f(bd.get('mean_hands'), 2)} hands on average), median ms per frame: geometry "
+              f"{_f(_g(bd, 'bind_geometry.median_ms'), 3)}, temporal {_f(_g(bd, 'bind_temporal.median_ms'), 3)}, "
+              f"with the body evidence {_f(_g(bd, 'bind_with_evidence.median_ms'), 3)} "
+              f"(target <= 0.5: {'met' if bd.get('target_bind_le_0.5ms') else '**missed**'}); track update "
+              f"{_f(_g(bd, 'track_update_faces_and_hands.median_ms'), 3)}; Pose per region "
+              f"{_f(_g(bd, 'pose_per_region.median_ms'))}, face re-check per region "
+              f"{_f(_g(bd, 'face_recheck_per_region.median_ms'))} (both only for hands not yet bound).", ""]
+    return L
+
+
 def render(c: dict[str, Any], *, json_name: str) -> str:
     b = {k: v.get("result") for k, v in c["benches"].items()}
     e2e = b.get("e2e") or {}
@@ -230,4 +294,5 @@ def render(c: dict[str, Any], *, json_name: str) -> str:
               "as configured, backends alternating per window): fresh scores per second per face (min over faces), "
               "per window: " + "; ".join(f"{k} " + ", ".join(_f(w['min_per_s'], 2) for w in v['windows'])
                                          for k, v in pol.items()), ""]
+    L += _hands_section(b.get("binding") or {}, b.get("e2e_hands") or {})
     return "\n".join(L) + "\n"

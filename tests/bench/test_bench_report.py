@@ -1,0 +1,41 @@
+"""``python -m bench``'s Markdown renders issue 16's hand figures from the benches' real JSON.
+
+The inputs are results committed in bench/results/issue16-hands/ (a `bench.binding --hands-only`
+run and a quiet-machine `bench.e2e_hands` run), so the section is checked against figures a
+benchmark actually wrote.  ~0.1 s.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from bench._report import render
+
+RESULTS = Path(__file__).resolve().parents[2] / "bench" / "results" / "issue16-hands"
+
+
+def _combined(**benches: dict) -> dict:
+    return {"started_utc": "2026-12-18T14:00:00+00:00", "quick": False, "total_s": 1.0,
+            "host": {"hostname": "h", "cpu": "Intel(R) Xeon(R) Processor", "cpus": 2, "python": "3.x"},
+            "loadavg_before": [1.0, 1.0, 1.0], "loadavg_after": [1.0, 1.0, 1.0],
+            "benches": {k: {"result": v, "exit": 0} for k, v in benches.items()}}
+
+
+def test_report_renders_the_two_hand_figures() -> None:
+    hands = json.loads((RESULTS / "binding-hands-load1.1-4.6.json").read_text())
+    e2e_hands = json.loads((RESULTS / "e2e_hands-s7-load1.3-1.4.json").read_text())
+    md = render(_combined(binding=hands, e2e_hands=e2e_hands), json_name="x.json")
+    assert "## Two hands in view, and the binding" in md
+    ig = hands["hands_targets"]["igate"]
+    # the deployed graph's hand-stage row: its medians and its ratio, with the verdict
+    row = next(line for line in md.splitlines() if line.startswith("| igate graph, parallel") and "run-queue" not in line)
+    assert f"{ig['median_two_in_view_ms']:.2f}" in row and f"{ig['ratio_two_over_one']:.2f} (**missed**)" in row
+    loop = [line for line in md.splitlines() if line.startswith("| igate graph, parallel")][1]
+    t = e2e_hands["targets"]["igate"]
+    assert f"{t['c2c_two_median_ms']:.2f}" in loop and f"{t['ratio_two_over_one']:.2f} (**missed**)" in loop
+    assert "load average 1.26 -> 1.38" in md
+
+
+def test_report_without_hand_benches_has_no_hand_section() -> None:
+    assert "Two hands in view" not in render(_combined(), json_name="x.json")
