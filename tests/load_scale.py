@@ -21,15 +21,13 @@ import os
 
 def load_time_scale(*, load_1min: float | None = None, n_cpu: int | None = None) -> float:
     """1.0 when the 1-minute load average is at most the CPU count, 0.5 up to twice it,
-    0.25 up to four times it, else 0.1 (ScaledClock's minimum)."""
+    0.25 up to four times it, else 0.1 (ScaledClock's minimum): the product's own rule,
+    :func:`igate.clock.speed_for_load` (``igate demo --speed auto``)."""
+    from igate.clock import speed_for_load
+
     load = os.getloadavg()[0] if load_1min is None else load_1min
     cpus = (os.cpu_count() or 1) if n_cpu is None else n_cpu
-    ratio = load / cpus
-    if ratio <= 1.0:
-        return 1.0
-    if ratio <= 2.0:
-        return 0.5
-    return 0.25 if ratio <= 4.0 else 0.1
+    return speed_for_load(load_1min=load, n_cpu=cpus)
 
 
 def fast_time_scale(fast: float, *, load_1min: float | None = None, n_cpu: int | None = None) -> float:

@@ -87,3 +87,19 @@ def test_real_seconds_and_is_real_time_for_the_other_clocks() -> None:
     assert real_seconds(SystemClock(), 0.25) == 0.25
     assert real_seconds(ManualClock(), 0.25) == 0.25
     assert is_real_time(SystemClock()) and not is_real_time(ManualClock())
+
+
+@pytest.mark.parametrize("load, cpus, speed", [(0.3, 2, 1.0), (2.0, 2, 1.0), (2.1, 2, 0.5), (4.0, 2, 0.5),
+                                               (6.0, 2, 0.25), (8.1, 2, 0.1), (30.0, 8, 0.25), (0.0, 1, 1.0)])
+def test_speed_for_load_steps_down_with_the_load_per_cpu(load: float, cpus: int, speed: float) -> None:
+    from igate.clock import speed_for_load
+
+    assert speed_for_load(load_1min=load, n_cpu=cpus) == speed
+
+
+@pytest.mark.parametrize("load, cpus", [(float("nan"), 2), (-1.0, 2), (1.0, 0)])
+def test_speed_for_load_refuses_nonsense(load: float, cpus: int) -> None:
+    from igate.clock import speed_for_load
+
+    with pytest.raises(ValueError, match="expected a load"):
+        speed_for_load(load_1min=load, n_cpu=cpus)

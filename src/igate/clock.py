@@ -149,6 +149,24 @@ class ScaledClock:
         return f"ScaledClock(speed={self.speed})"
 
 
+def speed_for_load(*, load_1min: float, n_cpu: int) -> float:
+    """The time scale for a run that judges behaviour in scenario seconds on a contended host
+    (``igate demo --speed auto``, and the suite's end-to-end tests): 1.0 while the 1-minute
+    load average is at most the CPU count, 0.5 up to twice it, 0.25 up to four times it, else
+    ScaledClock's minimum 0.1.  Why: the per-frame CPU cost does not scale with the clock, and
+    dlib's ~100 ms per face must fit the 0.35 s crop freshness; measured on this 2-core host,
+    the demo at speed 1 at load 6 starved its face updates to ~2 Hz and failed 4 binding claims
+    (fail closed), and passed at 0.5; at load 20, 0.25 still starved the embedder."""
+    if not (load_1min >= 0.0 and n_cpu >= 1):  # also refuses NaN
+        raise ValueError(f"load {load_1min!r} on {n_cpu!r} CPUs: expected a load >= 0 and >= 1 CPU")
+    ratio = load_1min / n_cpu
+    if ratio <= 1.0:
+        return 1.0
+    if ratio <= 2.0:
+        return 0.5
+    return 0.25 if ratio <= 4.0 else ScaledClock.MIN_SPEED
+
+
 def real_seconds(clock: Clock, duration_s: float) -> float:
     """How long ``duration_s`` of ``clock`` time lasts in real seconds: what a real
     blocking wait (``Event.wait``, a socket timeout) must be given."""

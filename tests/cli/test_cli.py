@@ -65,6 +65,7 @@ def test_config_show_prints_resolved_toml() -> None:
         # refused before the emulator starts: a time scale the pipeline cannot follow
         (("demo", "--speed", "9"), "--speed 9.0: expected a time scale from 0.1 to 4.0"),
         (("demo", "--speed", "0"), "--speed 0.0: expected a time scale"),
+        (("demo", "--speed", "fast"), "--speed 'fast': expected a time scale from 0.1 to 4.0 (1.0 = real time), or 'auto'"),
         # OpenCV's Qt backend aborts the process without a display; we refuse first
         (("demo", "--window"), "cannot open the overlay window"),
     ],

@@ -514,8 +514,9 @@ def demo(
     headless: Annotated[bool, typer.Option("--headless/--window",
                                            help="no overlay window (the default); --window shows igate fly's overlay (needs a display)")] = True,
     seed: Annotated[int, typer.Option(help="seed recorded in the manifest")] = 0,
-    speed: Annotated[float, typer.Option(help="time scale shared by the emulator and the host: 0.5 = half speed "
-                                              "(for a slow host), 2 = twice as fast; 0.1 to 4")] = 1.0,
+    speed: Annotated[str, typer.Option(help="time scale shared by the emulator and the host: 0.5 = half speed "
+                                            "(for a slow host), 2 = twice as fast; 0.1 to 4; auto = 1 unless the "
+                                            "load average exceeds the CPU count, then 0.5 / 0.25 / 0.1")] = "auto",
     out: Annotated[Optional[str], typer.Option(help="runs directory (default run.runs_dir)")] = None,
     classifier: Annotated[str, typer.Option(help="rule, or svm (trained first on the bundled hand photos)")] = "rule",
     rerun: Annotated[Optional[str], typer.Option("--rerun", help="also record the demo flight for Rerun into PATH.rrd (biometric data: face video, scores)")] = None,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from igate.clock import SYSTEM_CLOCK, ScaledClock
+from igate.clock import SYSTEM_CLOCK, ScaledClock, speed_for_load
 from igate.config import Config
 from igate.errors import UserError
 
@@ -34,7 +34,7 @@ class DemoError(UserError):
 class DemoOptions:
     headless: bool = True
     seed: int = 0
-    speed: float = 1.0
+    speed: float | str = "auto"  # a time scale, or "auto": igate.clock.speed_for_load at start
     out: str | None = None
     classifier: str = "rule"
     max_duration_s: float = 300.0
@@ -51,6 +51,28 @@ def _train_svm_from_bundled(out_dir: Path, say: Callable[[str], None]) -> Path:
     return train_demo_svm(out_dir / "demo-svm.npz")
 
 
+def _resolve_speed(speed: float | str, say: Callable[[str], None], *,
+                   load_1min: float | None = None, n_cpu: int | None = None) -> float:
+    """``--speed``: a number, or ``auto`` — real time on a machine with a free CPU, slower as the
+    load average per CPU grows (:func:`igate.clock.speed_for_load`), said in one line."""
+    if isinstance(speed, str):
+        text = speed.strip().lower()
+        if text != "auto":
+            try:
+                return float(text)
+            except ValueError:
+                raise DemoError(f"--speed {speed!r}: expected a time scale from {ScaledClock.MIN_SPEED} "
+                                f"to {ScaledClock.MAX_SPEED} (1.0 = real time), or 'auto'") from None
+        load = os.getloadavg()[0] if load_1min is None else load_1min
+        cpus = (os.cpu_count() or 1) if n_cpu is None else n_cpu
+        chosen = speed_for_load(load_1min=load, n_cpu=cpus)
+        if chosen != 1.0:
+            say(f"--speed auto: load average {load:.1f} on {cpus} CPUs, so the scenario runs at {chosen:g}x real time "
+                "(the face embedder must keep up with the 0.35 s crop freshness; --speed 1 forces real time)")
+        return chosen
+    return float(speed)
+
+
 def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] | None = None) -> int:
     say = progress or (lambda m: log.info(m))
     # Every option is checked before anything starts (the emulator, a training run, a directory).
@@ -64,16 +86,17 @@ def run_demo(cfg: Config, opts: DemoOptions, *, progress: Callable[[str], None] 
         from igate.runtime.overlay_window import check_display
 
         check_display()  # no display: a one-line error before the emulator starts
+    speed = _resolve_speed(opts.speed, say)
     clock: Any = SYSTEM_CLOCK
-    if opts.speed != 1.0:
+    if speed != 1.0:
         try:
-            clock = ScaledClock(opts.speed)
+            clock = ScaledClock(speed)
         except ValueError as e:
-            raise DemoError(f"--speed {opts.speed!r}: expected a time scale from {ScaledClock.MIN_SPEED} "
-                            f"to {ScaledClock.MAX_SPEED} (1.0 = real time)") from e
-        say(f"--speed {opts.speed:g}: the emulator and the host share one clock running {opts.speed:g}x real time "
+            raise DemoError(f"--speed {speed!r}: expected a time scale from {ScaledClock.MIN_SPEED} "
+                            f"to {ScaledClock.MAX_SPEED} (1.0 = real time), or 'auto'") from e
+        say(f"--speed {speed:g}: the emulator and the host share one clock running {speed:g}x real time "
             "(latencies in the record are in scenario time; stage costs stay in real ms)"
-            + ("; above 1 this host may fall behind, and the audit decides" if opts.speed > 1 else ""))
+            + ("; above 1 this host may fall behind, and the audit decides" if speed > 1 else ""))
     try:
         runs_dir.mkdir(parents=True, exist_ok=True)
         probe = runs_dir / f".igate-write-probe-{os.getpid()}"
