@@ -169,6 +169,17 @@ class GestureConfig:
     svm_reject_min_class_acceptance: float = _f(0.95, float, "SVM reject auto: held-out share of each class that must stay accepted", lo=0.0, hi=1.0, lo_open=True)
     svm_reject_keep_quantile: float = _f(0.99, float, "SVM reject quantile: share of held-out vocabulary rows the threshold keeps (0 = off)", lo=0.0, hi=1.0)
     svm_reject_blocks: int = _f(4, int, "SVM reject: contiguous per-class blocks held out in turn when training on one session", lo=2, hi=100)
+    # Session 7: the SVM's finger-pattern gate (igate.gesture.svm, train.choose_pattern_gate):
+    # a motion label whose 4-bit finger pattern (index..little extended) its class's training
+    # rows do not show (share >= a min_share chosen on the reject's held-out folds, target
+    # svm_reject_min_class_acceptance) reads OTHER.  off: artifacts trained without it.
+    svm_pattern_gate: str = _f("auto", str, "SVM finger-pattern gate: learn the allowed finger patterns per motion class", choices=("auto", "off"))
+    # One threshold, not the rule's extended/flexed pair (60 / 120 deg, a gap between): a
+    # pattern needs every finger on one side.  90 deg is the midpoint; on the shipped
+    # Kazuhito00 subset (39 Open, 39 Close rows, 2-D) all four fingers read as labelled on
+    # 0.949 / 0.949 of rows at 90 (0.872 / 0.974 at 60, 1.000 / 0.923 at 120); on the demo's
+    # pointing views index-only on 1.000 anywhere in 45-135 (extended <= 37, flexed >= 163).
+    svm_pattern_extended_max_deg: float = _f(90.0, float, "SVM finger-pattern gate: a finger is extended at total flexion <= this (deg)", lo=0.0, hi=359.0, lo_open=True)
 
 
 @dataclass(frozen=True)

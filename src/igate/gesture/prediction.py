@@ -28,7 +28,7 @@ class GesturePrediction:
     delta_s: float | None = None  # rule: the relative area change compared with theta_scale
     box_area_norm: float | None = None  # rule: smoothed landmark-box area
     margin: float | None = None  # svm: winner's ovr decision value minus the runner-up's
-    # OTHER only: not_pointing / pose_entering (rule), svm_class_other / svm_reject_far (svm)
+    # OTHER only: not_pointing / pose_entering (rule), svm_class_other / svm_reject_far / svm_reject_pattern (svm)
     reason: str | None = None
     kernel_max: float | None = None  # svm: largest RBF kernel value to the winner's support vectors
 

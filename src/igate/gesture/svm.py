@@ -30,6 +30,18 @@ Rejection (issue 17: only a deliberate gesture of the vocabulary commands):
   decision, so it costs one ``max``).  The input is rejected when ``k_max`` is below the
   artifact's ``reject.min_kernel``, chosen on held-out sessions by ``igate train``
   (:func:`igate.gesture.train.choose_reject_threshold`).
+* **a finger-pattern gate** (session 7): a motion label (not ``CENTER``, not ``OTHER``)
+  whose hand shows a finger pattern its class's training rows never showed (at a minimum
+  share) is OTHER (``svm_reject_pattern``).  The pattern is 4 bits, index..little finger
+  (thumb excluded: people point with it tucked or out), a finger *extended* when its total
+  flexion (MCP + PIP + DIP, :func:`igate.gesture.features.digit_joint_angles_deg`: scale-
+  and rotation-invariant) is <= ``extended_max_deg``.  Why: the kernel reject cannot tell
+  horns (index + little finger out) from the pointing hand they sit next to in feature
+  space; their finger patterns differ by one bit.  The allowed patterns per class are
+  learned by ``igate train`` (:func:`igate.gesture.train.choose_pattern_gate`) and stored
+  in the artifact's ``pattern_gate``; an artifact without it has the gate off.  Checked
+  after the kernel reject, and only for a motion label, so it adds the joint angles
+  (~10-20 us) only where it can change the answer.
 """
 
 from __future__ import annotations
@@ -39,14 +51,55 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.gesture.features import FeatureError, features_for
-from igate.gesture.labels import NONE, OTHER
+from igate.gesture.features import FeatureError, digit_joint_angles_deg, features_for
+from igate.gesture.labels import GESTURES, NONE, OTHER
 from igate.gesture.prediction import GesturePrediction
 from igate.perception.types import HandReading
 
 
 class SvmError(ValueError):
     """Bad training data or parameters for the SVM."""
+
+
+#: The pattern's fingers, bit 0 first (the thumb is not in it: people point with it tucked or out).
+PATTERN_FINGERS: tuple[str, ...] = ("index", "middle", "ring", "little")
+#: Classes the finger-pattern gate applies to: the motion commands (CENTER and OTHER never move).
+PATTERN_GATED: tuple[str, ...] = tuple(g for g in GESTURES if g != "CENTER")
+_N_PATTERNS = 1 << len(PATTERN_FINGERS)
+
+
+def finger_pattern(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> int:
+    """The 4-bit finger pattern of one hand: bit i set = finger ``PATTERN_FINGERS[i]`` extended
+    (total flexion <= ``extended_max_deg``)."""
+    flex = digit_joint_angles_deg(landmarks_norm, image_wh_px=image_wh_px).sum(axis=1)[1:]
+    return int(np.dot(flex <= extended_max_deg, (1, 2, 4, 8)))
+
+
+def finger_patterns(landmarks: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> np.ndarray:
+    """:func:`finger_pattern` of each of ``landmarks`` (n, 21, 3): (n,) int64."""
+    lms = np.asarray(landmarks, dtype=np.float64)
+    return np.array([finger_pattern(lm, image_wh_px=image_wh_px, extended_max_deg=extended_max_deg) for lm in lms],
+                    dtype=np.int64).reshape(-1)
+
+
+def pattern_name(pattern: int) -> str:
+    """``"index+little"`` for bits 0 and 3; ``"none"`` for a fist (no finger extended)."""
+    if not 0 <= int(pattern) < _N_PATTERNS:
+        raise SvmError(f"finger pattern: expected 0..{_N_PATTERNS - 1}, got {pattern!r}")
+    names = [f for i, f in enumerate(PATTERN_FINGERS) if int(pattern) >> i & 1]
+    return "+".join(names) if names else "none"
+
+
+def parse_pattern(name: str) -> int:
+    """The inverse of :func:`pattern_name`."""
+    if name == "none":
+        return 0
+    out = 0
+    for part in str(name).split("+"):
+        if part not in PATTERN_FINGERS:
+            raise SvmError(f"finger pattern {name!r}: {part!r} is not one of {', '.join(PATTERN_FINGERS)} (or 'none')")
+        out |= 1 << PATTERN_FINGERS.index(part)
+    return out
 
 
 def parse_gamma(gamma: str | float) -> str | float:
@@ -293,6 +346,9 @@ class SvmClassifier:
     reading's own frame size (``HandReading.image_wh_px``, set by the hand detector)
     wins; ``image_wh_px`` is the fallback for readings without one (the Tello's 960 x 720).
     ``reject_min_kernel`` is the open-set reject (module docstring); 0 disables it.
+    ``pattern_gate`` maps a motion class to the finger patterns (ints, :func:`finger_pattern`)
+    its training rows showed; ``None`` = the gate is off.  A gated class missing from it
+    allows no pattern (fail closed: it was never seen in training).
     """
 
     def __init__(
@@ -303,6 +359,8 @@ class SvmClassifier:
         mirror_left: bool = False,
         image_wh_px: tuple[int, int] = (960, 720),
         reject_min_kernel: float = 0.0,
+        pattern_gate: "dict[str, Sequence[int]] | None" = None,
+        pattern_extended_max_deg: float = 90.0,
     ) -> None:
         from igate.gesture.features import FEATURE_DIMS  # noqa: PLC0415
 
@@ -321,6 +379,19 @@ class SvmClassifier:
         self.mirror_left = bool(mirror_left)
         self.image_wh_px = image_wh_px
         self.reject_min_kernel = float(reject_min_kernel)
+        self.pattern_gate = None if pattern_gate is None else {str(c): frozenset(int(p) for p in v)
+                                                               for c, v in pattern_gate.items()}
+        self.pattern_extended_max_deg = float(pattern_extended_max_deg)
+        # Per gated class: a bit mask over the 16 patterns.
+        self._allowed: dict[str, int] | None = None
+        if self.pattern_gate is not None:
+            if not (np.isfinite(self.pattern_extended_max_deg) and 0.0 < self.pattern_extended_max_deg < 360.0):
+                raise SvmError(f"pattern_extended_max_deg: expected 0 < deg < 360, got {pattern_extended_max_deg!r}")
+            bad = [p for v in self.pattern_gate.values() for p in v if not 0 <= p < _N_PATTERNS]
+            if bad:
+                raise SvmError(f"pattern_gate: patterns must be 0..{_N_PATTERNS - 1}, got {bad[:3]}")
+            self._allowed = {str(c): sum(1 << p for p in self.pattern_gate.get(str(c), ()))
+                             for c in model.classes if str(c) in PATTERN_GATED}
 
     @classmethod
     def from_artifact(
@@ -335,8 +406,10 @@ class SvmClassifier:
 
         model, meta = load_artifact(path, expected_sha256=expected_sha256, expected_variant=expected_variant)
         reject = meta.get("reject") or {}
+        gate, ext = pattern_gate_of(meta, name=path)
         return cls(model, feature_variant=meta["feature_variant"], mirror_left=bool(meta.get("mirror_left", False)),
-                   image_wh_px=image_wh_px, reject_min_kernel=float(reject.get("min_kernel", 0.0)))
+                   image_wh_px=image_wh_px, reject_min_kernel=float(reject.get("min_kernel", 0.0)),
+                   pattern_gate=gate, pattern_extended_max_deg=ext)
 
     def reset(self) -> None:  # stateless
         return None
@@ -355,7 +428,27 @@ class SvmClassifier:
             reason = "svm_class_other"
         elif kmax < self.reject_min_kernel:
             label, reason = OTHER, "svm_reject_far"
+        elif self._allowed is not None and label in self._allowed:
+            pat = finger_pattern(reading.landmarks_norm, image_wh_px=wh, extended_max_deg=self.pattern_extended_max_deg)
+            if not self._allowed[label] >> pat & 1:
+                label, reason = OTHER, "svm_reject_pattern"
         if label == OTHER:
             share = 0.0
         return GesturePrediction(label=label, confidence=share, t_s=t_s, source="svm", seq=reading.seq, margin=margin,
                                  reason=reason, kernel_max=kmax)
+
+
+def pattern_gate_of(meta: dict[str, Any], *, name: str = "artifact") -> tuple[dict[str, list[int]] | None, float]:
+    """(allowed patterns per class, extended_max_deg) from an artifact's metadata; (None, 90) when
+    it has no ``pattern_gate`` (an artifact from before session 7, or trained with the gate off)."""
+    g = meta.get("pattern_gate")
+    if not g:
+        return None, 90.0
+    try:
+        patterns = {str(c): [parse_pattern(p) for p in v] for c, v in dict(g["patterns"]).items()}
+        ext = float(g["extended_max_deg"])
+    except (KeyError, TypeError, ValueError) as e:
+        from igate.gesture.artifact import ArtifactError  # noqa: PLC0415 - artifact imports this module
+
+        raise ArtifactError(f"SVM artifact {name!r}: malformed pattern_gate metadata ({e})") from None
+    return patterns, ext

@@ -31,6 +31,17 @@ held out.  Each fold is fitted without its held-out part and reads it.  Then, by
 
 The choice, every candidate's held-out acceptance per class and the rule are stored in
 the artifact's metadata (``reject``) and shown by ``igate train``.
+
+Finger-pattern gate (session 7, :func:`choose_pattern_gate`; ``igate.gesture.svm``): per
+motion class, the 4-bit finger patterns (index..little extended or not) that cover at
+least ``min_share`` of the class's training rows are stored (``pattern_gate``); at
+prediction a motion label whose hand shows another pattern is OTHER.  ``min_share`` is
+chosen like the reject, on the same held-out folds (no extra fit): the strictest of
+``PATTERN_CANDIDATES`` (0.5 down to 0, 0 = any pattern seen at least once) under which
+every motion class keeps >= ``min_class_acceptance`` of its held-out rows accepted with the
+reject *and* the gate applied (each fold's patterns from that fold's training rows only); a
+class already below it with the reject alone is held to the gate's own cost (>= 95% of the
+rows the SVM and the reject accept kept).  Blind as the reject: vocabulary rows only.
 """
 
 from __future__ import annotations
@@ -47,7 +58,8 @@ from igate.gesture.artifact import hash_training_data, save_artifact
 from igate.gesture.dataset import DatasetError, Session
 from igate.gesture.features import FEATURE_DIMS, FeatureError, features_matrix
 from igate.gesture.labels import OTHER, TRAIN_LABELS
-from igate.gesture.svm import SvmError, SvmModel, parse_gamma, train_svm
+from igate.gesture.svm import (PATTERN_FINGERS, PATTERN_GATED, SvmError, SvmModel, finger_patterns, pattern_name,
+                               parse_gamma, train_svm)
 
 
 class TrainError(UserError, ValueError):
@@ -97,26 +109,37 @@ def train_from_sessions(
     reject_blocks: int = 4,
     reject_mode: str = "auto",
     reject_min_class_acceptance: float = 0.95,
+    pattern_gate: str = "auto",
+    pattern_extended_max_deg: float = 90.0,
 ) -> TrainResult:
     from sklearn.model_selection import train_test_split  # noqa: PLC0415
+
+    if pattern_gate not in PATTERN_GATE_MODES:
+        raise TrainError(f"pattern gate: expected one of {', '.join(PATTERN_GATE_MODES)}, got {pattern_gate!r}")
+    if not (np.isfinite(pattern_extended_max_deg) and 0.0 < pattern_extended_max_deg <= 359.0):
+        raise TrainError(f"pattern gate extended_max_deg: expected 0 < deg <= 359, got {pattern_extended_max_deg!r}")
 
     if not sessions:
         raise TrainError("no sessions given: nothing to train on")
     if not 0.0 < test_fraction < 1.0:
         raise TrainError(f"test_fraction: expected 0 < f < 1, got {test_fraction!r}")
-    Xs, ys = [], []
+    Xs, ys, Ps = [], [], []
     for s in sessions:
         X, y = session_features(s, feature_variant=feature_variant, mirror_left=mirror_left)
         Xs.append(X)
         ys.append(y)
+        Ps.append(session_patterns(s, pattern_extended_max_deg))
     X = np.concatenate(Xs)
     y = np.concatenate(ys)
+    P = np.concatenate(Ps)
     counts = {g: int(np.sum(y == g)) for g in TRAIN_LABELS if np.any(y == g)}
     too_few = {g: c for g, c in counts.items() if c < 2}
     if len(counts) < 2 or too_few:
         raise TrainError(f"need >= 2 classes with >= 2 samples each for a stratified split; got counts {counts}")
     try:
-        X_tr, X_te, y_tr, y_te = train_test_split(X, y, test_size=test_fraction, random_state=seed, stratify=y)
+        # P rides along: the permutation depends on n and stratify only, so X's split is unchanged.
+        X_tr, X_te, y_tr, y_te, P_tr, _ = train_test_split(X, y, P, test_size=test_fraction, random_state=seed,
+                                                           stratify=y)
     except ValueError as e:
         raise TrainError(f"stratified split failed: {e}") from None
     try:
@@ -130,11 +153,21 @@ def train_from_sessions(
             bad = int(np.sum(ours != theirs))
             raise TrainError(f"numpy predictor disagrees with scikit-learn on {bad} {name} rows; not saving")
     acc = float(np.mean(model.predict(X_te) == y_te))
-    reject = None
+    reject = gate = None
+    heldout = None
+    if reject_keep_quantile is not None or pattern_gate != "off":
+        heldout = heldout_readings(sessions, feature_variant=feature_variant, mirror_left=mirror_left, C=C, gamma=gamma,
+                                   blocks=reject_blocks, pattern_extended_max_deg=pattern_extended_max_deg)
     if reject_keep_quantile is not None:
         reject = choose_reject_threshold(sessions, feature_variant=feature_variant, mirror_left=mirror_left, C=C,
                                          gamma=gamma, keep_quantile=reject_keep_quantile, blocks=reject_blocks,
-                                         mode=reject_mode, min_class_acceptance=reject_min_class_acceptance)
+                                         mode=reject_mode, min_class_acceptance=reject_min_class_acceptance,
+                                         heldout=heldout)
+    if pattern_gate != "off":
+        assert heldout is not None
+        gate = choose_pattern_gate(heldout, y_tr, P_tr, min_kernel=float((reject or {}).get("min_kernel", 0.0)),
+                                   min_class_acceptance=reject_min_class_acceptance,
+                                   extended_max_deg=pattern_extended_max_deg)
     meta: dict[str, Any] = {
         "feature_variant": feature_variant,
         "mirror_left": bool(mirror_left),
@@ -151,6 +184,8 @@ def train_from_sessions(
     }
     if reject is not None:
         meta["reject"] = reject
+    if gate is not None:
+        meta["pattern_gate"] = gate
     if feature_variant == "kinivi2d":
         meta["image_wh_px"] = list(sessions[0].image_wh_px)
     meta.update(extra_metadata or {})
@@ -165,22 +200,33 @@ def _is_auxiliary(session: Session) -> bool:
     return bool(session.meta.get("auxiliary")) or not np.any(np.asarray(session.labels) != OTHER)
 
 
-REJECT_MODES = ("auto", "quantile")
-REJECT_CANDIDATES = (0.999, 0.995, 0.99, 0.985, 0.98, 0.975, 0.97, 0.965, 0.96, 0.955, 0.95, 0.94, 0.93, 0.92, 0.9)
+@dataclass(frozen=True)
+class Heldout:
+    """What each calibration fold's model read on its held-out vocabulary rows (one fit per fold)."""
+
+    true: np.ndarray  # (n,) str, held-out vocabulary rows (OTHER rows excluded)
+    pred: np.ndarray  # (n,) str, the fold model's label
+    k: np.ndarray  # (n,) k_max to the winner's support vectors
+    pattern: np.ndarray  # (n,) int, finger pattern of the row
+    fold: np.ndarray  # (n,) int, index into train_pattern_counts
+    train_pattern_counts: list[dict[str, np.ndarray]]  # per fold: class -> (16,) counts of its training rows' patterns
+    how: str
 
 
-def choose_reject_threshold(
+def session_patterns(session: Session, extended_max_deg: float) -> np.ndarray:
+    """The finger pattern (``igate.gesture.svm.finger_pattern``) of every row of ``session``."""
+    return finger_patterns(session.landmarks, image_wh_px=session.image_wh_px, extended_max_deg=extended_max_deg)
+
+
+def _pattern_counts(y: np.ndarray, pat: np.ndarray) -> dict[str, np.ndarray]:
+    return {str(c): np.bincount(pat[y == c], minlength=1 << len(PATTERN_FINGERS)) for c in np.unique(y)}
+
+
+def heldout_readings(
     sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
-    gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4, mode: str = "auto",
-    min_class_acceptance: float = 0.95,
-) -> dict[str, Any]:
-    """The open-set reject threshold(s) on held-out sessions (module docstring); the artifact's ``reject``."""
-    if not 0.0 < keep_quantile <= 1.0:
-        raise TrainError(f"reject keep quantile: expected 0 < q <= 1, got {keep_quantile!r}")
-    if mode not in REJECT_MODES:
-        raise TrainError(f"reject mode: expected one of {', '.join(REJECT_MODES)}, got {mode!r}")
-    if not 0.0 < min_class_acceptance <= 1.0:
-        raise TrainError(f"reject min class acceptance: expected 0 < a <= 1, got {min_class_acceptance!r}")
+    gamma: str | float = "scale", blocks: int = 4, pattern_extended_max_deg: float = 90.0,
+) -> Heldout:
+    """Fit one model per calibration fold (module docstring) and read its held-out vocabulary rows."""
     # Auxiliary sessions — OTHER rows only, or marked ``meta["auxiliary"]`` (public photos
     # of non-vocabulary hands, maybe with a few palms as CENTER) — are never held out: they
     # are not a user's session to calibrate on, and a fold without them would be a model
@@ -206,9 +252,14 @@ def choose_reject_threshold(
         how += " (auxiliary sessions " + ", ".join(repr(s.name) for s in other_only) + " in every fold's training)"
     feats = [session_features(f, feature_variant=feature_variant, mirror_left=mirror_left) for f in folds]
     extra = [session_features(s, feature_variant=feature_variant, mirror_left=mirror_left) for s in other_only]
+    pats = [session_patterns(f, pattern_extended_max_deg) for f in folds]
+    extra_pats = [session_patterns(s, pattern_extended_max_deg) for s in other_only]
     kept: list[np.ndarray] = []
     trues: list[np.ndarray] = []
     preds: list[np.ndarray] = []
+    rows_pat: list[np.ndarray] = []
+    rows_fold: list[np.ndarray] = []
+    counts: list[dict[str, np.ndarray]] = []
     for i, (Xh, yh) in enumerate(feats):
         X_tr = np.concatenate([X for j, (X, _) in enumerate(feats) if j != i] + [X for X, _ in extra])
         y_tr = np.concatenate([y for j, (_, y) in enumerate(feats) if j != i] + [y for _, y in extra])
@@ -224,11 +275,116 @@ def choose_reject_threshold(
             kept.append(k)
             preds.append(lab)
             trues.append(yh[vocab])
+            rows_pat.append(pats[i][vocab])
+            rows_fold.append(np.full(int(vocab.sum()), len(counts)))
+            p_tr = np.concatenate([p for j, p in enumerate(pats) if j != i] + extra_pats)
+            counts.append(_pattern_counts(y_tr, p_tr))
     if not kept:
         raise TrainError("reject threshold: no held-out vocabulary rows (need >= 2 sessions or blocks with >= 2 classes)")
-    k = np.concatenate(kept)
-    true = np.concatenate(trues).astype(str)
-    pred = np.concatenate(preds).astype(str)
+    return Heldout(true=np.concatenate(trues).astype(str), pred=np.concatenate(preds).astype(str), k=np.concatenate(kept),
+                   pattern=np.concatenate(rows_pat), fold=np.concatenate(rows_fold), train_pattern_counts=counts, how=how)
+
+
+PATTERN_GATE_MODES = ("auto", "off")
+PATTERN_CANDIDATES = (0.5, 0.3, 0.2, 0.1, 0.05, 0.02, 0.01, 0.0)
+
+
+def _allowed_patterns(counts: np.ndarray, min_share: float) -> np.ndarray:
+    """Patterns seen at least once and on >= ``min_share`` of the class's rows: (16,) bool."""
+    n = counts.sum()
+    return (counts > 0) & (counts >= min_share * n) if n else np.zeros(counts.shape, dtype=bool)
+
+
+def choose_pattern_gate(
+    heldout: Heldout, y_train: np.ndarray, pattern_train: np.ndarray, *, min_kernel: float = 0.0,
+    min_class_acceptance: float = 0.95, extended_max_deg: float = 90.0,
+) -> dict[str, Any]:
+    """The finger-pattern gate (module docstring): ``min_share`` on the held-out folds, the stored
+    patterns from the final model's training rows (``y_train``, ``pattern_train``); the artifact's
+    ``pattern_gate``."""
+    if not 0.0 < min_class_acceptance <= 1.0:
+        raise TrainError(f"pattern gate min class acceptance: expected 0 < a <= 1, got {min_class_acceptance!r}")
+    h = heldout
+    gated = np.isin(h.true, PATTERN_GATED)
+    true, pred, pat, fold = h.true[gated], h.pred[gated], h.pattern[gated], h.fold[gated]
+    # The SVM and the reject as they stand (what the gate can only take away from).
+    ok = (pred == true) & (h.k[gated] >= min_kernel)
+    classes = sorted(set(true.tolist()), key=_label_order)
+    none16 = np.zeros(1 << len(PATTERN_FINGERS), dtype=np.int64)
+
+    def kept(min_share: float) -> np.ndarray:
+        table = [{c: _allowed_patterns(cnt.get(c, none16), min_share) for c in classes} for cnt in h.train_pattern_counts]
+        return np.array([table[f][t][p] for f, t, p in zip(fold, true, pat)], dtype=bool)
+
+    base = {c: float(np.mean(ok[true == c])) for c in classes}
+    table = []
+    for x in PATTERN_CANDIDATES:
+        g = kept(x)
+        table.append({"min_share": x,
+                      "acceptance": {c: float(np.mean((ok & g)[true == c])) for c in classes},
+                      "retention": {c: float(np.mean(g[ok & (true == c)])) if np.any(ok & (true == c)) else 1.0
+                                    for c in classes}})
+
+    def passes(r: dict[str, Any]) -> bool:
+        return all((r["acceptance"][c] if base[c] >= min_class_acceptance else r["retention"][c]) >= min_class_acceptance
+                   for c in classes)
+
+    good = [r for r in table if passes(r)]
+    pick = max(good, key=lambda r: r["min_share"]) if good else min(table, key=lambda r: r["min_share"])
+    y_train = np.asarray(y_train).astype(str)
+    final = _pattern_counts(y_train, np.asarray(pattern_train, dtype=np.int64))
+    stored, shares = {}, {}
+    for c in sorted((c for c in final if c in PATTERN_GATED), key=_label_order):
+        cnt = final[c]
+        stored[c] = [pattern_name(p) for p in np.flatnonzero(_allowed_patterns(cnt, pick["min_share"]))]
+        shares[c] = {pattern_name(p): round(float(cnt[p] / cnt.sum()), 4) for p in np.argsort(-cnt, kind="stable")
+                     if cnt[p]}
+    return {
+        "kind": ("finger pattern (index..little finger extended = total flexion <= extended_max_deg) must be one its "
+                 "class's training rows show on >= min_share of them; else the SVM answers OTHER (svm_reject_pattern)"),
+        "mode": "auto",
+        "fingers": list(PATTERN_FINGERS),
+        "extended_max_deg": float(extended_max_deg),
+        "gated_classes": list(PATTERN_GATED),
+        "rule": (f"the strictest candidate min_share under which every motion class keeps >= {min_class_acceptance:.0%} "
+                 "of its held-out rows accepted with the reject and the gate (a class below that with the reject alone: "
+                 f">= {min_class_acceptance:.0%} of the rows it accepts kept by the gate)"),
+        "chosen_on": h.how,
+        "n_heldout_rows": int(true.size),
+        "min_class_acceptance": float(min_class_acceptance),
+        "min_kernel_applied": float(min_kernel),
+        "candidates": table,
+        "min_share": pick["min_share"],
+        "heldout_acceptance": pick["acceptance"],
+        "heldout_retention": pick["retention"],
+        "heldout_acceptance_no_gate": base,
+        "met": bool(good),
+        "patterns": stored,
+        "training_shares": shares,
+    }
+
+
+REJECT_MODES = ("auto", "quantile")
+REJECT_CANDIDATES = (0.999, 0.995, 0.99, 0.985, 0.98, 0.975, 0.97, 0.965, 0.96, 0.955, 0.95, 0.94, 0.93, 0.92, 0.9)
+
+
+def choose_reject_threshold(
+    sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
+    gamma: str | float = "scale", keep_quantile: float = 0.99, blocks: int = 4, mode: str = "auto",
+    min_class_acceptance: float = 0.95, heldout: "Heldout | None" = None,
+) -> dict[str, Any]:
+    """The open-set reject threshold(s) on held-out sessions (module docstring); the artifact's ``reject``.
+
+    ``heldout``: the folds' readings already computed (:func:`heldout_readings`, same options)."""
+    if not 0.0 < keep_quantile <= 1.0:
+        raise TrainError(f"reject keep quantile: expected 0 < q <= 1, got {keep_quantile!r}")
+    if mode not in REJECT_MODES:
+        raise TrainError(f"reject mode: expected one of {', '.join(REJECT_MODES)}, got {mode!r}")
+    if not 0.0 < min_class_acceptance <= 1.0:
+        raise TrainError(f"reject min class acceptance: expected 0 < a <= 1, got {min_class_acceptance!r}")
+    h = heldout if heldout is not None else heldout_readings(
+        sessions, feature_variant=feature_variant, mirror_left=mirror_left, C=C, gamma=gamma, blocks=blocks)
+    k, true, pred, how = h.k, h.true, h.pred, h.how
     out: dict[str, Any] = {
         "kind": "min RBF kernel to the winning class's support vectors (k_max); below it the SVM answers OTHER",
         "mode": mode,
@@ -299,6 +455,7 @@ def train_from_config(sessions: Sequence[Session], out_path: str | os.PathLike[s
                               else None),
         reject_blocks=cfg.svm_reject_blocks, reject_mode=cfg.svm_reject if cfg.svm_reject != "off" else "auto",
         reject_min_class_acceptance=cfg.svm_reject_min_class_acceptance,
+        pattern_gate=cfg.svm_pattern_gate, pattern_extended_max_deg=cfg.svm_pattern_extended_max_deg,
     )
 
 
