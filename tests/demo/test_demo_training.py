@@ -38,6 +38,12 @@ def test_demo_svm_reads_the_scenes_pointing_hand(tmp_path) -> None:
     # issue 17: the open-set reject was chosen on held-out blocks and is in the artifact
     rej = meta["reject"]
     assert 0.0 < rej["min_kernel"] < 1.0 and "block" in rej["chosen_on"] and rej["mode"] == "auto"
+    # session 7: the finger-pattern gate learned the demo's vocabulary: pointing is index-only
+    # (so horns, index + little finger, cannot read a direction), the V-sign index + middle
+    gate = meta["pattern_gate"]
+    assert {c: gate["patterns"][c] for c in ("UP", "LEFT", "DOWN", "RIGHT")} == {c: ["index"] for c in
+                                                                                ("UP", "LEFT", "DOWN", "RIGHT")}
+    assert "index+middle" in gate["patterns"]["FORWARD"] and "index+little" not in sum(gate["patterns"].values(), [])
     # The scene as flown: each step's operator hand reads its direction, reject included; the
     # bystander's raised open hand (side by side, and alone) never reads a motion.
     clf = SvmClassifier.from_artifact(str(path))

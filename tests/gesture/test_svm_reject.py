@@ -154,6 +154,8 @@ def test_igate_train_shows_the_reject_and_the_other_class(tmp_path, capsys):
     assert "open-set reject: k_max <" in out and "4 contiguous per-class blocks" in out and "chosen automatically" in out
     assert "held-out acceptance per class: CENTER" in out
     assert "OTHER class: 39 training rows" in out
+    # session 7: the finger-pattern gate is stated (no motion class here: nothing to gate)
+    assert "finger-pattern gate: a motion label" in out and "no motion class to gate" in out
 
 
 def test_hand_detector_readings_carry_the_frame_size(static_hands):

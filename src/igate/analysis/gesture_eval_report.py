@@ -241,6 +241,9 @@ def _intent_markdown(result: Mapping[str, Any]) -> list[str]:
                           f"fold's training) k_max thresholds per fold "
                           f"{[round(x, 4) for x in r['reject_min_kernel_per_fold'] if x is not None]}, keep quantiles "
                           f"{[x for x in r.get('reject_keep_quantile_per_fold', []) if x is not None]}", ""]
+            if r.get("pattern_gate_per_fold"):
+                lines += ["SVM finger-pattern gate per fold (chosen inside each fold's training): "
+                          + "; ".join(r["pattern_gate_per_fold"]), ""]
     return lines
 
 

@@ -250,13 +250,16 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
     variant = gesture_cfg.feature_variant
     if any(not s.has_depth for s in vocab_sessions) and variant != "kinivi2d":
         variant = "kinivi2d"
-    true_all, pred_all, nv_all, costs, thresholds, keep_q = [], [], [], [], [], []
+    from igate.gesture.train import describe_pattern_gate  # noqa: PLC0415
+
+    true_all, pred_all, nv_all, costs, thresholds, keep_q, gates = [], [], [], [], [], [], []
     for i, test in enumerate(folds):
         train = [f for j, f in enumerate(folds) if j != i] + list(other_train_sessions)
         path = Path(work_dir) / f"intent-fold{i}.npz"
         res = train_from_config(train, path, dataclasses.replace(gesture_cfg, feature_variant=variant))
         thresholds.append((res.metadata.get("reject") or {}).get("min_kernel"))
         keep_q.append((res.metadata.get("reject") or {}).get("keep_quantile"))
+        gates.append(describe_pattern_gate(res.metadata, brief=True)[0])
         clf = SvmClassifier.from_artifact(str(path))
         t, p, c = read_session(clf, test)
         true_all.append(t)
@@ -276,6 +279,7 @@ def evaluate_svm(vocab_sessions: Sequence[Any], nonvocab_sessions: Sequence[Any]
         "reject_chosen_on": "each fold's own training blocks/sessions only (igate.gesture.train.choose_reject_threshold)",
         "reject_min_kernel_per_fold": thresholds,
         "reject_keep_quantile_per_fold": keep_q,
+        "pattern_gate_per_fold": gates,
         "acceptance": acceptance(np.concatenate(true_all), np.concatenate(pred_all), vocab=vocab),
         "false_command": false_command_rate(np.concatenate(nv_all)) if nv_all else None,
         "us_per_reading_median": _median(costs),

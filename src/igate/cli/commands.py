@@ -157,6 +157,8 @@ def eval_gesture(
                 typer.echo(f"{name}: false-command rate {fc.get('rate', float('nan')):.4f} of {fc.get('n_frames', 0)} "
                            f"non-vocabulary hand frames; vocabulary acceptance "
                            f"{'n/a' if acc is None else f'{acc:.4f}'}; {r['us_per_reading_median']:.1f} us/reading")
+                if name == "svm" and r.get("pattern_gate_per_fold") is not None:
+                    typer.echo("svm finger-pattern gate per fold: " + "; ".join(r["pattern_gate_per_fold"]))
     typer.echo(f"{out}/gesture_eval.md")
 
 
@@ -441,6 +443,10 @@ def train(
     else:
         typer.echo(f"open-set reject: k_max < {rej['min_kernel']:.4g} reads OTHER (keeps {rej['keep_quantile']:.0%} of "
                    f"{rej['n_heldout_rows']} held-out vocabulary rows; chosen on {rej['chosen_on']})")
+    from igate.gesture.train import describe_pattern_gate
+
+    for line in describe_pattern_gate(res.metadata):
+        typer.echo(line)
     if "OTHER" in res.class_counts:
         typer.echo(f"OTHER class: {res.class_counts['OTHER']} training rows of hands that are not gestures")
 

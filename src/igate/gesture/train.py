@@ -364,6 +364,26 @@ def choose_pattern_gate(
     }
 
 
+def describe_pattern_gate(meta: Mapping[str, Any], *, brief: bool = False) -> list[str]:
+    """Lines saying what an artifact's finger-pattern gate is (``igate train``, ``igate eval gesture``)."""
+    g = meta.get("pattern_gate")
+    if not g and brief:
+        return ["off"]
+    if not g:
+        return ["finger-pattern gate: off (the artifact has no pattern_gate: trained before session 7 or with "
+                "gesture.svm_pattern_gate = off); motion labels are not checked against finger patterns"]
+    pats = ", ".join(f"{c} {'/'.join(v) if v else '(none)'}" for c, v in g["patterns"].items()) or "no motion class to gate"
+    if brief:
+        return [f"min_share {g['min_share']:g}{'' if g['met'] else ' (not met)'}: {pats}"]
+    acc = ", ".join(f"{c} {v:.3f}" for c, v in g["heldout_acceptance"].items())
+    return [f"finger-pattern gate: a motion label whose finger pattern (index..little, extended = flexion <= "
+            f"{g['extended_max_deg']:g} deg) is not among its class's reads OTHER; min_share {g['min_share']:g} chosen "
+            f"automatically on {g['n_heldout_rows']} held-out rows ({g['chosen_on']})"
+            + ("" if g["met"] else "; no candidate met the target: the loosest (any pattern seen) is used"),
+            f"  allowed patterns per class: {pats}",
+            f"  held-out acceptance per class with the reject and the gate: {acc}"]
+
+
 REJECT_MODES = ("auto", "quantile")
 REJECT_CANDIDATES = (0.999, 0.995, 0.99, 0.985, 0.98, 0.975, 0.97, 0.965, 0.96, 0.955, 0.95, 0.94, 0.93, 0.92, 0.9)
 
