@@ -9,7 +9,11 @@ still read ``intent_eval.STILL_READINGS`` times) with its Wilson 95% interval, s
 stills) the acceptance on it too.  The blocked protocols (models that never saw the held-out
 block) are ``igate eval gesture ... --blocks 4 --nonvocab FILE``.
 
-    python -m bench.intent_blind --nonvocab FILE [--nonvocab FILE] [--pointing FILE]
+Each SVM is read twice: as trained (finger-pattern gate on, session 7) and the same model
+with the gate off (``pattern_gate=None``: the numbers of before the gate), so one run gives
+before and after.
+
+    python -m bench.intent_blind --nonvocab FILE [--nonvocab FILE] [--pointing FILE] [--demo-session FILE]
 """
 
 from __future__ import annotations
@@ -45,10 +49,20 @@ def _fcr_line(name: str, pred: np.ndarray, poses: list[str]) -> list[str]:
     return out
 
 
+def _gate_off(clf):
+    """The same SVM, reject and all, without its finger-pattern gate."""
+    from igate.gesture.svm import SvmClassifier
+
+    return SvmClassifier(clf.model, feature_variant=clf.feature_variant, mirror_left=clf.mirror_left,
+                         image_wh_px=clf.image_wh_px, reject_min_kernel=clf.reject_min_kernel)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nonvocab", action="append", required=True, help="session file of non-vocabulary stills")
     ap.add_argument("--pointing", help="session file of vocabulary stills (acceptance)")
+    ap.add_argument("--demo-session", help="the demo's training session already rendered (python -m "
+                                           "igate.demo.training OUT.npz); default: render it (~50 s)")
     a = ap.parse_args(argv)
     from igate.analysis.intent_eval import STILL_READINGS, acceptance, read_session
     from igate.config import GestureConfig
@@ -68,13 +82,14 @@ def main(argv: list[str] | None = None) -> int:
         nb = import_kinivi_csv(DATA / "landmarks" / "notbowen_tello7" / "keypoint.csv")
         aux = [load_session(ROOT / "tests" / "gesture" / "data" / n) for n in OTHER_TRAIN]
         res = train_from_sessions([nb, *aux], Path(d) / "nb.npz", feature_variant="kinivi2d")
-        clfs = {
-            "rule": RuleClassifier.from_config(GestureConfig()),
-            f"notbowen SVM + public OTHER rows (reject keep {res.metadata['reject']['keep_quantile']:g}, auto)":
-                SvmClassifier.from_artifact(str(res.path)),
-        }
-        demo = SvmClassifier.from_artifact(str(train_demo_svm(Path(d) / "demo.npz")))
+        nbclf = SvmClassifier.from_artifact(str(res.path))
+        nbname = f"notbowen SVM + public OTHER rows (reject keep {res.metadata['reject']['keep_quantile']:g}, auto)"
+        clfs = {"rule": RuleClassifier.from_config(GestureConfig()), nbname: nbclf,
+                nbname + ", finger-pattern gate off": _gate_off(nbclf)}
+        demo_sess = load_session(a.demo_session) if a.demo_session else None
+        demo = SvmClassifier.from_artifact(str(train_demo_svm(Path(d) / "demo.npz", session=demo_sess)))
         clfs["demo SVM as shipped"] = demo
+        clfs["demo SVM as shipped, finger-pattern gate off"] = _gate_off(demo)
         lines = [f"non-vocabulary set: {', '.join(s.name for s in sessions)}: {nv.n} stills x {STILL_READINGS} readings"]
         for name, clf in clfs.items():
             _, pred, _ = read_session(clf, nv)

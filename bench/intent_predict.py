@@ -6,7 +6,9 @@ load drifts hit all conditions alike): the rule as deployed in the paper
 the demo SVM (63-D image features, 8 classes incl. OTHER, open-set reject), the
 notbowen SVM (42-D kinivi2d) and the same with the public OTHER rows of
 ``tests/gesture/data/other_train_*.npz`` (more support vectors) — each through ``update(reading)``, the call the runtime
-makes.  Readings: the shipped non-vocabulary landmarks (tests/gesture/data) and
+makes.  Session 7: the demo SVM also with its finger-pattern gate off, and the gate's own
+work (``finger_pattern`` on the reading) alone: the gate computes it only for a motion
+label, so the worst case per reading is the SVM plus that.  Readings: the shipped non-vocabulary landmarks (tests/gesture/data) and
 notbowen's rows.  Reports medians and p99 in µs, the ratio to the paper's rule, CPU and
 load average.
 
@@ -27,6 +29,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(os.environ.get("IGATE_SHARED_DATA", ROOT.parent / "shared" / "data"))
+
+
+class _PatternOnly:
+    def __init__(self, ext: float) -> None:
+        self.ext = ext
+
+    def update(self, reading, *, t_s: float) -> int:
+        from igate.gesture.svm import finger_pattern
+
+        return finger_pattern(reading.landmarks_norm, image_wh_px=reading.image_wh_px, extended_max_deg=self.ext)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -60,7 +72,9 @@ def main(argv: list[str] | None = None) -> int:
     conds = {
         "rule (paper, intent=False)": RuleClassifier(intent=False),
         "rule (pointing-pose gate)": RuleClassifier.from_config(cfg),
-        "svm demo (63-D, 8 classes, reject)": demo,
+        "svm demo (63-D, 8 classes, reject, finger-pattern gate)": demo,
+        "svm demo, gate off": SvmClassifier(demo.model, feature_variant="image", reject_min_kernel=demo.reject_min_kernel),
+        "finger pattern alone (the gate's work)": _PatternOnly(demo.pattern_extended_max_deg),
         "svm notbowen (42-D kinivi2d, reject)": nbsvm,
         "svm notbowen + public OTHER rows (reject 97%)": nbother,
     }

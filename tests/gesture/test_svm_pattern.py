@@ -51,6 +51,19 @@ def test_pattern_names_round_trip():
         parse_pattern("index+thumb")
 
 
+def test_pattern_is_the_joint_angles_flexion():
+    """finger_pattern's fast path = digit_joint_angles_deg's flexion, on real 3-D and 2-D rows."""
+    from igate.gesture.features import digit_joint_angles_deg
+    from igate.gesture.importers import import_kinivi_csv
+
+    for s in (load_session(DATA / "nonvocab_hands.npz"), load_session(DATA / "other_train_photos.npz"),
+              import_kinivi_csv(DATA / "kazuhito00" / "keypoint.csv", label_map="kazuhito00")):
+        for ext in (60.0, 90.0, 120.0):
+            want = [int(np.dot(digit_joint_angles_deg(lm, image_wh_px=s.image_wh_px).sum(axis=1)[1:] <= ext, (1, 2, 4, 8)))
+                    for lm in s.landmarks]
+            assert finger_patterns(s.landmarks, image_wh_px=s.image_wh_px, extended_max_deg=ext).tolist() == want
+
+
 def test_known_patterns_on_real_landmarks():
     """MediaPipe's own expected landmarks (2-D: z is not given) and the committed non-vocabulary
     stills (3-D, 960x720): each pose reads the fingers it shows."""

@@ -51,7 +51,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from igate.gesture.features import FeatureError, digit_joint_angles_deg, features_for
+from igate.gesture.features import DIGIT_CHAINS, FeatureError, features_for
 from igate.gesture.labels import GESTURES, NONE, OTHER
 from igate.gesture.prediction import GesturePrediction
 from igate.perception.types import HandReading
@@ -66,13 +66,31 @@ PATTERN_FINGERS: tuple[str, ...] = ("index", "middle", "ring", "little")
 #: Classes the finger-pattern gate applies to: the motion commands (CENTER and OTHER never move).
 PATTERN_GATED: tuple[str, ...] = tuple(g for g in GESTURES if g != "CENTER")
 _N_PATTERNS = 1 << len(PATTERN_FINGERS)
+_FINGER_CHAINS = np.array([DIGIT_CHAINS[d] for d in ("index", "middle", "ring", "pinky")], dtype=np.int64)  # (4, 5)
+_PATTERN_BITS = np.array([1, 2, 4, 8], dtype=np.int64)
 
 
 def finger_pattern(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> int:
     """The 4-bit finger pattern of one hand: bit i set = finger ``PATTERN_FINGERS[i]`` extended
-    (total flexion <= ``extended_max_deg``)."""
-    flex = digit_joint_angles_deg(landmarks_norm, image_wh_px=image_wh_px).sum(axis=1)[1:]
-    return int(np.dot(flex <= extended_max_deg, (1, 2, 4, 8)))
+    (total flexion <= ``extended_max_deg``).
+
+    The flexion is :func:`igate.gesture.features.digit_joint_angles_deg`'s row sum for the
+    four fingers (same units and invariances), computed here in fewer numpy calls: ~20 us
+    against ~30 us (its input checks and the thumb), and this runs per reading in flight
+    (``tests/gesture/test_svm_pattern.py`` checks both give the same patterns on real rows).
+    """
+    lm = np.asarray(landmarks_norm, dtype=np.float64)
+    if lm.shape != (21, 3):
+        raise SvmError(f"landmarks_norm: expected shape (21, 3), got {lm.shape}")
+    w, h = (1.0, 1.0) if image_wh_px is None else (float(image_wh_px[0]), float(image_wh_px[1]))
+    p = lm[_FINGER_CHAINS] * (w, h, w)  # (4, 5, 3) px; z has x's scale
+    if not np.isfinite(p[..., 2]).all():  # 2-D rows: angles in the image plane
+        p[..., 2] = 0.0
+    seg = p[:, 1:] - p[:, :-1]
+    a, b = seg[:, :-1], seg[:, 1:]
+    cos = (a * b).sum(-1) / np.maximum(np.sqrt((a * a).sum(-1) * (b * b).sum(-1)), 1e-12)
+    flex = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).sum(-1)
+    return int(_PATTERN_BITS @ (flex <= extended_max_deg))
 
 
 def finger_patterns(landmarks: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> np.ndarray:
