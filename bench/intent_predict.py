@@ -41,6 +41,18 @@ class _PatternOnly:
         return finger_pattern(reading.landmarks_norm, image_wh_px=reading.image_wh_px, extended_max_deg=self.ext)
 
 
+class _Always:
+    """The SVM's update plus the gate's finger pattern on every reading: the worst case (the
+    gate computes it only when the SVM answers a motion label that passed the reject)."""
+
+    def __init__(self, clf) -> None:
+        self.clf, self.p = clf, _PatternOnly(clf.pattern_extended_max_deg)
+
+    def update(self, reading, *, t_s: float):
+        self.p.update(reading, t_s=t_s)
+        return self.clf.update(reading, t_s=t_s)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeats", type=int, default=3000)
@@ -75,7 +87,9 @@ def main(argv: list[str] | None = None) -> int:
         "svm demo (63-D, 8 classes, reject, finger-pattern gate)": demo,
         "svm demo, gate off": SvmClassifier(demo.model, feature_variant="image", reject_min_kernel=demo.reject_min_kernel),
         "finger pattern alone (the gate's work)": _PatternOnly(demo.pattern_extended_max_deg),
-        "svm notbowen (42-D kinivi2d, reject)": nbsvm,
+        "svm demo + finger pattern on every reading (upper bound)": _Always(demo),
+        "svm notbowen (42-D kinivi2d, reject, finger-pattern gate)": nbsvm,
+        "svm notbowen + finger pattern on every reading (upper bound)": _Always(nbsvm),
         "svm notbowen + public OTHER rows (reject 97%)": nbother,
     }
     samples: dict[str, list[float]] = {k: [] for k in conds}

@@ -46,6 +46,7 @@ Rejection (issue 17: only a deliberate gesture of the vocabulary commands):
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -66,8 +67,7 @@ PATTERN_FINGERS: tuple[str, ...] = ("index", "middle", "ring", "little")
 #: Classes the finger-pattern gate applies to: the motion commands (CENTER and OTHER never move).
 PATTERN_GATED: tuple[str, ...] = tuple(g for g in GESTURES if g != "CENTER")
 _N_PATTERNS = 1 << len(PATTERN_FINGERS)
-_FINGER_CHAINS = np.array([DIGIT_CHAINS[d] for d in ("index", "middle", "ring", "pinky")], dtype=np.int64)  # (4, 5)
-_PATTERN_BITS = np.array([1, 2, 4, 8], dtype=np.int64)
+_FINGER_CHAINS = tuple(DIGIT_CHAINS[d] for d in ("index", "middle", "ring", "pinky"))  # wrist..tip per finger
 
 
 def finger_pattern(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> int:
@@ -75,22 +75,31 @@ def finger_pattern(landmarks_norm: np.ndarray, *, image_wh_px: tuple[int, int] |
     (total flexion <= ``extended_max_deg``).
 
     The flexion is :func:`igate.gesture.features.digit_joint_angles_deg`'s row sum for the
-    four fingers (same units and invariances), computed here in fewer numpy calls: ~20 us
-    against ~30 us (its input checks and the thumb), and this runs per reading in flight
-    (``tests/gesture/test_svm_pattern.py`` checks both give the same patterns on real rows).
+    four fingers (same units and invariances: points in px, z with x's scale, 2-D rows in the
+    image plane), computed on Python floats: 12 angles are too few for numpy's per-call
+    overhead (~17 us against ~30 us for the numpy function, which also does the thumb), and
+    this runs per reading in flight (``tests/gesture/test_svm_pattern.py`` checks both give
+    the same patterns on real rows).
     """
     lm = np.asarray(landmarks_norm, dtype=np.float64)
     if lm.shape != (21, 3):
         raise SvmError(f"landmarks_norm: expected shape (21, 3), got {lm.shape}")
     w, h = (1.0, 1.0) if image_wh_px is None else (float(image_wh_px[0]), float(image_wh_px[1]))
-    p = lm[_FINGER_CHAINS] * (w, h, w)  # (4, 5, 3) px; z has x's scale
-    if not np.isfinite(p[..., 2]).all():  # 2-D rows: angles in the image plane
-        p[..., 2] = 0.0
-    seg = p[:, 1:] - p[:, :-1]
-    a, b = seg[:, :-1], seg[:, 1:]
-    cos = (a * b).sum(-1) / np.maximum(np.sqrt((a * a).sum(-1) * (b * b).sum(-1)), 1e-12)
-    flex = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))).sum(-1)
-    return int(_PATTERN_BITS @ (flex <= extended_max_deg))
+    pts = lm.tolist()
+    zw = w if all(math.isfinite(p[2]) for p in pts) else 0.0  # 2-D rows: angles in the image plane
+    limit = math.radians(extended_max_deg)
+    out = 0
+    for bit, chain in enumerate(_FINGER_CHAINS):
+        q = [(pts[i][0] * w, pts[i][1] * h, pts[i][2] * zw if zw else 0.0) for i in chain]
+        seg = [(b[0] - a[0], b[1] - a[1], b[2] - a[2]) for a, b in zip(q, q[1:])]
+        total = 0.0
+        for a, b in zip(seg, seg[1:]):
+            n = math.sqrt((a[0] * a[0] + a[1] * a[1] + a[2] * a[2]) * (b[0] * b[0] + b[1] * b[1] + b[2] * b[2]))
+            c = (a[0] * b[0] + a[1] * b[1] + a[2] * b[2]) / max(n, 1e-12)
+            total += math.acos(min(1.0, max(-1.0, c)))
+        if total <= limit:
+            out |= 1 << bit
+    return out
 
 
 def finger_patterns(landmarks: np.ndarray, *, image_wh_px: tuple[int, int] | None, extended_max_deg: float) -> np.ndarray:
