@@ -41,7 +41,7 @@ Rejection (issue 17: only a deliberate gesture of the vocabulary commands):
   learned by ``igate train`` (:func:`igate.gesture.train.choose_pattern_gate`) and stored
   in the artifact's ``pattern_gate``; an artifact without it has the gate off.  Checked
   after the kernel reject, and only for a motion label, so it adds the joint angles
-  (~10-20 us) only where it can change the answer.
+  (~17 us unloaded, :func:`finger_pattern`) only where it can change the answer.
 """
 
 from __future__ import annotations
