@@ -72,8 +72,12 @@ class _Pose:
         pass
 
 
-def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
-    """people(k) -> [(centre, is_operator)], hands_of(k) -> [wrist px]; embeds scored every 4th frame."""
+def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None, score_at=None, pose=None, steps=None):
+    """people(k) -> [(centre, is_operator)], hands_of(k) -> [wrist px]; embeds scored every 4th frame.
+
+    ``score_at(k, is_op)`` (default ``score_of(is_op)``): the score of the crop of frame k;
+    ``pose(perception)`` builds the Pose stand-in (default: every person's wrist at her hand);
+    ``steps``: a list that receives the FlightStep (to read its provenance counters)."""
     cfg = Config()
     perception = _Perception()
     # the recorded identity rows: one score per face on every 4th step (the worker's cadence)
@@ -81,14 +85,18 @@ def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None):
     for k in range(n):
         if k % 4 == 1:
             for c, is_op in people(k - 1):
-                rows.append({"step_index": k, "score": score_of(is_op), "det_t_rx": (k - 1) / 30, "det_seq": k - 1,
+                sc = score_at(k - 1, is_op) if score_at is not None else score_of(is_op)
+                rows.append({"step_index": k, "score": sc, "det_t_rx": (k - 1) / 30, "det_seq": k - 1,
                              "det_cx": c[0] / W, "det_cy": c[1] / H, "det_area_frac": None, "compute_ms": 90.0})
     ident = RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity))
     wrists = {c: w for k in range(n) for (c, _), w in zip(people(k), hands_of(k))}
     step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
                       classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=ident,
-                      t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose(wrists),
+                      t_start=0.0, expect_telemetry=False,
+                      pose_factory=(lambda: pose(perception)) if pose is not None else (lambda: _Pose(wrists)),
                       recheck=lambda image_bgr, face: [])  # nobody else close up: no face the tracks miss
+    if steps is not None:
+        steps.append(step)
     out = []
     for k in range(n):
         t = k / 30
@@ -207,4 +215,140 @@ def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> N
         assert step.provenance.pose_calls >= 1
     finally:
         release.set()
+        step.close()
+
+
+# ---------------------------------------------------------------- a binding does not survive an identity change
+
+HAND = (OP[0] + 100, OP[1] + 60)  # her raised hand, right of her face
+DOWN = (OP[0] - 200, OP[1] + 300)  # a wrist hanging at her side, nowhere near HAND
+
+
+class _PoseByFrame(_Pose):
+    """Pose whose answer depends on the frame: ``wrist_at(k)`` is where the person at OP has
+    her wrist on frame k (``perception.i - 1``, the frame being processed)."""
+
+    def __init__(self, perception, wrist_at) -> None:
+        super().__init__({})
+        self.perception, self.wrist_at, self.calls = perception, wrist_at, []
+
+    def probe(self, image_bgr, face, cfg, *, other_faces=(), **kw):
+        k = self.perception.i - 1
+        self.calls.append(k)
+        self.wrists = {face.centre_px: self.wrist_at(k)}
+        return super().probe(image_bgr, face, cfg, other_faces=other_faces)
+
+
+def _authorized_from(recs) -> int:
+    return next(i for i, r in enumerate(recs) if r.frame_record.to_record()["operator_track"] is not None)
+
+
+def test_a_hand_bound_before_its_face_track_became_the_operators_must_rebind(pointing_up) -> None:
+    """A tracker merge: face track 1 held a bystander (her hand bound to it by Pose), then the
+    operator takes the track over (its scores rise to tau_on) while the hand stays.  The temporal
+    rule alone would keep the bystander's hand bound to what is now the operator's track and
+    obey it; the fresh evidence (the person at that face now has her wrist at her side) does
+    not bind it, so nothing commands.  Fails on the session-6 code (GESTURE from frame ~33)."""
+    posed = []
+    recs = _run(pointing_up, people=lambda k: [(OP, True)], hands_of=lambda k: [HAND], score_of=None,
+                score_at=lambda k, is_op: 0.4 if k < 30 else 0.97, n=70,
+                pose=lambda perc: posed.append(_PoseByFrame(perc, lambda k: HAND if k < 30 else DOWN)) or posed[-1])
+    a = _authorized_from(recs)
+    assert 30 <= a <= 36
+    before = [r.frame_record.to_record() for r in recs[5:a]]
+    assert all(f["hand_face_tracks"] == "1" for f in before)  # bound (to a track not yet the operator's)
+    assert all(r.decision_record.to_record()["hand_detail"] == "hand_not_operator" for r in recs[5:a])
+    after = recs[a:]
+    assert all(r.gate.authorized for r in after)
+    assert not _gesture(after)
+    assert all(r.decision_record.to_record()["hand_bound"] is False for r in after)
+    # her face is authorized, so the arbiter holds and then follows it; the gesture is refused as unbound
+    assert all(r.decision_record.to_record()["hand_detail"] == "hand_not_bound" for r in after)
+    details = {r.frame_record.to_record()["hand_binding_details"] for r in after}
+    assert details <= {"pose_no_match", "rebind_after_identity_change"} and "rebind_after_identity_change" in details
+    assert posed[0].calls[-1] >= a  # re-derived on frames after the change: Pose ran again
+
+
+def test_the_operator_alone_rebinds_on_the_frame_she_is_authorized(pointing_up) -> None:
+    """Her own hand, bound by Pose while her track was still closed (scores below tau_on), is
+    re-bound from fresh evidence when the track becomes hers: inline (replays, manual clock) the
+    Pose pass runs on that very frame, so her hand is admitted from it: no frame lost."""
+    posed = []
+    recs = _run(pointing_up, people=lambda k: [(OP, True)], hands_of=lambda k: [HAND], score_of=None,
+                score_at=lambda k, is_op: 0.4 if k < 12 else 0.97, n=40,
+                pose=lambda perc: posed.append(_PoseByFrame(perc, lambda k: HAND)) or posed[-1])
+    a = _authorized_from(recs)
+    assert 12 <= a <= 18
+    assert recs[a - 1].frame_record.to_record()["hand_face_tracks"] == "1"  # bound before, not the operator's
+    assert a in posed[0].calls  # the change asked for fresh evidence at once (not after pose_retry_s)
+    assert recs[a].frame_record.to_record()["hand_binding_details"] == "pose"  # re-derived, not "temporal"
+    # admitted from that frame on (the arbiter's own hold after authorization decides when it flies)
+    assert all(r.decision_record.to_record()["hand_bound"] is True for r in recs[a:])
+    assert _gesture(recs[a:])
+
+
+def test_body_evidence_from_before_an_identity_change_binds_nothing_after_it(pointing_up) -> None:
+    """Off the loop: a Pose job submitted while face track 1 was not yet the operator's comes back
+    after it became hers.  Its binding is not adopted (its frame predates the change); the job
+    submitted after the change binds her hand.  Each job's Pose is held on its own latch."""
+    import threading
+    import time as _time
+
+    from igate.runtime.body_evidence import BodyEvidenceWorker
+
+    cfg = Config()
+    latches = [threading.Event(), threading.Event()]
+    calls = []
+
+    class _LatchedPose(_Pose):
+        def probe(self, *a, **kw):
+            n = len(calls)
+            calls.append(n)
+            assert latches[min(n, 1)].wait(30.0), "the test never released the worker"
+            return super().probe(*a, **kw)
+
+    class _NobodyCloseUp:
+        def detect(self, frame):
+            return []
+
+    worker = BodyEvidenceWorker(cfg, pose_factory=lambda: _LatchedPose({OP: HAND}),
+                                face_detector_factory=_NobodyCloseUp)
+    perception = _Perception()
+    rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
+             "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(21, 200, 4)]
+    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
+                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
+                      identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
+                      expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
+
+    def frame(k):
+        t = k / 30
+        perception.next = ((hand_at(pointing_up, HAND, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
+        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
+                         age_s=0.0, t_consumed=t)
+        return step.on_frame(read, TEL, t_setpoint=t)
+
+    def wait_done(n):
+        t_end = _time.monotonic() + 30.0
+        while worker.jobs_done < n and _time.monotonic() < t_end:
+            _time.sleep(0.01)
+        assert worker.jobs_done >= n
+
+    try:
+        early = [frame(k) for k in range(30)]  # job 1 from frame 0 (not the operator's yet), held
+        assert not any(r.gate.authorized for r in early[:20]) and early[-1].gate.authorized
+        assert worker.jobs_submitted >= 2  # the change asked for fresh evidence at once: job 2 waits
+        latches[0].set()
+        wait_done(1)
+        mid = [frame(k) for k in range(30, 45)]  # job 1's answer arrives: it binds nothing now
+        assert not _gesture(mid) and all(r.decision_record.to_record()["hand_detail"] == "hand_not_bound" for r in mid)
+        assert {r.frame_record.to_record()["hand_binding_details"] for r in mid} == {"rebind_after_identity_change"}
+        latches[1].set()
+        assert worker.wait_idle(30.0)
+        late = [frame(k) for k in range(45, 90)]  # job 2's answer: bound, admitted at once
+        assert all(r.decision_record.to_record()["hand_bound"] is True for r in late)
+        assert _gesture(late)  # once the arbiter's mode hold (1.2 s) lets GESTURE take over
+    finally:
+        for e in latches:
+            e.set()
         step.close()

@@ -40,6 +40,9 @@ class BodyJob:
     faces: tuple[FaceRef, ...]
     pose_faces: tuple[int, ...]
     recheck_faces: tuple[int, ...]
+    # TrackProvenance's count of operator-status changes at submission: a binding this job
+    # yields is adopted only if its face track has not changed status since (None: never)
+    status_epoch: int | None = None
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,21 @@ Choices where the issue is silent (fail closed):
   ``hand_not_bound`` when nothing else acts.
 * A score whose detection cannot be matched to a face track (its track ended, or its
   frame is older than the last 16 face updates) authorizes nothing.
+
+**A binding does not survive a change of who its face track is.**  Binding's temporal rule
+(:mod:`igate.binding`, rule 2) keeps a hand's binding while both tracks live; identity rides
+on the face track separately (:mod:`igate.identity.tracks`).  So a hand bound to a face track
+while that track was not the operator's (a bystander's, before a tracker merge or a slow
+Schmitt rise made it hers) would keep that binding and command.  Here a hand's binding to a
+face track is kept only while that track's operator status (``operator_track_id == it``) is
+what it was when the binding was made: when a face track becomes, or stops being, the
+operator's, every binding to it is dropped at once (the arbiter's next reading included, on a
+tick too) and must be re-derived from fresh evidence, geometry and body evidence (Pose due at
+once on the next hand frame): until then no command (``hand_not_bound``, the hand's binding
+detail ``rebind_after_identity_change``).  Evidence from the body-evidence worker computed on a
+frame submitted before the change binds nothing to that face after it (an epoch count of
+status changes travels with the job).  The state lives here, in the shell:
+:func:`igate.binding.bind_hands` stays pure.
 """
 
 from __future__ import annotations
@@ -38,6 +53,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from igate.binding import (
+    D_AMBIGUOUS,
+    D_NEEDS_BODY,
     R_NOT_BOUND,
     BindResult,
     FaceRef,
@@ -59,6 +76,10 @@ __all__ = ["HandView", "ProvenanceReading", "TrackProvenance"]
 # every 4th frame, so 16 updates are ~2 s at 30 fps, longer than any embedder latency
 # that still passes Δmax = 0.35 s.
 _ASSIGNMENT_HISTORY = 16
+
+# The binding detail of a hand whose binding an identity change dropped, while it waits for
+# fresh body evidence (module docstring).
+D_REBIND = "rebind_after_identity_change"
 
 
 @dataclass(frozen=True)
@@ -102,6 +123,11 @@ class TrackProvenance:
         self._seen_faces: tuple[Track[FaceDetection], ...] = ()
         self._assign: list[tuple[int, list[tuple[float, float, int]]]] = []  # (seq, [(cx, cy, track id)])
         self._bound: dict[int, int] = {}
+        # Operator-status changes of face tracks (module docstring): a count, the count at each
+        # face track's latest change, and the hand tracks whose binding a change dropped.
+        self._status_epoch = 0
+        self._face_status_epoch: dict[int, int] = {}
+        self._rebind: set[int] = set()
         self._views: tuple[HandView, ...] = ()
         self._preds: dict[int, tuple[GesturePrediction, int | None]] = {}  # hand track -> (latest, bound face)
         self._pose = pose
@@ -136,6 +162,7 @@ class TrackProvenance:
         for tid, _ in up.ended:
             self._preds.pop(tid, None)
             self._bound.pop(tid, None)
+            self._rebind.discard(tid)
         seen = {t.id for t in up.seen}
         for tr in up.tracks:
             clf = tr.state.get("classifier")
@@ -168,10 +195,14 @@ class TrackProvenance:
             b = res.of(h.track_id)
             pred: GesturePrediction | None = by_id[h.track_id].state.get("prediction")
             face = b.face_track_id if b is not None else None
+            detail = b.detail if b is not None else "no_binding"
+            if face is not None:
+                self._rebind.discard(h.track_id)
+            elif h.track_id in self._rebind and detail in (D_NEEDS_BODY, D_AMBIGUOUS):
+                detail = D_REBIND  # still waiting for the evidence an identity change asked for
             views.append(HandView(track_id=h.track_id, label=pred.label if pred is not None else NONE,
                                   face_track_id=face, score=b.score if b is not None else 0.0,
-                                  reason=b.reason if b is not None else R_NOT_BOUND,
-                                  detail=b.detail if b is not None else "no_binding"))
+                                  reason=b.reason if b is not None else R_NOT_BOUND, detail=detail))
             if pred is not None:
                 self._preds[h.track_id] = (pred, face)
         for tid in [t for t in self._preds if t not in by_id]:
@@ -201,7 +232,8 @@ class TrackProvenance:
             # Off the loop: the hand stays unbound (no command) until the evidence is back.
             self._body.submit(BodyJob(t_rx=t_rx, image_bgr=image_bgr.copy(), hands=tuple(hrefs), faces=tuple(faces),
                                       pose_faces=tuple(res.pose_needed),
-                                      recheck_faces=tuple(getattr(res, "recheck_needed", ()))))
+                                      recheck_faces=tuple(getattr(res, "recheck_needed", ())),
+                                      status_epoch=self._status_epoch))
             return res
         probe = self._pose_probe()
         if probe is None:
@@ -238,7 +270,9 @@ class TrackProvenance:
 
         Only while both tracks still live: the next :func:`bind_hands` keeps a binding only
         when its face is still a candidate for the hand (the temporal rule), so evidence from
-        a frame ~0.1-0.5 s old binds nothing the present frame contradicts.
+        a frame ~0.1-0.5 s old binds nothing the present frame contradicts.  And only when the
+        face track's operator status has not changed since the job was submitted: evidence
+        from before a change binds nothing after it (module docstring).
         """
         if self._body is None:
             return
@@ -251,8 +285,12 @@ class TrackProvenance:
                 self.body_errors.append(r.error)
                 continue
             for b in r.result.bindings:
-                if b.bound and b.hand_track_id in live_hands and b.face_track_id in live_faces:
-                    self._bound.setdefault(b.hand_track_id, b.face_track_id)
+                if not (b.bound and b.hand_track_id in live_hands and b.face_track_id in live_faces):
+                    continue
+                if r.job.status_epoch is None or self._face_status_epoch.get(b.face_track_id, 0) > r.job.status_epoch:
+                    self._rebind.add(b.hand_track_id)  # evidence from before the change: the next job decides
+                    continue
+                self._bound.setdefault(b.hand_track_id, b.face_track_id)
 
     def _recheck_fn(self, faces: Sequence[FaceRef]) -> Any | None:
         if self._recheck is not None:
@@ -295,6 +333,8 @@ class TrackProvenance:
         live = [t.id for t in self.faces.tracks]
         self.state = self.identity.update(live_track_ids=live, scores=ts, now=now)
         op = self.state.operator_track_id
+        if op != prev_op:
+            self._operator_status_changed({f for f in (prev_op, op) if f is not None})
         if op is not None:
             self._op_face, self._op_lost_t = self.operator_face(), None
         elif prev_op is not None:
@@ -303,6 +343,31 @@ class TrackProvenance:
             if self._op_lost_t is None:
                 self._op_face = None
         return self.state
+
+    def _operator_status_changed(self, face_ids: set[int]) -> None:
+        """These face tracks became, or stopped being, the operator's: drop every binding to them.
+
+        The hands must be re-bound from fresh evidence (module docstring); their Pose is due at
+        once (``pose_try_t`` cleared, also for every unbound hand: a worker job in flight from
+        before the change will not be adopted), so the operator's own hand waits one
+        body-evidence pass, not the retry interval (``binding.pose_retry_s``, 0.5 s).
+        """
+        self._status_epoch += 1
+        for f in face_ids:
+            self._face_status_epoch[f] = self._status_epoch
+        dropped = {h for h, f in self._bound.items() if f in face_ids}
+        dropped |= {h for h, (_, f) in self._preds.items() if f in face_ids}
+        for h in dropped:
+            self._bound.pop(h, None)
+            if h in self._preds:
+                self._preds[h] = (self._preds[h][0], None)
+        self._rebind |= dropped
+        if self.hands is not None:
+            # Dropped hands, and unbound ones whose evidence (a worker job) may still be on its
+            # way from before the change and will not be adopted: Pose is due at once.
+            for tr in self.hands.tracks:
+                if tr.id in dropped or tr.id not in self._bound:
+                    tr.state["pose_try_t"] = None
 
     def follow_authorized(self, now: float) -> bool:
         """a_t for FACE_FOLLOW: the operator's track lives, or it ENDED at most
