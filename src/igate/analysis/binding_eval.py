@@ -32,6 +32,7 @@ import numpy as np
 
 from igate.analysis.people_composites import Composite, Person, load_people, place_hand_on_face, place_side_by_side
 from igate.binding import FaceRef, HandRef, bind_hands, geometry_score, hand_over_face
+from igate.perception.evidence import gather_evidence
 from igate.perception.tracks import face_geometry
 
 __all__ = ["BIN_EDGES_FW", "CompositeSpec", "HandOutcome", "bind_composite", "build_composite", "composite_plan",
@@ -144,32 +145,13 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
     bind_ms = (time.perf_counter() - t0) * 1e3
     pose_calls = 0
     if res.pose_needed and pose_probe is not None and cfg.binding.pose_enabled:
-        ev = {}
-        for fr in face_refs:
-            if fr.track_id in res.pose_needed:
-                t1 = time.perf_counter()
-                ev[fr.track_id] = pose_probe.probe(comp.image_bgr, fr, cfg, other_faces=face_refs)
-                if timings is not None:
-                    timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
-                pose_calls += 1
-        rc = {fr.track_id: faces_near(face_detector, comp.image_bgr, fr, cfg, tracked=face_refs,
-                                      hidden_detector=hidden_detector)
-              for fr in face_refs if fr.track_id in res.recheck_needed}
-        t0 = time.perf_counter()
-        res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev, recheck=rc)
-        bind_ms += (time.perf_counter() - t0) * 1e3
-        if res.pose_whole_needed:
-            whole = {}
-            for fr in face_refs:
-                if fr.track_id in res.pose_whole_needed:
-                    t1 = time.perf_counter()
-                    whole[fr.track_id] = pose_probe.probe(comp.image_bgr, fr, cfg, other_faces=face_refs, split_cells=False)
-                    if timings is not None:
-                        timings.setdefault("pose_ms", []).append((time.perf_counter() - t1) * 1e3)
-                    pose_calls += 1
-            t0 = time.perf_counter()
-            res = bind_hands(hand_refs, face_refs, cfg=cfg, pose=ev, recheck=rc, pose_whole=whole)
-            bind_ms += (time.perf_counter() - t0) * 1e3
+        # the flight's own evidence passes (Pose, re-check, bind, whole-region Pose, bind)
+        got = gather_evidence(comp.image_bgr, hand_refs, face_refs, cfg=cfg, probe=pose_probe,
+                              recheck=lambda img, fr: faces_near(face_detector, img, fr, cfg, tracked=face_refs,
+                                                                 hidden_detector=hidden_detector),
+                              pose_faces=res.pose_needed, recheck_faces=res.recheck_needed, timings=timings)
+        res, pose_calls = got.result, got.pose_calls
+        bind_ms += got.bind_ms
     if timings is not None:
         timings.setdefault("bind_ms", []).append(bind_ms)
     face_truth, hand_truth = comp.face_truth(), comp.hand_truth()

@@ -21,11 +21,12 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass, field
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 
-from igate.binding import BindResult, FaceRef, HandRef, PoseEvidence, bind_hands
+from igate.binding import BindResult, FaceRef, HandRef, PoseEvidence
+from igate.perception.evidence import gather_evidence
 
 __all__ = ["BodyJob", "BodyResult", "BodyEvidenceWorker"]
 
@@ -153,24 +154,15 @@ class BodyEvidenceWorker:
         from igate.perception.pose import faces_near  # noqa: PLC0415
 
         faces = list(job.faces)
-        ev: dict[int, PoseEvidence] = {}
-        for f in faces:
-            if f.track_id in job.pose_faces:
-                ev[f.track_id] = pose.probe(job.image_bgr, f, self.cfg, other_faces=faces)
-        found: dict[int, Sequence[FaceRef]] | None = None
-        if job.recheck_faces and fd is not None:
-            found = {f.track_id: faces_near(fd, job.image_bgr, f, self.cfg, tracked=faces, hidden_detector=hfd)
-                     for f in faces if f.track_id in job.recheck_faces}
-        kw = {"recheck": found} if found is not None else {}
-        res = bind_hands(job.hands, faces, cfg=self.cfg, previous={}, pose=ev, **kw)
-        n_pose = len(ev)
-        if res.pose_whole_needed:
-            # one-candidate hands her cell's pose did not bind: Pose on her whole region
-            whole = {f.track_id: pose.probe(job.image_bgr, f, self.cfg, other_faces=faces, split_cells=False)
-                     for f in faces if f.track_id in res.pose_whole_needed}
-            n_pose += len(whole)
-            res = bind_hands(job.hands, faces, cfg=self.cfg, previous={}, pose=ev, pose_whole=whole, **kw)
-        return BodyResult(job=job, result=res, pose=ev, pose_calls=n_pose, recheck_calls=len(found or {}))
+        recheck = None
+        if fd is not None:
+            def recheck(img: np.ndarray, f: FaceRef) -> list[FaceRef]:
+                return faces_near(fd, img, f, self.cfg, tracked=faces, hidden_detector=hfd)
+        # the job's own frame only: no temporal rule here (the loop applies it to the result)
+        got = gather_evidence(job.image_bgr, job.hands, faces, cfg=self.cfg, probe=pose, recheck=recheck,
+                              pose_faces=job.pose_faces, recheck_faces=job.recheck_faces, previous={})
+        return BodyResult(job=job, result=got.result, pose=got.pose, pose_calls=got.pose_calls,
+                          recheck_calls=got.recheck_calls)
 
 
 def _lower_priority(nice: int) -> None:

@@ -59,7 +59,6 @@ from igate.binding import (
     BindResult,
     FaceRef,
     HandRef,
-    PoseEvidence,
     admit,
     bind_hands,
     pose_due,
@@ -67,6 +66,7 @@ from igate.binding import (
 from igate.gesture.labels import GESTURES, NONE
 from igate.gesture.prediction import GestureClassifier, GesturePrediction
 from igate.identity.tracks import IdentityState, TrackIdentity, TrackScore
+from igate.perception.evidence import gather_evidence
 from igate.perception.tracks import Track, Tracker, face_tracker, hand_tracker
 from igate.perception.types import FaceDetection, HandReading
 
@@ -232,38 +232,19 @@ class TrackProvenance:
             # Off the loop: the hand stays unbound (no command) until the evidence is back.
             self._body.submit(BodyJob(t_rx=t_rx, image_bgr=image_bgr.copy(), hands=tuple(hrefs), faces=tuple(faces),
                                       pose_faces=tuple(res.pose_needed),
-                                      recheck_faces=tuple(getattr(res, "recheck_needed", ())),
+                                      recheck_faces=tuple(res.recheck_needed),
                                       status_epoch=self._status_epoch))
             return res
         probe = self._pose_probe()
         if probe is None:
             return res
-        ev: dict[int, PoseEvidence] = {}
-        for f in faces:
-            if f.track_id in res.pose_needed:
-                ev[f.track_id] = probe.probe(image_bgr, f, self.cfg, other_faces=faces)
-                self.pose_calls += 1
-        found: dict[int, list[FaceRef]] | None = None
-        need_recheck = getattr(res, "recheck_needed", ())
-        if need_recheck:
-            fn = self._recheck_fn(faces)
-            if fn is not None:
-                found = {}
-                for f in faces:
-                    if f.track_id in need_recheck:
-                        found[f.track_id] = list(fn(image_bgr, f))
-                        self.recheck_calls += 1
-        kw = {"recheck": found} if found is not None else {}
-        res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, **kw)
-        if res.pose_whole_needed:
-            # one-candidate hands her cell's pose did not bind: Pose on her whole region
-            whole: dict[int, PoseEvidence] = {}
-            for f in faces:
-                if f.track_id in res.pose_whole_needed:
-                    whole[f.track_id] = probe.probe(image_bgr, f, self.cfg, other_faces=faces, split_cells=False)
-                    self.pose_calls += 1
-            res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound, pose=ev, pose_whole=whole, **kw)
-        return res
+        need_recheck = res.recheck_needed
+        got = gather_evidence(image_bgr, hrefs, faces, cfg=self.cfg, probe=probe,
+                              recheck=self._recheck_fn(faces) if need_recheck else None,
+                              pose_faces=res.pose_needed, recheck_faces=need_recheck, previous=self._bound)
+        self.pose_calls += got.pose_calls
+        self.recheck_calls += got.recheck_calls
+        return got.result
 
     def _absorb_body_evidence(self) -> None:
         """Adopt the worker's pose bindings as the hand tracks' previous bindings.
