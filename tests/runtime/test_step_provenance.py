@@ -12,6 +12,7 @@ tests/test_binding.py on real photos).  Time advances by hand.  Cost: < 2 s.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from shared_testdata import hand_at
 
 from igate.binding import PoseEvidence
@@ -352,3 +353,40 @@ def test_body_evidence_from_before_an_identity_change_binds_nothing_after_it(poi
         for e in latches:
             e.set()
         step.close()
+
+
+def test_close_releases_the_hidden_face_detector_the_inline_recheck_built(pointing_up, monkeypatch) -> None:
+    """The inline re-check (replays, manual clock) builds MediaPipe's short-range face detector
+    lazily for hidden faces (perception.pose.hidden_face_detector); FlightStep.close() must close
+    it.  The real detector runs here (on blank frames: it finds nobody).  Cost: ~1.5 s (its graph)."""
+    import igate.perception.pose as pose_mod
+    from igate.perception._mp import PerceptionError
+
+    built = []
+    real = pose_mod.hidden_face_detector
+    monkeypatch.setattr(pose_mod, "hidden_face_detector", lambda: built.append(real()) or built[-1])
+
+    class _WithDetector(_Perception):
+        class face_detector:  # noqa: N801 - the frame-wide detector the re-check reuses: nobody close up
+            @staticmethod
+            def detect(frame):
+                return []
+
+    cfg = Config()
+    perception = _WithDetector()
+    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
+                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule", identity=None,
+                      t_start=0.0, expect_telemetry=False, pose_factory=lambda: _Pose({OP: HAND}))
+    try:
+        for k in range(3):
+            t = k / 30
+            perception.next = ((hand_at(pointing_up, HAND, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
+            step.on_frame(FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t,
+                                          decode_ms=1.0), age_s=0.0, t_consumed=t), TEL, t_setpoint=t)
+        assert len(built) == 1 and step.provenance.recheck_calls >= 1  # built once, used
+        assert built[0].detect_image(np.zeros((64, 64, 3), np.uint8)) == []  # open until close
+    finally:
+        step.close()
+    with pytest.raises(PerceptionError, match="closed"):
+        built[0].detect_image(np.zeros((64, 64, 3), np.uint8))
+    step.close()  # twice: harmless
