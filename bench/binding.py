@@ -376,6 +376,7 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
     from igate.perception.types import Frame
 
     cfg = Config()
+    bc = cfg.binding
     dets = []
     with FaceDetector() as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd:
         for c in comps:
@@ -399,31 +400,31 @@ def bench_binding_and_pose(comps, repeats: int) -> dict:
             res = None
             for _ in range(repeats):
                 t0 = time.perf_counter()
-                res = bind_hands(hrefs, frefs, cfg=cfg)
+                res = bind_hands(hrefs, frefs, cfg=bc)
                 geo_ms.append((time.perf_counter() - t0) * 1e3)
             ev = {}
             for f in frefs:
                 if f.track_id in res.pose_needed:
                     t0 = time.perf_counter()
-                    ev[f.track_id] = pp.probe(c.image_bgr, f, cfg, other_faces=frefs)
+                    ev[f.track_id] = pp.probe(c.image_bgr, f, bc, other_faces=frefs)
                     pose_ms.append((time.perf_counter() - t0) * 1e3)
             rc = {}
             for f in frefs:
                 if f.track_id in res.recheck_needed:
                     t0 = time.perf_counter()
-                    rc[f.track_id] = faces_near(fd2, c.image_bgr, f, cfg, tracked=frefs, hidden_detector=hfd)
+                    rc[f.track_id] = faces_near(fd2, c.image_bgr, f, bc, tracked=frefs, hidden_detector=hfd)
                     recheck_ms.append((time.perf_counter() - t0) * 1e3)
             for _ in range(repeats):
                 t0 = time.perf_counter()
-                r2 = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc)
+                r2 = bind_hands(hrefs, frefs, cfg=bc, pose=ev, recheck=rc)
                 evidence_ms.append((time.perf_counter() - t0) * 1e3)
-            whole = {f.track_id: pp.probe(c.image_bgr, f, cfg, other_faces=frefs, split_cells=False)
+            whole = {f.track_id: pp.probe(c.image_bgr, f, bc, other_faces=frefs, split_cells=False)
                      for f in frefs if f.track_id in r2.pose_whole_needed}
-            bound = bind_hands(hrefs, frefs, cfg=cfg, pose=ev, recheck=rc, pose_whole=whole).as_previous()
+            bound = bind_hands(hrefs, frefs, cfg=bc, pose=ev, recheck=rc, pose_whole=whole).as_previous()
             n_bound.append(len(bound))
             for _ in range(repeats):
                 t0 = time.perf_counter()
-                bind_hands(hrefs, frefs, cfg=cfg, previous=bound)
+                bind_hands(hrefs, frefs, cfg=bc, previous=bound)
                 temporal_ms.append((time.perf_counter() - t0) * 1e3)
     g, t = stats_ms(geo_ms), stats_ms(temporal_ms)
     return {

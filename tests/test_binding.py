@@ -63,9 +63,9 @@ def test_envelope_size_and_side() -> None:
 
 def test_one_face_in_reach_needs_body_evidence_by_default() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
-    r = bind_hands([h], [f], cfg=CFG)
+    r = bind_hands([h], [f], cfg=BC)
     assert r.of(7).reason == R_NOT_BOUND and r.of(7).detail == "needs_body_evidence" and r.pose_needed == (1,)
-    r2 = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))}, recheck=NOBODY)
+    r2 = bind_hands([h], [f], cfg=BC, pose={1: pose_at(f, (605, 225))}, recheck=NOBODY)
     b = r2.of(7)
     assert b.reason == R_BOUND and b.face_track_id == 1 and b.detail == "pose" and b.margin > 0
     geo = replace(BC, require_body_evidence=False)
@@ -75,12 +75,12 @@ def test_one_face_in_reach_needs_body_evidence_by_default() -> None:
 def test_two_envelopes_are_never_decided_by_geometry() -> None:
     a, b = face(1, 400, 200), face(2, 600, 200)
     h = hand(5, 520, 260)  # between them, a little closer to b: still both envelopes
-    for cfg in (CFG, replace(BC, require_body_evidence=False)):
+    for cfg in (BC, replace(BC, require_body_evidence=False)):
         r = bind_hands([h], [a, b], cfg=cfg)
         assert r.of(5).detail == "ambiguous_geometry" and set(r.pose_needed) == {1, 2}
     # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b
     pose = {1: pose_at(a, (300, 400)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
+    assert bind_hands([h], [a, b], cfg=BC, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
     # rivals_block_on_whole_region (off by default, docs/binding.md session 6b): only once a's
     # whole-region pose (no cell split) rules her out too
     on = replace(BC, rivals_block_on_whole_region=True)
@@ -93,15 +93,15 @@ def test_two_envelopes_are_never_decided_by_geometry() -> None:
                       pose_whole={1: pose_at(a, (525, 265))}).of(5).detail == "pose_ambiguous"
     # both wrists near the hand: ambiguous, no command
     pose2 = {1: pose_at(a, (530, 270)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose2, recheck=NOBODY).of(5).detail == "pose_ambiguous"
+    assert bind_hands([h], [a, b], cfg=BC, pose=pose2, recheck=NOBODY).of(5).detail == "pose_ambiguous"
     # a's pose is someone else's (its nose is not at a's face): unknown, so it blocks
     pose3 = {1: PoseEvidence(1, nose_px=(600, 200), wrists=((522, 262, 1.0),)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=CFG, pose=pose3, recheck=NOBODY).of(5).reason == R_NOT_BOUND
+    assert bind_hands([h], [a, b], cfg=BC, pose=pose3, recheck=NOBODY).of(5).reason == R_NOT_BOUND
 
 
 def test_pose_alone_is_not_enough_without_the_close_up_face_recheck() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
-    r = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225))})
+    r = bind_hands([h], [f], cfg=BC, pose={1: pose_at(f, (605, 225))})
     assert r.of(7).detail == "needs_body_evidence" and r.recheck_needed == (1,)
 
 
@@ -109,25 +109,25 @@ def test_a_face_no_track_has_in_reach_of_the_hand_unbinds_it() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
     pose = {1: pose_at(f, (605, 225))}
     stranger = FaceRef(-1, (640.0, 190.0), 80.0)  # found close up; the frame-wide pass missed it
-    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: [stranger]}).of(7).detail == "unseen_face_in_reach"
+    assert bind_hands([h], [f], cfg=BC, pose=pose, recheck={1: [stranger]}).of(7).detail == "unseen_face_in_reach"
     again = FaceRef(-1, (505.0, 198.0), 82.0)  # the same face found again: not a stranger
-    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: [again]}).of(7).face_track_id == 1
+    assert bind_hands([h], [f], cfg=BC, pose=pose, recheck={1: [again]}).of(7).face_track_id == 1
     assert bind_hands([h], [f], cfg=replace(BC, face_recheck_fw=0.0), pose=pose).of(7).face_track_id == 1
 
 
 def test_a_forearm_pointing_elsewhere_is_another_arm() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220, direction=(0.0, -1.0))  # hand points up
     sideways = PoseEvidence(1, nose_px=f.centre_px, wrists=((600, 220, 1.0),), elbows=((600, 160),))  # forearm points down
-    assert bind_hands([h], [f], cfg=CFG, pose={1: sideways}, recheck=NOBODY).of(7).detail == "pose_no_match"
+    assert bind_hands([h], [f], cfg=BC, pose={1: sideways}, recheck=NOBODY).of(7).detail == "pose_no_match"
 
 
 def test_temporal_binding_holds_while_tracked_and_in_reach() -> None:
     a, b = face(1, 400, 200), face(2, 600, 200)
     h = hand(5, 520, 260)
-    r = bind_hands([h], [a, b], cfg=CFG, previous={5: 2})
+    r = bind_hands([h], [a, b], cfg=BC, previous={5: 2})
     assert r.of(5).face_track_id == 2 and r.of(5).detail == "temporal" and r.pose_needed == ()
     # the face track it was bound to ended: no carry-over to the other face
-    r2 = bind_hands([h], [a], cfg=CFG, previous={5: 2})
+    r2 = bind_hands([h], [a], cfg=BC, previous={5: 2})
     assert r2.of(5).reason == R_NOT_BOUND
 
 
@@ -136,23 +136,23 @@ def test_three_hands_on_one_person_unbind_them_all() -> None:
     hs = [hand(i, 560 + 10 * i, 240) for i in range(3)]
     pose = {1: PoseEvidence(1, nose_px=f.centre_px, wrists=tuple((560 + 10 * i, 240, 1.0) for i in range(3)),
                             elbows=tuple((560 + 10 * i, 300) for i in range(3)))}
-    r = bind_hands(hs, [f], cfg=CFG, pose=pose, recheck=NOBODY)
+    r = bind_hands(hs, [f], cfg=BC, pose=pose, recheck=NOBODY)
     assert all(b.detail == "too_many_hands" for b in r.bindings)
 
 
 def test_admit_only_the_operators_bound_hand() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
-    b = bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (600, 220))}, recheck=NOBODY).of(7)
+    b = bind_hands([h], [f], cfg=BC, pose={1: pose_at(f, (600, 220))}, recheck=NOBODY).of(7)
     assert admit(b, 1) is None
     assert admit(b, 2) == R_NOT_OPERATOR and admit(b, None) == R_NOT_OPERATOR
-    assert admit(bind_hands([h], [f], cfg=CFG).of(7), 1) == R_NOT_BOUND and admit(None, 1) == R_NOT_BOUND
+    assert admit(bind_hands([h], [f], cfg=BC).of(7), 1) == R_NOT_BOUND and admit(None, 1) == R_NOT_BOUND
 
 
 def test_pose_is_retried_at_most_every_retry_interval() -> None:
-    assert pose_due(None, now=3.0, cfg=CFG)
-    assert not pose_due(3.0, now=3.0 + BC.pose_retry_s - 0.01, cfg=CFG)
-    assert pose_due(3.0, now=3.0 + BC.pose_retry_s, cfg=CFG)
-    assert pose_due(3.0, now=1.0, cfg=CFG)  # time went backwards: a new stream
+    assert pose_due(None, now=3.0, cfg=BC)
+    assert not pose_due(3.0, now=3.0 + BC.pose_retry_s - 0.01, cfg=BC)
+    assert pose_due(3.0, now=3.0 + BC.pose_retry_s, cfg=BC)
+    assert pose_due(3.0, now=1.0, cfg=BC)  # time went backwards: a new stream
     assert not pose_due(None, now=3.0, cfg=replace(BC, pose_enabled=False))
 
 
@@ -164,6 +164,29 @@ def test_config_refuses_inverted_ranges() -> None:
     with pytest.raises(ConfigError, match="pose_wrist_match_fw"):
         load_config(overrides=["binding.pose_wrist_match_fw=3.0"])
     assert isinstance(CFG.binding, BindingConfig)
+
+
+def test_binding_takes_the_typed_binding_section_only() -> None:
+    """One source of truth: the binding section itself, never the whole Config or a look-alike
+    (no getattr fallback), as the trackers since session 6."""
+    import numpy as np
+
+    from igate.perception.pose import PoseProbe, faces_near, pose_region_px
+
+    f, h = FaceRef(1, (500.0, 200.0), 80.0), hand(7, 600, 220)
+    for wrong in (CFG, object()):
+        with pytest.raises(TypeError, match="BindingConfig"):
+            bind_hands([h], [f], cfg=wrong)
+        with pytest.raises(TypeError, match="BindingConfig"):
+            pose_due(None, now=0.0, cfg=wrong)
+        with pytest.raises(TypeError, match="BindingConfig"):
+            pose_region_px(f, (960, 720), wrong)
+        with pytest.raises(TypeError, match="BindingConfig"):
+            faces_near(None, np.zeros((720, 960, 3), np.uint8), f, wrong)
+        with pytest.raises(TypeError, match="BindingConfig"):
+            PoseProbe.probe(None, np.zeros((720, 960, 3), np.uint8), f, wrong)  # before any graph is needed
+    m = BC.reach_x_fw + BC.pose_region_margin_fw  # the section itself is taken: (4.5 + 1.0) fw each side
+    assert pose_region_px(f, (960, 720), BC)[::2] == (int(500 - m * 80), int(500 + m * 80))
 
 
 # --------------------------------------------------------------------------- real photos
@@ -214,11 +237,11 @@ def _bind_with_pose(image, faces, hands, detectors):
     from igate.perception.pose import faces_near
 
     fd, _, pp = detectors
-    r = bind_hands(hands, faces, cfg=CFG)
+    r = bind_hands(hands, faces, cfg=BC)
     if r.pose_needed:
-        ev = {f.track_id: pp.probe(image, f, CFG, other_faces=faces) for f in faces if f.track_id in r.pose_needed}
-        rc = {f.track_id: faces_near(fd, image, f, CFG) for f in faces if f.track_id in r.recheck_needed}
-        r = bind_hands(hands, faces, cfg=CFG, pose=ev, recheck=rc)
+        ev = {f.track_id: pp.probe(image, f, BC, other_faces=faces) for f in faces if f.track_id in r.pose_needed}
+        rc = {f.track_id: faces_near(fd, image, f, BC) for f in faces if f.track_id in r.recheck_needed}
+        r = bind_hands(hands, faces, cfg=BC, pose=ev, recheck=rc)
     return r
 
 
@@ -280,11 +303,11 @@ def test_a_hand_folded_down_over_a_rising_forearm_is_on_it() -> None:
     wrist, elbow = (687, 649, 0.99), (814, 762)  # forearm rising up-left to the wrist
     back_of_hand = ((660, 600), (614, 556), (602, 578))
     pose = {1: _pose(f, [wrist, (267, 1070, 0.49)], [elbow, (234, 855)], hands_px=[back_of_hand, ()])}
-    b = bind_hands([h], [f], cfg=CFG, pose=pose, recheck=NOBODY).of(7)
+    b = bind_hands([h], [f], cfg=BC, pose=pose, recheck=NOBODY).of(7)
     assert b.face_track_id == 1 and b.detail == "pose"
     # without the back of the hand the wrist is beyond the match radius (0.74 > 0.6 fw)
     pose_nohand = {1: _pose(f, [wrist, (267, 1070, 0.49)], [elbow, (234, 855)])}
-    assert bind_hands([h], [f], cfg=CFG, pose=pose_nohand, recheck=NOBODY).of(7).detail == "pose_no_match"
+    assert bind_hands([h], [f], cfg=BC, pose=pose_nohand, recheck=NOBODY).of(7).detail == "pose_no_match"
     # folding is off: the 150 deg bend is another arm's
     off = replace(BC, pose_folded_wrist_min_deg=180.0)
     assert bind_hands([h], [f], cfg=off, pose=pose, recheck=NOBODY).of(7).detail == "pose_no_match"
@@ -292,7 +315,7 @@ def test_a_hand_folded_down_over_a_rising_forearm_is_on_it() -> None:
     # hand only counts for folded hands)
     up = hand(7, 585, 512, palm=114.0, direction=(0.0, -1.0))
     falling = {1: _pose(f, [(600, 560, 0.99), (267, 1070, 0.49)], [(600, 420), (234, 855)], hands_px=[back_of_hand, ()])}
-    assert bind_hands([up], [f], cfg=CFG, pose=falling, recheck=NOBODY).of(7).detail == "pose_no_match"
+    assert bind_hands([up], [f], cfg=BC, pose=falling, recheck=NOBODY).of(7).detail == "pose_no_match"
 
 
 def test_wrists_outside_the_frame_rule_a_neighbour_out_but_unseen_ones_inside_do_not() -> None:
@@ -301,15 +324,15 @@ def test_wrists_outside_the_frame_rule_a_neighbour_out_but_unseen_ones_inside_do
     her = _pose(b, [(793, 1105, 0.23), (404, 616, 0.98)], [(776, 873), (151, 711)])
     # the bystander at rest: her wrists hang below the picture
     rest = _pose(a, [(300, 900, 0.2), (120, 950, 0.3)], [(330, 700), (100, 720)])
-    assert bind_hands([h], [a, b], cfg=CFG, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).face_track_id == 2
+    assert bind_hands([h], [a, b], cfg=BC, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).face_track_id == 2
     old = replace(BC, pose_outside_is_absent=False)
     assert bind_hands([h], [a, b], cfg=old, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
     # her wrist on the hand's side unseen INSIDE the frame: it could be the hand
     hidden = _pose(a, [(300, 900, 0.2), (361, 370, 0.12)], [(330, 700), (368, 468)])
-    assert bind_hands([h], [a, b], cfg=CFG, pose={1: hidden, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+    assert bind_hands([h], [a, b], cfg=BC, pose={1: hidden, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
     # a visible wrist of hers near the hand blocks even when its forearm points elsewhere
     near = _pose(a, [(300, 900, 0.2), (470, 640, 0.9)], [(330, 700), (470, 500)])
-    assert bind_hands([h], [a, b], cfg=CFG, pose={1: near, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+    assert bind_hands([h], [a, b], cfg=BC, pose={1: near, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
 
 
 def test_each_persons_pose_region_is_her_own_cell() -> None:
@@ -334,7 +357,7 @@ def test_a_partly_hidden_face_the_recheck_finds_is_judged_as_wide_as_the_candida
     found = [FaceRef(-1, (681.9, 188.8), 103.4), FaceRef(-101, (597.1, 210.2), 68.9)]
     pose = {1: PoseEvidence(1, nose_px=(688.8, 194.9), wrists=((879.8, 429.4, 0.90), (755.3, 369.9, 0.98)),
                             elbows=((802.6, 385.7), (649.5, 453.9)), frame_wh_px=(1280, 720))}
-    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: found}).of(2).detail == "unseen_face_in_reach"
+    assert bind_hands([h], [f], cfg=BC, pose=pose, recheck={1: found}).of(2).detail == "unseen_face_in_reach"
     old = replace(BC, unseen_face_as_wide_as_candidate=False)
     assert bind_hands([h], [f], cfg=old, pose=pose, recheck={1: found}).of(2).face_track_id == 1  # the session-6 leak
-    assert bind_hands([h], [f], cfg=CFG, pose=pose, recheck={1: found[:1]}).of(2).face_track_id == 1  # her own face only
+    assert bind_hands([h], [f], cfg=BC, pose=pose, recheck={1: found[:1]}).of(2).face_track_id == 1  # her own face only

@@ -39,8 +39,8 @@ def pose_at(fc, wrist, *, vis=0.99, elbow_dy=60.0):
 def test_a_wrist_pose_calls_hidden_may_bind_but_never_rules_a_person_out() -> None:
     f, h = face(1, 500, 200), hand(7, 600, 220)
     nobody = {1: []}
-    assert bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225), vis=0.4)}, recheck=nobody).of(7).detail == "pose"
-    assert bind_hands([h], [f], cfg=CFG, pose={1: pose_at(f, (605, 225), vis=0.2)},
+    assert bind_hands([h], [f], cfg=BC, pose={1: pose_at(f, (605, 225), vis=0.4)}, recheck=nobody).of(7).detail == "pose"
+    assert bind_hands([h], [f], cfg=BC, pose={1: pose_at(f, (605, 225), vis=0.2)},
                       recheck=nobody).of(7).detail == "pose_no_match"
     off = replace(BC, pose_match_min_visibility=BC.pose_min_visibility)
     assert bind_hands([h], [f], cfg=off, pose={1: pose_at(f, (605, 225), vis=0.4)},
@@ -49,27 +49,27 @@ def test_a_wrist_pose_calls_hidden_may_bind_but_never_rules_a_person_out() -> No
     a, b = face(1, 400, 200), face(2, 600, 200)
     h2 = hand(5, 520, 260)
     pose = {1: pose_at(a, (300, 420), vis=0.4), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h2], [a, b], cfg=CFG, pose=pose, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
+    assert bind_hands([h2], [a, b], cfg=BC, pose=pose, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
 
 
 def test_one_candidate_gets_a_second_pose_on_her_whole_region() -> None:
     a, b = face(1, 500, 200), face(2, 800, 200)
     h = hand(7, 600, 220, label="Right")  # in a's envelope; 2.5 fw left of b, so b's side test excludes it
-    assert bind_hands([h], [a, b], cfg=CFG).of(7).candidates == (1,)
+    assert bind_hands([h], [a, b], cfg=BC).of(7).candidates == (1,)
     missed = {1: pose_at(a, (450, 400))}  # her cell's pose put the wrist elsewhere
-    r = bind_hands([h], [a, b], cfg=CFG, pose=missed, recheck={1: []})
+    r = bind_hands([h], [a, b], cfg=BC, pose=missed, recheck={1: []})
     assert r.of(7).detail == "pose_no_match" and r.pose_whole_needed == (1,)
-    r2 = bind_hands([h], [a, b], cfg=CFG, pose=missed, recheck={1: []}, pose_whole={1: pose_at(a, (604, 224))})
+    r2 = bind_hands([h], [a, b], cfg=BC, pose=missed, recheck={1: []}, pose_whole={1: pose_at(a, (604, 224))})
     assert r2.of(7).face_track_id == 1 and r2.of(7).detail == "pose" and r2.pose_whole_needed == ()
     # alone in the frame her region had no cell cut: no second look
-    assert bind_hands([h], [a], cfg=CFG, pose=missed, recheck={1: []}).pose_whole_needed == ()
+    assert bind_hands([h], [a], cfg=BC, pose=missed, recheck={1: []}).pose_whole_needed == ()
     off = replace(BC, pose_whole_region_single=False)
     assert bind_hands([h], [a, b], cfg=off, pose=missed, recheck={1: []}).pose_whole_needed == ()
     # two candidates: the whole-region pose is never asked for (the split is what keeps one
     # person's pose off the other's arm)
     h2 = hand(5, 650, 260, label="Right", score=0.5)
-    assert len(bind_hands([h2], [a, b], cfg=CFG).of(5).candidates) == 2
-    r3 = bind_hands([h2], [a, b], cfg=CFG, pose={1: pose_at(a, (450, 400)), 2: pose_at(b, (900, 400))},
+    assert len(bind_hands([h2], [a, b], cfg=BC).of(5).candidates) == 2
+    r3 = bind_hands([h2], [a, b], cfg=BC, pose={1: pose_at(a, (450, 400)), 2: pose_at(b, (900, 400))},
                     recheck={1: [], 2: []})
     assert r3.pose_whole_needed == () and not r3.of(5).bound
 
@@ -122,9 +122,9 @@ def test_composite_269_the_face_behind_hers_is_found_and_its_hand_not_bound_to_h
     faces = [F(i + 1, g.centre_px, g.size_px) for i, g in enumerate(face_geometry(f) for f in fd.detect(frame))]
     assert len(faces) == 1  # the frame-wide detector sees her face only
     (by_truth,) = [t for t in comp.face_truth() if t[0] == 0]
-    plain = faces_near(fd, comp.image_bgr, faces[0], CFG, tracked=faces)
+    plain = faces_near(fd, comp.image_bgr, faces[0], BC, tracked=faces)
     assert all(math.dist(u.centre_px, by_truth[1]) > 0.35 * by_truth[2] for u in plain)  # nor does the old re-check
-    found = faces_near(fd, comp.image_bgr, faces[0], CFG, tracked=faces, hidden_detector=hfd)
+    found = faces_near(fd, comp.image_bgr, faces[0], BC, tracked=faces, hidden_detector=hfd)
     hidden = [u for u in found if math.dist(u.centre_px, by_truth[1]) <= 0.35 * by_truth[2]]
     assert hidden  # greyed, the short-range model finds the bystander's face behind hers
     r = _run(comp, fd, hfd, hd4, pp)
@@ -180,18 +180,18 @@ def test_a_hidden_face_counts_only_found_on_both_squares_and_away_from_tracked_f
     none = _FakeDetector(100.0, {})
     # found beside her (0.8 fw) on the 1.5 and the 2.0 fw squares: a hidden face
     both = _FakeDetector(100.0, {1.5: [(-0.8, 0.0)], 2.0: [(-0.78, 0.02)]})
-    found = faces_near(none, img, her, CFG, tracked=[her], hidden_detector=both)
+    found = faces_near(none, img, her, BC, tracked=[her], hidden_detector=both)
     assert len(found) == 1 and math.isclose(found[0].centre_px[0], 620.0)
     assert both.calls == [(1.5, 128), (2.0, 128)]  # her face was greyed on both squares
     # on one square only: not counted
     once = _FakeDetector(100.0, {1.5: [(-0.8, 0.0)]})
-    assert faces_near(none, img, her, CFG, tracked=[her], hidden_detector=once) == []
+    assert faces_near(none, img, her, BC, tracked=[her], hidden_detector=once) == []
     # at the grey box's edge (0.6 fw from her face): her own half-face, not counted
     edge = _FakeDetector(100.0, {1.5: [(0.6, 0.0)], 2.0: [(0.6, 0.0)]})
-    assert faces_near(none, img, her, CFG, tracked=[her], hidden_detector=edge) == []
+    assert faces_near(none, img, her, BC, tracked=[her], hidden_detector=edge) == []
     # no hidden detector, or the pass off: the plain re-check only (one detection)
     assert len(none.calls) == 3  # the plain 3 fw re-check ran once per call above, ungreyed
     assert none.calls[0] == (3.0, 200)
-    assert faces_near(none, img, her, CFG, tracked=[her]) == [] and len(none.calls) == 4
+    assert faces_near(none, img, her, BC, tracked=[her]) == [] and len(none.calls) == 4
     off = replace(BC, face_recheck_hidden_fw=0.0)
     assert faces_near(none, img, her, off, tracked=[her], hidden_detector=both) == []

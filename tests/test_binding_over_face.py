@@ -33,14 +33,14 @@ def hand(tid, x, y, box=None):
 def test_a_wrist_over_a_face_or_its_chin_is_not_bound_beside_it_is_asked_for_pose() -> None:
     f = FaceRef(1, (500.0, 200.0), 100.0, box_px=(450.0, 150.0, 550.0, 250.0))
     for x, y in ((500, 200), (545, 160), (460, 300), (500, 309)):  # on the face; its chin; 1.09 fw below
-        b = bind_hands([hand(7, x, y)], [f], cfg=CFG).of(7)
+        b = bind_hands([hand(7, x, y)], [f], cfg=BC).of(7)
         assert not b.bound and b.detail == "hand_over_face", (x, y)
         assert bind_hands([hand(7, x, y)], [f], cfg=OFF).of(7).detail == "needs_body_evidence"
     for x, y in ((560, 200), (500, 315), (620, 230)):  # beside the face (0.6 fw), below the zone, pointing beside it
-        assert bind_hands([hand(7, x, y)], [f], cfg=CFG).of(7).detail == "needs_body_evidence", (x, y)
+        assert bind_hands([hand(7, x, y)], [f], cfg=BC).of(7).detail == "needs_body_evidence", (x, y)
     # its own face too: a hand bound on an earlier frame loses the binding over the face
-    assert bind_hands([hand(7, 500, 280)], [f], cfg=CFG, previous={7: 1}).of(7).detail == "hand_over_face"
-    assert bind_hands([hand(7, 620, 230)], [f], cfg=CFG, previous={7: 1}).of(7).detail == "temporal"
+    assert bind_hands([hand(7, 500, 280)], [f], cfg=BC, previous={7: 1}).of(7).detail == "hand_over_face"
+    assert bind_hands([hand(7, 620, 230)], [f], cfg=BC, previous={7: 1}).of(7).detail == "temporal"
     # the box test is off by default; on, a hand box covering a quarter of the face box refuses
     h = hand(7, 620, 230, box=(530.0, 150.0, 640.0, 250.0))  # covers x 530-550 of 450-550: 0.2 of the box
     assert hand_over_face(h, f)[0] == pytest.approx(0.2)

@@ -66,7 +66,7 @@ class Scene:
         hu = self.hands.update([mk(self.seq, t) for mk, _ in hands], now=t)
         seen = [FaceRef.from_track(tr) for tr in self.face_up.seen if tr.id in set(live)] if self.face_up else []
         hrefs = [HandRef.from_track(tr, (W, H)) for tr in hu.seen]
-        res = bind_hands(hrefs, seen, cfg=self.cfg, previous=self.bound)
+        res = bind_hands(hrefs, seen, cfg=self.cfg.binding, previous=self.bound)
         if res.pose_needed:
             ev = {}
             for f in seen:
@@ -75,7 +75,7 @@ class Scene:
                            np.hypot(owner[0] - f.centre_px[0], owner[1] - f.centre_px[1]) < 0.5 * FW]
                     ev[f.track_id] = pose_for(f, own[0] if own else (f.centre_px[0] - 200, f.centre_px[1] + 300))
             # no other face in these scenes, so the close-up re-check would find nobody new
-            res = bind_hands(hrefs, seen, cfg=self.cfg, pose=ev, recheck={f.track_id: [] for f in seen})
+            res = bind_hands(hrefs, seen, cfg=self.cfg.binding, pose=ev, recheck={f.track_id: [] for f in seen})
         self.bound = res.as_previous()
         return [admit(res.of(h.track_id), st.operator_track_id) for h in hrefs]
 
@@ -127,5 +127,5 @@ def test_a_hand_next_to_both_faces_commands_only_with_body_evidence(pointing_up)
     assert out and all(x is None for x in out[1:])  # Pose: her wrist meets the hand, his does not -> hers
     # the same geometry without body evidence: no command at all, Pose asked for both faces
     res = bind_hands([HandRef(1, mid, 40.0, "Right", 0.98, (0.0, -1.0))], [FaceRef(1, a, FW), FaceRef(2, b, FW)],
-                     cfg=Config())
+                     cfg=Config().binding)
     assert res.of(1).reason == R_NOT_BOUND and res.of(1).detail == "ambiguous_geometry" and res.pose_needed == (1, 2)

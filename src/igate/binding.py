@@ -97,6 +97,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping, Sequence
 
+from igate.config import BindingConfig
+
 __all__ = [
     "R_BOUND",
     "R_NOT_BOUND",
@@ -110,6 +112,7 @@ __all__ = [
     "bind_hands",
     "pose_due",
     "geometry_score",
+    "require_binding_section",
 ]
 
 R_BOUND = "bound"
@@ -372,7 +375,7 @@ def hand_over_face(hand: HandRef, face: FaceRef, cfg: Any = None) -> tuple[float
 
 
 def _over_a_face(hand: HandRef, faces: Sequence[FaceRef], cfg: Any) -> bool:
-    if not getattr(cfg, "hand_over_face_refuse", False):
+    if not cfg.hand_over_face_refuse:
         return False
     for fc in faces:
         cover, wrist_in = hand_over_face(hand, fc, cfg)
@@ -390,7 +393,7 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
     face's box is smaller than the face (0.71 of it on the validation composite that bound a hidden
     person's hand, docs/binding.md), and a hand the person could own is a threat whatever its size.
     """
-    wide = bool(getattr(cfg, "unseen_face_as_wide_as_candidate", False))
+    wide = cfg.unseen_face_as_wide_as_candidate
     for u in found:
         # The same face found twice lands within ~0.1 fw; 0.25 fw also catches two faces the
         # frame-wide pass merged into one box between them (seen at 0.8 fw apart).
@@ -502,7 +505,7 @@ def bind_hands(
     hands: Iterable[HandRef],
     faces: Iterable[FaceRef],
     *,
-    cfg: Any,
+    cfg: BindingConfig,
     previous: Mapping[int, int] | None = None,
     pose: Mapping[int, PoseEvidence] | None = None,
     recheck: Mapping[int, Sequence[FaceRef]] | None = None,
@@ -510,7 +513,7 @@ def bind_hands(
 ) -> BindResult:
     """Bind every hand track to at most one face track (the module's rule).
 
-    ``cfg`` is a :class:`igate.config.BindingConfig` (or a Config with ``.binding``);
+    ``cfg`` is the config's binding section (:class:`igate.config.BindingConfig`; TypeError otherwise);
     ``previous`` the last frame's :meth:`BindResult.as_previous`; ``pose`` the body evidence
     per face track, when it was run (call again with it for the faces in ``pose_needed``);
     ``recheck`` the faces found close up around each face in ``recheck_needed``
@@ -518,7 +521,7 @@ def bind_hands(
     split, :meth:`igate.perception.pose.PoseProbe.probe` with ``split_cells=False``) for the faces
     in ``pose_whole_needed`` (a third call).
     """
-    bc = getattr(cfg, "binding", cfg)
+    bc = require_binding_section(cfg)
     faces = list(faces)
     prev = previous or {}
     need: set[int] = set()
@@ -538,6 +541,14 @@ def bind_hands(
                       pose_whole_needed=tuple(sorted(need_whole)))
 
 
+def require_binding_section(cfg: Any) -> BindingConfig:
+    """``cfg`` itself, if it is the config's binding section; TypeError otherwise (one source of
+    truth: the typed section, never a whole Config or a look-alike)."""
+    if not isinstance(cfg, BindingConfig):
+        raise TypeError(f"expected the config's binding section (BindingConfig), got {type(cfg).__name__}")
+    return cfg
+
+
 def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:
     """The gesture's provenance test: None = admitted, else the reason it is no command."""
     if binding is None or not binding.bound:
@@ -547,14 +558,14 @@ def admit(binding: Binding | None, operator_track_id: int | None) -> str | None:
     return None
 
 
-def pose_due(last_try_t: float | None, *, now: float, cfg: Any) -> bool:
+def pose_due(last_try_t: float | None, *, now: float, cfg: BindingConfig) -> bool:
     """Run Pose for an unbound hand track now?  At most once per ``binding.pose_retry_s`` (0.5 s).
 
     Pose costs 35-400 ms per region on the 2-core Xeon (bench/binding.py), more than a frame:
     a hand track that Pose could not bind is asked again only after the retry interval.
     Keep ``last_try_t`` on the hand track (``Track.state``); a new track starts at None.
     """
-    bc = getattr(cfg, "binding", cfg)
+    bc = require_binding_section(cfg)
     if not bc.pose_enabled:
         return False
     return last_try_t is None or now - last_try_t >= bc.pose_retry_s or now < last_try_t

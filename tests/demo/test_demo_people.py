@@ -164,7 +164,7 @@ def _pose_wrists(probe, img: np.ndarray, faces: list, i: int) -> list[tuple[floa
     h, w = img.shape[:2]
     refs = [FaceRef(track_id=k, centre_px=((f.box_norm[0] + f.box_norm[2] / 2) * w, (f.box_norm[1] + f.box_norm[3] / 2) * h),
                     width_px=f.box_norm[2] * w) for k, f in enumerate(faces)]
-    ev = probe.probe(img, refs[i], load_config(), other_faces=refs)
+    ev = probe.probe(img, refs[i], load_config().binding, other_faces=refs)
     if ev.nose_px is None:
         return []
     f = faces[i]

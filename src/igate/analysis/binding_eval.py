@@ -141,13 +141,13 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
                  for i, g in enumerate(face_geometry(f) for f in faces)]
     hand_refs = [HandRef.from_reading(i + 1, h, wh) for i, h in enumerate(hands)]
     t0 = time.perf_counter()
-    res = bind_hands(hand_refs, face_refs, cfg=cfg)
+    res = bind_hands(hand_refs, face_refs, cfg=cfg.binding)
     bind_ms = (time.perf_counter() - t0) * 1e3
     pose_calls = 0
     if res.pose_needed and pose_probe is not None and cfg.binding.pose_enabled:
         # the flight's own evidence passes (Pose, re-check, bind, whole-region Pose, bind)
-        got = gather_evidence(comp.image_bgr, hand_refs, face_refs, cfg=cfg, probe=pose_probe,
-                              recheck=lambda img, fr: faces_near(face_detector, img, fr, cfg, tracked=face_refs,
+        got = gather_evidence(comp.image_bgr, hand_refs, face_refs, cfg=cfg.binding, probe=pose_probe,
+                              recheck=lambda img, fr: faces_near(face_detector, img, fr, cfg.binding, tracked=face_refs,
                                                                  hidden_detector=hidden_detector),
                               pose_faces=res.pose_needed, recheck_faces=res.recheck_needed, timings=timings)
         res, pose_calls = got.result, got.pose_calls

@@ -28,6 +28,7 @@ from typing import Any, Callable, Collection, Mapping, Sequence
 import numpy as np
 
 from igate.binding import BindResult, FaceRef, HandRef, PoseEvidence, bind_hands
+from igate.config import BindingConfig
 
 __all__ = ["Evidence", "gather_evidence"]
 
@@ -48,14 +49,14 @@ class Evidence:
     bind_ms: float = 0.0  # time spent in bind_hands (both calls)
 
 
-def gather_evidence(image_bgr: np.ndarray, hands: Sequence[HandRef], faces: Sequence[FaceRef], *, cfg: Any,
+def gather_evidence(image_bgr: np.ndarray, hands: Sequence[HandRef], faces: Sequence[FaceRef], *, cfg: BindingConfig,
                     probe: Any, recheck: Recheck | None, pose_faces: Collection[int],
                     recheck_faces: Collection[int], previous: Mapping[int, int] | None = None,
                     timings: dict[str, list[float]] | None = None) -> Evidence:
     """Run the passes (module docstring) and return the binding they give.
 
     ``pose_faces`` / ``recheck_faces`` are a first :func:`bind_hands` call's ``pose_needed`` /
-    ``recheck_needed``; ``probe`` a :class:`~igate.perception.pose.PoseProbe` (or one that
+    ``recheck_needed``; ``cfg`` the config's binding section; ``probe`` a :class:`~igate.perception.pose.PoseProbe` (or one that
     answers ``probe`` alike); ``recheck`` None: no re-check evidence (binding then forms no new
     binding that needs it: fail closed); ``previous`` the temporal rule's bindings.
     ``timings`` (optional) gets one ``pose_ms`` entry per Pose call.

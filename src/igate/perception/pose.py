@@ -20,7 +20,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from igate.binding import FaceRef, PoseEvidence
+from igate.binding import FaceRef, PoseEvidence, require_binding_section
+from igate.config import BindingConfig
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
 __all__ = ["PoseProbe", "cell_mask", "faces_near", "hidden_face_detector", "pose_region_px"]
@@ -31,9 +32,9 @@ HEAD = (0, 2, 5, 9, 10)  # nose, eyes, mouth corners
 LEFT_HAND, RIGHT_HAND = (17, 19, 21), (18, 20, 22)  # pinky, index, thumb
 
 
-def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: Any) -> tuple[int, int, int, int]:
+def pose_region_px(face: FaceRef, image_wh_px: tuple[int, int], cfg: BindingConfig) -> tuple[int, int, int, int]:
     """(x0, y0, x1, y1) pixels: the face's reach envelope plus ``pose_region_margin_fw``, clipped."""
-    bc = getattr(cfg, "binding", cfg)
+    bc = require_binding_section(cfg)
     f, (cx, cy) = face.width_px, face.centre_px
     m = bc.pose_region_margin_fw
     ecy = cy + bc.envelope_centre_dy_fw * f
@@ -72,7 +73,7 @@ class PoseProbe:
         self._lock = threading.Lock()
         self.calls = 0
 
-    def probe(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = (),
+    def probe(self, image_bgr: np.ndarray, face: FaceRef, cfg: BindingConfig, *, other_faces: Iterable[FaceRef] = (),
               split_cells: bool | None = None) -> PoseEvidence:
         """Pose of the person whose face is ``face``; ``other_faces`` are blanked in the region first.
 
@@ -86,8 +87,8 @@ class PoseProbe:
         """
         img = np.asarray(image_bgr)
         h, w = img.shape[:2]
-        bc = getattr(cfg, "binding", cfg)
-        x0, y0, x1, y1 = pose_region_px(face, (w, h), cfg)
+        bc = require_binding_section(cfg)
+        x0, y0, x1, y1 = pose_region_px(face, (w, h), bc)
         if x1 - x0 < 8 or y1 - y0 < 8:
             return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
         region = np.array(img[y0:y1, x0:x1])
@@ -161,7 +162,7 @@ def _detect_square(face_detector: Any, img: np.ndarray, face: FaceRef, half_fw: 
     return out
 
 
-def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *,
+def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: BindingConfig, *,
                tracked: Iterable[FaceRef] = (), hidden_detector: Any | None = None) -> list[FaceRef]:
     """Faces on the square of ``2 * binding.face_recheck_fw`` face widths around ``face``, and
     faces hidden beside it.
@@ -175,7 +176,7 @@ def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: An
     width) at least ``face_recheck_hidden_min_fw`` from every tracked face (config.binding says
     why).  Frame pixels, negative track ids (they belong to no track).
     """
-    bc = getattr(cfg, "binding", cfg)
+    bc = require_binding_section(cfg)
     img = np.asarray(image_bgr)
     out = _detect_square(face_detector, img, face, bc.face_recheck_fw, first_id=-1)
     if hidden_detector is None or not bc.face_recheck_hidden_fw > 0:

@@ -157,9 +157,9 @@ class BodyEvidenceWorker:
         recheck = None
         if fd is not None:
             def recheck(img: np.ndarray, f: FaceRef) -> list[FaceRef]:
-                return faces_near(fd, img, f, self.cfg, tracked=faces, hidden_detector=hfd)
+                return faces_near(fd, img, f, self.cfg.binding, tracked=faces, hidden_detector=hfd)
         # the job's own frame only: no temporal rule here (the loop applies it to the result)
-        got = gather_evidence(job.image_bgr, job.hands, faces, cfg=self.cfg, probe=pose, recheck=recheck,
+        got = gather_evidence(job.image_bgr, job.hands, faces, cfg=self.cfg.binding, probe=pose, recheck=recheck,
                               pose_faces=job.pose_faces, recheck_faces=job.recheck_faces, previous={})
         return BodyResult(job=job, result=got.result, pose=got.pose, pose_calls=got.pose_calls,
                           recheck_calls=got.recheck_calls)

@@ -185,7 +185,7 @@ class TrackProvenance:
         seen_hands = [t for t in self.hands.tracks if t.last_t == t_rx]
         hrefs = [HandRef.from_track(t, self._hands_wh) for t in seen_hands]
         self._absorb_body_evidence()
-        res = bind_hands(hrefs, faces, cfg=self.cfg, previous=self._bound)
+        res = bind_hands(hrefs, faces, cfg=self.cfg.binding, previous=self._bound)
         if res.pose_needed and image_bgr is not None:
             res = self._with_pose(res, hrefs, faces, seen_hands, image_bgr, t_rx)
         self._bound = res.as_previous()
@@ -221,7 +221,7 @@ class TrackProvenance:
         due = False
         for tr in seen_hands:
             b = res.of(tr.id)
-            if b is not None and not b.bound and pose_due(tr.state.get("pose_try_t"), now=t_rx, cfg=self.cfg):
+            if b is not None and not b.bound and pose_due(tr.state.get("pose_try_t"), now=t_rx, cfg=self.cfg.binding):
                 tr.state["pose_try_t"] = t_rx
                 due = True
         if not due:
@@ -239,7 +239,7 @@ class TrackProvenance:
         if probe is None:
             return res
         need_recheck = res.recheck_needed
-        got = gather_evidence(image_bgr, hrefs, faces, cfg=self.cfg, probe=probe,
+        got = gather_evidence(image_bgr, hrefs, faces, cfg=self.cfg.binding, probe=probe,
                               recheck=self._recheck_fn(faces) if need_recheck else None,
                               pose_faces=res.pose_needed, recheck_faces=need_recheck, previous=self._bound)
         self.pose_calls += got.pose_calls
@@ -286,7 +286,7 @@ class TrackProvenance:
 
             self._hidden_detector = hidden_face_detector()
         hid = self._hidden_detector
-        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg, tracked=faces, hidden_detector=hid)
+        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg.binding, tracked=faces, hidden_detector=hid)
 
     def _pose_probe(self) -> Any | None:
         if self._pose is None and self._pose_factory is not None and self.cfg.binding.pose_enabled:
