@@ -85,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         from igate.perception.hands import HandDetector
 
         full = session.step.perception.hand_detector
-        lite = HandDetector(model_complexity=0)
+        lite = HandDetector(max_num_hands=1, model_complexity=0)
         lite.detect(_warmup_frame())  # the first call of a graph costs ~300 ms
         t = time.monotonic() + warmup_s
         sleep_until(t, session._stop)

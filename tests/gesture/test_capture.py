@@ -30,7 +30,7 @@ def test_capture_records_and_counts_dropped_frames(tmp_path):
     clock = ManualClock()
     shown, progress = [], []
     # The video opens on a face without a hand (~25 frames): CENTER's frames are mostly dropped.
-    with HandDetector() as det:
+    with HandDetector(max_num_hands=1) as det:
         rep = capture_session(
             paced(clock, video_frames(data_path(*VIDEO), max_frames=120)), tmp_path / "s.npz",
             detector=det, clock=clock, classes=("CENTER", "UP"), n_per_class=30, cue_s=0.2,
@@ -61,7 +61,7 @@ def test_abort_keeps_completed_classes(tmp_path):
 
     frames = paced(clock, video_frames(data_path(*VIDEO), t0_s=0.0))
     frames = (f for f in frames if f.seq >= 40)  # hand visible
-    with HandDetector() as det:
+    with HandDetector(max_num_hands=1) as det:
         rep = capture_session(frames, tmp_path / "a.npz", detector=det, clock=clock, classes=("UP", "DOWN"),
                               n_per_class=40, cue_s=0.0, show=show)
     assert rep.aborted and "while recording DOWN" in rep.abort_reason
@@ -73,7 +73,7 @@ def test_crash_loses_only_the_current_class(tmp_path):
     clock = ManualClock()
     out = tmp_path / "c.npz"
     frames = (f for f in video_frames(data_path(*VIDEO)) if f.seq >= 40)
-    with HandDetector() as det, pytest.raises(RuntimeError, match="simulated crash"):
+    with HandDetector(max_num_hands=1) as det, pytest.raises(RuntimeError, match="simulated crash"):
         capture_session(paced(clock, frames, fail_at=30), out, detector=det, clock=clock,
                         classes=("UP", "DOWN"), n_per_class=20, cue_s=0.0)
     assert not out.exists()
@@ -84,7 +84,7 @@ def test_crash_loses_only_the_current_class(tmp_path):
 def test_no_usable_sample_is_an_error(tmp_path):
     clock = ManualClock()
     blank = (f for f in video_frames(data_path(*VIDEO), max_frames=20))  # face only, no hand
-    with HandDetector() as det, pytest.raises(CaptureError, match="no usable sample"):
+    with HandDetector(max_num_hands=1) as det, pytest.raises(CaptureError, match="no usable sample"):
         capture_session(paced(clock, blank), tmp_path / "n.npz", detector=det, clock=clock,
                         classes=("UP",), n_per_class=10, cue_s=0.0)
     with pytest.raises(Exception, match="unknown gesture label"):

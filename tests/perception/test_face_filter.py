@@ -58,7 +58,7 @@ def test_a_face_detected_on_a_hand_is_not_embedded(detectors):
     img = cv2.imread(str(data_path("images", "google_samples", "thumbs_down.jpg")))
     view = place_on_canvas(img, canvas_wh_px=(960, 720), scale=0.9, centre_norm=(0.5, 0.5))
     faces = fd.detect_image(view, seq=5, t_rx=1.0)
-    hands = HandDetector(static_image_mode=True).detect_image(view, seq=4, t_rx=1.0 - 0.033)  # the previous frame
+    hands = HandDetector(static_image_mode=True, max_num_hands=1).detect_image(view, seq=4, t_rx=1.0 - 0.033)  # the previous frame
     assert len(faces) == 1 and len(hands) == 1 and centre_in_hand(faces[0], hands[0])
     res = filter_faces(faces, hands, params=FaceFilterParams.from_config(PerceptionConfig()))
     assert res.kept == () and res.rejected == {ON_HAND: 1} and res.n_rejected == 1

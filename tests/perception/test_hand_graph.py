@@ -99,4 +99,4 @@ def test_palm_gate_rule() -> None:
     with pytest.raises(PerceptionError, match="every_calls"):
         PalmGate(max_num_hands=2, every_calls=0, after_s=0.3)
     with pytest.raises(PerceptionError, match="hand graph"):
-        HandDetector(graph="tasks")
+        HandDetector(max_num_hands=1, graph="tasks")

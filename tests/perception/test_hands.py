@@ -56,7 +56,7 @@ def test_irregular_spacing_and_dropped_frames_do_not_break_tracking(static_hands
     rng = np.random.default_rng(42)
     kept = set(int(s) for s in np.flatnonzero(rng.random(195) < 0.4))  # ~60% dropped, gaps up to ~0.3 s
     tracked, static_ref = [], []
-    with HandDetector(retrack_gap_s=0.5) as det:
+    with HandDetector(max_num_hands=1, retrack_gap_s=0.5) as det:
         for f in small_video_frames(keep=lambda s: s in kept):
             if f.seq < 30:
                 continue
@@ -84,7 +84,7 @@ def test_irregular_spacing_and_dropped_frames_do_not_break_tracking(static_hands
 
 def test_long_gap_resets_tracking_and_still_detects():
     frames = [f for f in small_video_frames(keep=lambda s: s in (100, 101, 102, 103))]
-    with HandDetector(retrack_gap_s=0.5) as det:
+    with HandDetector(max_num_hands=1, retrack_gap_s=0.5) as det:
         assert det.detect(frames[0]) and det.detect(frames[1])
         late = Frame(seq=frames[2].seq, image_bgr=frames[2].image_bgr, t_rx=frames[2].t_rx + 2.0, t_decoded=0, decode_ms=0)
         assert det.detect(late) and det.resets == 1
@@ -100,9 +100,36 @@ def test_bad_input_errors(static_hands):
         static_hands.detect(_frame(np.zeros((100, 100, 3), np.float32)))
     with pytest.raises(PerceptionError, match="expected an igate Frame"):
         static_hands.detect(np.zeros((100, 100, 3), np.uint8))
-    det = HandDetector()
+    det = HandDetector(max_num_hands=1)
     det.close()
     with pytest.raises(PerceptionError, match="closed"):
         det.detect(_frame(np.zeros((64, 64, 3), np.uint8)))
     with pytest.raises(PerceptionError, match="model_complexity"):
-        HandDetector(model_complexity=2)
+        HandDetector(max_num_hands=1, model_complexity=2)
+
+
+def test_settings_come_from_the_config_in_one_place():
+    """HandDetector repeats no config default: a setting left out is the config's (CONFIG_FIELDS),
+    from_config takes every one of a given section's, and max_num_hands is each caller's choice.
+    Cost: two graph builds, ~0.3 s."""
+    import inspect
+    from dataclasses import fields, replace
+
+    from igate.config import Config
+    from igate.perception.hands import CONFIG_FIELDS
+
+    settings = set(inspect.signature(HandDetector).parameters) - {"max_num_hands", "static_image_mode", "config"}
+    assert set(CONFIG_FIELDS) == settings
+    assert set(CONFIG_FIELDS.values()) <= {f.name for f in fields(PerceptionConfig)}
+    base = PerceptionConfig()
+    cfg = replace(base, max_num_hands=3, hand_retrack_gap_s=0.8, hand_palm_redetect_every_calls=3,
+                  hand_palm_redetect_after_s=0.2)
+    with HandDetector(max_num_hands=1) as d0, HandDetector.from_config(cfg) as d1:
+        assert (d0.max_num_hands, d0.retrack_gap_s, d0.graph, d0.palm_gate.every_calls, d0.palm_gate.after_s) == (
+            1, base.hand_retrack_gap_s, base.hand_graph, base.hand_palm_redetect_every_calls,
+            base.hand_palm_redetect_after_s)
+        assert (d1.max_num_hands, d1.retrack_gap_s, d1.palm_gate.every_calls, d1.palm_gate.after_s) == (3, 0.8, 3, 0.2)
+    with pytest.raises(TypeError, match="PerceptionConfig"):
+        HandDetector.from_config(Config())
+    with pytest.raises(TypeError, match="max_num_hands"):
+        HandDetector()

@@ -31,7 +31,7 @@ class Counting:
 
 
 def test_every_2nd_and_4th_consumed_frame_with_real_detectors():
-    hands, faces = Counting(HandDetector()), Counting(FaceDetector())
+    hands, faces = Counting(HandDetector(max_num_hands=1)), Counting(FaceDetector())
     # Consume frames 40..79 of the video, skipping some (a slow consumer drops frames):
     frames = [f for f in itertools.islice(small_video_frames(keep=lambda s: 40 <= s < 80 and s % 5 != 0), 24)]
     with Perception(hands=hands, faces=faces, hands_every_n=2, faces_every_n=4) as p:

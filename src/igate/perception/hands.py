@@ -57,6 +57,18 @@ __all__ = ["HandDetector", "PalmGate", "PerceptionError", "hand_reading_from_lan
 
 GRAPHS = ("igate", "stock")
 
+#: HandDetector's settings -> the PerceptionConfig fields their values come from (the one place).
+CONFIG_FIELDS = {
+    "model_complexity": "hand_model_complexity",
+    "min_detection_confidence": "min_hand_detection_confidence",
+    "min_tracking_confidence": "min_hand_tracking_confidence",
+    "retrack_gap_s": "hand_retrack_gap_s",
+    "graph": "hand_graph",
+    "palm_redetect_every_calls": "hand_palm_redetect_every_calls",
+    "palm_redetect_after_s": "hand_palm_redetect_after_s",
+    "landmark_parallel": "hand_landmark_parallel",
+}
+
 
 class PalmGate:
     """When the igate graph runs palm detection (pure; frame time ``t_rx``, no clock).
@@ -124,17 +136,35 @@ class HandDetector:
     def __init__(
         self,
         *,
-        max_num_hands: int = 1,
-        model_complexity: int = 1,
-        min_detection_confidence: float = 0.5,
-        min_tracking_confidence: float = 0.5,
+        max_num_hands: int,
         static_image_mode: bool = False,
-        retrack_gap_s: float = 0.5,
-        graph: str = "igate",
-        palm_redetect_every_calls: int = 5,
-        palm_redetect_after_s: float = 0.3,
-        landmark_parallel: bool = True,
+        model_complexity: int | None = None,
+        min_detection_confidence: float | None = None,
+        min_tracking_confidence: float | None = None,
+        retrack_gap_s: float | None = None,
+        graph: str | None = None,
+        palm_redetect_every_calls: int | None = None,
+        palm_redetect_after_s: float | None = None,
+        landmark_parallel: bool | None = None,
+        config: PerceptionConfig | None = None,
     ) -> None:
+        """``max_num_hands`` is each caller's choice (1 for one person's gesture in a still, the
+        config's for a flight: :meth:`from_config`).  A setting left None takes ``config``'s value
+        (default ``PerceptionConfig()``, the config's defaults; the fields are :data:`CONFIG_FIELDS`),
+        so no default is repeated here."""
+        src = config if config is not None else PerceptionConfig()
+
+        def pick(name: str, given: Any) -> Any:  # the caller's value, else the config's
+            return getattr(src, CONFIG_FIELDS[name]) if given is None else given
+
+        model_complexity = pick("model_complexity", model_complexity)
+        min_detection_confidence = pick("min_detection_confidence", min_detection_confidence)
+        min_tracking_confidence = pick("min_tracking_confidence", min_tracking_confidence)
+        retrack_gap_s = pick("retrack_gap_s", retrack_gap_s)
+        graph = pick("graph", graph)
+        palm_redetect_every_calls = pick("palm_redetect_every_calls", palm_redetect_every_calls)
+        palm_redetect_after_s = pick("palm_redetect_after_s", palm_redetect_after_s)
+        landmark_parallel = pick("landmark_parallel", landmark_parallel)
         if model_complexity not in (0, 1):
             raise PerceptionError(f"model_complexity: expected 0 or 1, got {model_complexity!r}")
         if not 1 <= int(max_num_hands) <= 4:
@@ -172,19 +202,11 @@ class HandDetector:
         self.resets = 0
 
     @classmethod
-    def from_config(cls, cfg: PerceptionConfig) -> "HandDetector":
-        """From a :class:`igate.config.PerceptionConfig`."""
-        return cls(
-            max_num_hands=cfg.max_num_hands,
-            model_complexity=cfg.hand_model_complexity,
-            min_detection_confidence=cfg.min_hand_detection_confidence,
-            min_tracking_confidence=cfg.min_hand_tracking_confidence,
-            retrack_gap_s=cfg.hand_retrack_gap_s,
-            graph=cfg.hand_graph,
-            palm_redetect_every_calls=cfg.hand_palm_redetect_every_calls,
-            palm_redetect_after_s=cfg.hand_palm_redetect_after_s,
-            landmark_parallel=cfg.hand_landmark_parallel,
-        )
+    def from_config(cls, cfg: PerceptionConfig, *, static_image_mode: bool = False) -> "HandDetector":
+        """From the config's perception section: every setting its own, ``max_num_hands`` too."""
+        if not isinstance(cfg, PerceptionConfig):
+            raise TypeError(f"expected the config's perception section (PerceptionConfig), got {type(cfg).__name__}")
+        return cls(max_num_hands=cfg.max_num_hands, static_image_mode=static_image_mode, config=cfg)
 
     def reset(self) -> None:
         """Forget the tracked ROI: the next call runs palm detection."""

@@ -80,7 +80,7 @@ def _video_hand_crops(n: int, *, with_palm: bool = False) -> list[tuple]:
     from igate.perception.hands import HandDetector
 
     found = []
-    with HandDetector() as det:  # tracking mode, as deployed
+    with HandDetector(max_num_hands=1) as det:  # tracking mode, as deployed
         for f in video_frames(data_path("videos", "gesture_recognizer_test_video.mp4")):
             hands = det.detect(f)
             if hands:
