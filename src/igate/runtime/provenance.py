@@ -336,13 +336,17 @@ class TrackProvenance:
         self._status_epoch += 1
         for f in face_ids:
             self._face_status_epoch[f] = self._status_epoch
-        dropped = {h for h, f in self._bound.items() if f in face_ids}
-        dropped |= {h for h, (_, f) in self._preds.items() if f in face_ids}
+        bound_to = {h: f for h, (_, f) in self._preds.items() if f in face_ids}
+        bound_to.update({h: f for h, f in self._bound.items() if f in face_ids})
+        dropped = set(bound_to)
         for h in dropped:
             self._bound.pop(h, None)
             if h in self._preds:
                 self._preds[h] = (self._preds[h][0], None)
-        self._rebind |= dropped
+        # The detail names the change only where the face track lives on: a binding to a track that
+        # ended is gone anyway (binding's temporal rule), and says so (needs_body_evidence, ...).
+        live = {t.id for t in self.faces.tracks}
+        self._rebind |= {h for h, f in bound_to.items() if f in live}
         if self.hands is not None:
             # Dropped hands, and unbound ones whose evidence (a worker job) may still be on its
             # way from before the change and will not be adopted: Pose is due at once.
