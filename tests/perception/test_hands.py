@@ -111,7 +111,7 @@ def test_bad_input_errors(static_hands):
 def test_settings_come_from_the_config_in_one_place():
     """HandDetector repeats no config default: a setting left out is the config's (CONFIG_FIELDS),
     from_config takes every one of a given section's, and max_num_hands is each caller's choice.
-    Cost: two graph builds, ~0.3 s."""
+    Cost: two graph builds, 0.12 s at load 1.5."""
     import inspect
     from dataclasses import fields, replace
 

@@ -358,7 +358,7 @@ def test_body_evidence_from_before_an_identity_change_binds_nothing_after_it(poi
 def test_close_releases_the_hidden_face_detector_the_inline_recheck_built(pointing_up, monkeypatch) -> None:
     """The inline re-check (replays, manual clock) builds MediaPipe's short-range face detector
     lazily for hidden faces (perception.pose.hidden_face_detector); FlightStep.close() must close
-    it.  The real detector runs here (on blank frames: it finds nobody).  Cost: ~1.5 s (its graph)."""
+    it.  The real detector runs here (on blank frames: it finds nobody).  Cost: 0.5 s at load 1.5 (its graph build)."""
     import igate.perception.pose as pose_mod
     from igate.perception._mp import PerceptionError
 
