@@ -198,6 +198,7 @@ class PoseEvidence:
     head_px: tuple[tuple[float, float], ...] = ()  # nose, eyes, mouth corners (0, 2, 5, 9, 10); empty: nose only
     frame_wh_px: tuple[int, int] | None = None  # the frame's size (wrists outside it are not its hands); None: unknown
     hands_px: tuple[tuple[tuple[float, float], ...], ...] = ()  # per wrist: the pose's pinky, index, thumb (17-22)
+    shoulders: tuple[tuple[float, float], ...] = ()  # same order as wrists (11, 12); empty: unknown
 
 
 @dataclass(frozen=True, slots=True)
@@ -313,6 +314,11 @@ def _pose_evidence_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
                 continue
         else:
             block = min(block, d)
+        if cfg.pose_forearm_min_ratio > 0 and k < len(ev.elbows) and k < len(ev.shoulders):
+            (ex, ey), (sx, sy) = ev.elbows[k], ev.shoulders[k]
+            upper = math.hypot(ex - sx, ey - sy)
+            if upper > 0 and math.hypot(x - ex, y - ey) < cfg.pose_forearm_min_ratio * upper:
+                continue
         if hand.direction is not None and k < len(ev.elbows):
             # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
             # way within a wrist's bend: a wrist that meets the hand but points elsewhere is

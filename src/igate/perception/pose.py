@@ -23,10 +23,10 @@ import numpy as np
 from igate.binding import FaceRef, PoseEvidence
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
-__all__ = ["PoseProbe", "cell_mask", "faces_near", "hidden_face_detector", "pose_region_px"]
+__all__ = ["PoseProbe", "cell_mask", "evidence_from_landmarks", "faces_near", "hidden_face_detector", "pose_region_px"]
 
 # MediaPipe Pose landmark indices
-NOSE, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 13, 14, 15, 16
+NOSE, LEFT_SHOULDER, RIGHT_SHOULDER, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 11, 12, 13, 14, 15, 16
 HEAD = (0, 2, 5, 9, 10)  # nose, eyes, mouth corners
 LEFT_HAND, RIGHT_HAND = (17, 19, 21), (18, 20, 22)  # pinky, index, thumb
 
@@ -59,6 +59,23 @@ def cell_mask(box_px: tuple[int, int, int, int], face: FaceRef, others: Iterable
     return mine
 
 
+def evidence_from_landmarks(face_track_id: int, lm: np.ndarray | None, frame_wh_px: tuple[int, int]) -> PoseEvidence:
+    """:class:`PoseEvidence` from :meth:`PoseProbe.landmarks` (None: Pose found nobody)."""
+    if lm is None:
+        return PoseEvidence(face_track_id=face_track_id, nose_px=None, frame_wh_px=frame_wh_px)
+
+    def px(i: int) -> tuple[float, float]:
+        return (float(lm[i, 0]), float(lm[i, 1]))
+
+    wrists = tuple((*px(i), float(lm[i, 3])) for i in (LEFT_WRIST, RIGHT_WRIST))
+    elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
+    shoulders = tuple(px(i) for i in (LEFT_SHOULDER, RIGHT_SHOULDER))
+    head = tuple(px(i) for i in HEAD)
+    hands = tuple(tuple(px(i) for i in side) for side in (LEFT_HAND, RIGHT_HAND))
+    return PoseEvidence(face_track_id=face_track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head,
+                        frame_wh_px=frame_wh_px, hands_px=hands, shoulders=shoulders)
+
+
 class PoseProbe:
     """One MediaPipe Pose graph (full model).  ``probe(image_bgr, face, cfg)`` → PoseEvidence."""
 
@@ -84,12 +101,20 @@ class PoseProbe:
         person of ``face`` rather than a neighbour (measured on real composites: without it the
         pose of the region around one face was the neighbour's in about a third of close pairs).
         """
+        h, w = np.asarray(image_bgr).shape[:2]
+        lm = self.landmarks(image_bgr, face, cfg, other_faces=other_faces, split_cells=split_cells)
+        return evidence_from_landmarks(face.track_id, lm, (w, h))
+
+    def landmarks(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = (),
+                  split_cells: bool | None = None) -> np.ndarray | None:
+        """The 33 pose landmarks of :meth:`probe` as an array (33, 4): x, y in frame pixels, z
+        (MediaPipe's depth, scaled like x: pixels), visibility; None when Pose found nobody."""
         img = np.asarray(image_bgr)
         h, w = img.shape[:2]
         bc = getattr(cfg, "binding", cfg)
         x0, y0, x1, y1 = pose_region_px(face, (w, h), cfg)
         if x1 - x0 < 8 or y1 - y0 < 8:
-            return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
+            return None
         region = np.array(img[y0:y1, x0:x1])
         others = [o for o in other_faces if o.track_id != face.track_id and o.width_px > 0]
         if others and (bc.pose_split_cells if split_cells is None else split_cells):
@@ -106,19 +131,10 @@ class PoseProbe:
             res = self._pose.process(crop)
             self.calls += 1
         if not res.pose_landmarks:
-            return PoseEvidence(face_track_id=face.track_id, nose_px=None, frame_wh_px=(w, h))
-        lm = res.pose_landmarks.landmark
+            return None
         cw, ch = x1 - x0, y1 - y0
-
-        def px(i: int) -> tuple[float, float]:
-            return (x0 + lm[i].x * cw, y0 + lm[i].y * ch)
-
-        wrists = tuple((*px(i), float(lm[i].visibility)) for i in (LEFT_WRIST, RIGHT_WRIST))
-        elbows = tuple(px(i) for i in (LEFT_ELBOW, RIGHT_ELBOW))
-        head = tuple(px(i) for i in HEAD)
-        hands = tuple(tuple(px(i) for i in side) for side in (LEFT_HAND, RIGHT_HAND))
-        return PoseEvidence(face_track_id=face.track_id, nose_px=px(NOSE), wrists=wrists, elbows=elbows, head_px=head,
-                            frame_wh_px=(w, h), hands_px=hands)
+        return np.array([(x0 + p.x * cw, y0 + p.y * ch, p.z * cw, p.visibility) for p in res.pose_landmarks.landmark],
+                        dtype=np.float64)
 
     def close(self) -> None:
         with self._lock:
