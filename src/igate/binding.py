@@ -57,7 +57,11 @@ track (centre c, width f):
    out only when her pose on her whole region (other faces greyed, no cell split) puts no wrist
    there either (:attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
    (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
-   0.3) may match; it never rules its person out.  *One candidate*: when her cell's pose does
+   0.3) may match; it never rules its person out.  *Arm proportions*
+   (``pose_forearm_min_ratio``, off: measured at 0.45, it closed 2 of 8 bystander hands on one
+   validation set and none on two fresh ones, config.binding says why): a wrist whose forearm
+   (elbow to wrist) is shorter in the image than that fraction of its upper arm (shoulder to
+   elbow) cannot match; it still blocks its person like any other wrist.  *One candidate*: when her cell's pose does
    not bind the hand and other faces are in the frame, Pose runs again on her whole region (other
    faces greyed, no cell split: :attr:`BindResult.pose_whole_needed`, ``pose_whole_region_single``):
    the split exists so that another candidate's pose cannot take her arm, and with one candidate
