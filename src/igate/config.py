@@ -438,15 +438,16 @@ class BindingConfig:
     # Session 7 (issue 16, arm evidence), measured and OFF.  A wrist Pose puts on the hand at the
     # end of a forearm foreshortened below this fraction of its upper arm in the image cannot
     # match the hand.  Chosen on validation set B (igate eval binding --split 1 --pairs 100): 2 of
-    # its 8 bystander hands bound to the operator were her Pose bending an arm to a neighbour's hand
-    # at her chin (forearm / upper arm 0.39 and 0.27: elbow ~1 fw from the shoulder, wrist 0.3-0.4
-    # fw beyond it; both composites the same two photos); her own pose-bound unambiguous hands
-    # < 4.5 fw: 1st percentile 0.51, median 0.92 (399 hands).  0.40-0.45 close both at the same
-    # cost on B (1 unambiguous operator hand each in <= 1, (3, 4.5] and (4.5, 7] fw), 0.5 costs 3
-    # more.  At 0.45 the fresh sets close nothing (C 4 -> 4, D 2 -> 2 bystander hands bound) and
-    # cost unambiguous operator hands: D (2, 3] fw 81.0 -> 78.6% (1 of 42: 2.4 points), (4.5, 7]
-    # 94.2 -> 92.3%, C > 7 fw 91.9 -> 90.5%, A (2, 3] 87.1 -> 85.7%.  A fix for one pair of
-    # people, paid on every set: off (docs/binding.md, session 7, with what did not separate).
+    # its 8 bystander hands bound to the operator were her Pose bending an arm to a neighbour's
+    # hand at her chin (forearm / upper arm 0.39 and 0.27: elbow ~1 fw from the shoulder, wrist
+    # 0.3-0.4 fw beyond it; both composites of the same two photos); her own pose-bound
+    # unambiguous hands (< 4.5 fw or on a face, 399): 1st percentile 0.50, median 0.92.  0.40-0.45
+    # close both at the same cost on B (1 unambiguous operator hand each in <= 1, (3, 4.5] and
+    # (4.5, 7] fw); 0.5 costs 3 more.  At 0.45 the fresh sets close nothing (bystander hands bound
+    # C 4 -> 4, D 2 -> 2) and cost unambiguous operator hands: D (2, 3] fw 81.0 -> 78.6% (1 of 42,
+    # 2.4 points), (4.5, 7] 94.2 -> 92.3%; C > 7 fw 91.9 -> 90.5%; A (2, 3] 87.1 -> 85.7%.  igate
+    # demo with it on: 27/27 + 9/9 claims.  A fix for one pair of people, paid on every set: off
+    # (docs/binding.md, session 7, with the arm features that did not separate the other leaks).
     pose_forearm_min_ratio: float = _f(0.0, float, "a pose wrist whose forearm (elbow to wrist) is shorter in the image than this times its upper arm (shoulder to elbow) cannot match the hand (0 = off; measured at 0.45)", lo=0.0)
     pose_min_visibility: float = _f(0.5, float, "pose wrist visibility needed to count as evidence", lo=0.0, hi=1.0)
     # A wrist Pose places at the hand but calls hidden (visibility 0.3-0.5) may bind it; it never
