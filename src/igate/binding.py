@@ -57,7 +57,11 @@ track (centre c, width f):
    out only when her pose on her whole region (other faces greyed, no cell split) puts no wrist
    there either (:attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
    (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
-   0.3) may match; it never rules its person out.  *One candidate*: when her cell's pose does
+   0.3) may match; it never rules its person out.  *Arm proportions*
+   (``pose_forearm_min_ratio``, off: measured at 0.45, it closed 2 of 8 bystander hands on one
+   validation set and none on two fresh ones, config.binding says why): a wrist whose forearm
+   (elbow to wrist) is shorter in the image than that fraction of its upper arm (shoulder to
+   elbow) cannot match; it still blocks its person like any other wrist.  *One candidate*: when her cell's pose does
    not bind the hand and other faces are in the frame, Pose runs again on her whole region (other
    faces greyed, no cell split: :attr:`BindResult.pose_whole_needed`, ``pose_whole_region_single``):
    the split exists so that another candidate's pose cannot take her arm, and with one candidate
@@ -201,6 +205,7 @@ class PoseEvidence:
     head_px: tuple[tuple[float, float], ...] = ()  # nose, eyes, mouth corners (0, 2, 5, 9, 10); empty: nose only
     frame_wh_px: tuple[int, int] | None = None  # the frame's size (wrists outside it are not its hands); None: unknown
     hands_px: tuple[tuple[tuple[float, float], ...], ...] = ()  # per wrist: the pose's pinky, index, thumb (17-22)
+    shoulders: tuple[tuple[float, float], ...] = ()  # same order as wrists (11, 12); empty: unknown
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,6 +321,11 @@ def _pose_evidence_fw(hand: HandRef, face: FaceRef, ev: PoseEvidence | None, cfg
                 continue
         else:
             block = min(block, d)
+        if cfg.pose_forearm_min_ratio > 0 and k < len(ev.elbows) and k < len(ev.shoulders):
+            (ex, ey), (sx, sy) = ev.elbows[k], ev.shoulders[k]
+            upper = math.hypot(ex - sx, ey - sy)
+            if upper > 0 and math.hypot(x - ex, y - ey) < cfg.pose_forearm_min_ratio * upper:
+                continue
         if hand.direction is not None and k < len(ev.elbows):
             # The forearm (elbow -> wrist) and the hand (wrist -> middle MCP) point the same
             # way within a wrist's bend: a wrist that meets the hand but points elsewhere is
