@@ -102,11 +102,12 @@ class PoseProbe:
         person of ``face`` rather than a neighbour (measured on real composites: without it the
         pose of the region around one face was the neighbour's in about a third of close pairs).
         """
+        require_binding_section(cfg)  # the config is checked before any graph is needed
         h, w = np.asarray(image_bgr).shape[:2]
         lm = self.landmarks(image_bgr, face, cfg, other_faces=other_faces, split_cells=split_cells)
         return evidence_from_landmarks(face.track_id, lm, (w, h))
 
-    def landmarks(self, image_bgr: np.ndarray, face: FaceRef, cfg: Any, *, other_faces: Iterable[FaceRef] = (),
+    def landmarks(self, image_bgr: np.ndarray, face: FaceRef, cfg: BindingConfig, *, other_faces: Iterable[FaceRef] = (),
                   split_cells: bool | None = None) -> np.ndarray | None:
         """The 33 pose landmarks of :meth:`probe` as an array (33, 4): x, y in frame pixels, z
         (MediaPipe's depth, scaled like x: pixels), visibility; None when Pose found nobody."""
