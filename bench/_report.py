@@ -47,6 +47,16 @@ def _load1(v: Any) -> str:
         return "–"
 
 
+def _ratio(r: dict[str, Any]) -> str:
+    return f"{_f(r.get('ratio_two_over_one'), 2)} ({'met' if r.get('ratio_le_1.15') else '**missed**'})"
+
+
+def _graph_rows(by_graph: dict[str, Any], cells: Any) -> list[str]:
+    """One table row per hand graph present in ``by_graph``: its label, then ``cells(figures)``."""
+    return [f"| {label} | " + " | ".join(cells(by_graph[key])) + " |"
+            for key, label in GRAPH_LABELS if by_graph.get(key)]
+
+
 def _hands_section(hb: dict[str, Any], eh: dict[str, Any]) -> list[str]:
     """Issue 16's hand figures: two hands in view against one, the binding's own cost."""
     L: list[str] = []
@@ -63,13 +73,11 @@ def _hands_section(hb: dict[str, Any], eh: dict[str, Any]) -> list[str]:
               f"{_f(ht.get('floor_hand_model_median_ms'), 2)} ms, decode {_f(ht.get('decode_median_ms'), 2)} ms.", "",
               "| graph | one hand in view, median ms | two hands, median ms | two / one | two − floor, ms "
               "| worker CPU ms | busiest thread ms | run-queue wait ms |", "|---|---|---|---|---|---|---|---|"]
-        for key, label in GRAPH_LABELS:
-            r = ht.get(key) or {}
-            if r:
-                L.append(f"| {label} | {_f(r.get('median_one_in_view_ms'), 2)} | {_f(r.get('median_two_in_view_ms'), 2)} | "
-                         f"{_f(r.get('ratio_two_over_one'), 2)} ({'met' if r.get('ratio_le_1.15') else '**missed**'}) | "
-                         f"{_f(r.get('two_in_view_minus_floor_ms'), 2)} | {_f(r.get('two_in_view_worker_cpu_ms'), 2)} | "
-                         f"{_f(r.get('two_in_view_busiest_thread_cpu_ms'), 2)} | {_f(r.get('two_in_view_runqueue_wait_ms'), 2)} |")
+        L += _graph_rows(ht, lambda r: [_f(r.get("median_one_in_view_ms"), 2), _f(r.get("median_two_in_view_ms"), 2),
+                                        _ratio(r), _f(r.get("two_in_view_minus_floor_ms"), 2),
+                                        _f(r.get("two_in_view_worker_cpu_ms"), 2),
+                                        _f(r.get("two_in_view_busiest_thread_cpu_ms"), 2),
+                                        _f(r.get("two_in_view_runqueue_wait_ms"), 2)])
         L.append("")
     if et:
         fl = _g(et, "floor_hand_model.median_ms")
@@ -78,13 +86,9 @@ def _hands_section(hb: dict[str, Any], eh: dict[str, Any]) -> list[str]:
               f"{_load1(eh.get('loadavg_before'))} -> {_load1(eh.get('loadavg_after'))}); camera-to-command on hand frames, floor {_f(fl, 2)} ms.", "",
               "| graph | c2c one hand, median ms | c2c two hands | two / one (<= 1.15) | bound: floor + decode + 3 ms "
               "| two hands within the bound |", "|---|---|---|---|---|---|"]
-        for key, label in GRAPH_LABELS:
-            r = et.get(key) or {}
-            if r:
-                L.append(f"| {label} | {_f(r.get('c2c_one_median_ms'), 2)} | {_f(r.get('c2c_two_median_ms'), 2)} | "
-                         f"{_f(r.get('ratio_two_over_one'), 2)} ({'met' if r.get('ratio_le_1.15') else '**missed**'}) | "
-                         f"{_f(r.get('bound_floor_plus_decode_plus_3ms'), 2)} | "
-                         f"{'met' if r.get('c2c_two_le_bound') else '**missed**'} |")
+        L += _graph_rows(et, lambda r: [_f(r.get("c2c_one_median_ms"), 2), _f(r.get("c2c_two_median_ms"), 2), _ratio(r),
+                                        _f(r.get("bound_floor_plus_decode_plus_3ms"), 2),
+                                        "met" if r.get("c2c_two_le_bound") else "**missed**"])
         L.append("")
     bd = hb.get("binding") or {}
     if bd:

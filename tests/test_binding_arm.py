@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
+from binding_people import people_and_detectors
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from test_binding import face, hand
 
@@ -69,21 +70,10 @@ def test_a_short_forearm_still_blocks_its_person() -> None:
 
 @pytest.fixture(scope="module")
 def real():
-    from igate.analysis.people_composites import load_people
-    from igate.perception._mp import solutions
-    from igate.perception.faces import FaceDetector
-    from igate.perception.hands import HandDetector
-    from igate.perception.pose import PoseProbe, hidden_face_detector
-
     photos = [data_path("images", "mediapipe_samples", "pose_landmarker_test_image.jpg"),
               data_path("images", "hagrid_sample", "call", "1d65a858-623a-4984-9420-958c7e870c3e.jpg")]
-    seg = solutions().selfie_segmentation.SelfieSegmentation(model_selection=0)
-    with FaceDetector.from_config(CFG.perception) as fd, hidden_face_detector() as hfd, \
-            HandDetector(static_image_mode=True, max_num_hands=2) as hd2, \
-            HandDetector(static_image_mode=True, max_num_hands=4) as hd4, PoseProbe() as pp:
-        people = [load_people([p], face_detector=fd, hand_detector=hd2, segmenter=seg)[0] for p in photos]
-        seg.close()
-        yield people, fd, hfd, hd4, pp
+    with people_and_detectors(photos, CFG) as got:
+        yield got
 
 
 def test_composite_b907_the_bent_arm_to_the_hidden_persons_hand_is_refused_with_the_rule_on(real) -> None:

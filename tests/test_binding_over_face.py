@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
+from binding_people import people_and_detectors
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 
 from igate.binding import FaceRef, HandRef, bind_hands, hand_over_face
@@ -54,20 +55,11 @@ SPEC_382 = dict(hand=1, face_width_px=105.17781823391316)
 
 def test_composite_c382_the_hand_at_her_chin_is_refused_the_old_rule_bound_it() -> None:
     from igate.analysis.binding_eval import bind_composite
-    from igate.analysis.people_composites import load_people, place_hand_on_face
-    from igate.perception._mp import solutions
-    from igate.perception.faces import FaceDetector
-    from igate.perception.hands import HandDetector
-    from igate.perception.pose import PoseProbe, hidden_face_detector
+    from igate.analysis.people_composites import place_hand_on_face
 
     photos = [data_path("images", "google_samples", "pointing_up.jpg"),
               data_path("images", "google_samples", "google_sample_woman_hands.jpg")]
-    seg = solutions().selfie_segmentation.SelfieSegmentation(model_selection=0)
-    with FaceDetector.from_config(CFG.perception) as fd, hidden_face_detector() as hfd, \
-            HandDetector(static_image_mode=True, max_num_hands=2) as hd2, \
-            HandDetector(static_image_mode=True, max_num_hands=4) as hd4, PoseProbe() as pp:
-        people = [load_people([p], face_detector=fd, hand_detector=hd2, segmenter=seg)[0] for p in photos]
-        seg.close()
+    with people_and_detectors(photos, CFG) as (people, fd, hfd, hd4, pp):
         comp = place_hand_on_face(people, **SPEC_382)  # person 1's hand at person 0's chin
         on = bind_composite(comp, face_detector=fd, hand_detector=hd4, pose_probe=pp, cfg=CFG, hidden_detector=hfd)
         off = bind_composite(comp, face_detector=fd, hand_detector=hd4, pose_probe=pp,

@@ -165,13 +165,41 @@ def test_a_hand_after_the_operator_left_commands_nothing(pointing_up) -> None:
                                                       "face_follow"}
 
 
+class _NobodyCloseUp:  # the close-up re-check's face detector: nobody else around her
+    def detect(self, frame):
+        return []
+
+
+def _worker_flight(cfg, pose, hand_px, landmarks, *, scored_from_step):
+    """A flight step whose body evidence runs on the real worker thread with ``pose`` (held on
+    the test's latches), the operator's face scored 0.97 every 4th step from ``scored_from_step``:
+    ``landmarks`` the hand's (the pointing photo's): (worker, step, frame(k) -> frame k's record)."""
+    from igate.runtime.body_evidence import BodyEvidenceWorker
+
+    worker = BodyEvidenceWorker(cfg, pose_factory=lambda: pose, face_detector_factory=_NobodyCloseUp)
+    perception = _Perception()
+    rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
+             "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(scored_from_step, 200, 4)]
+    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
+                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
+                      identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
+                      expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
+
+    def frame(k):
+        t = k / 30
+        perception.next = ((hand_at(landmarks, hand_px, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
+        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
+                         age_s=0.0, t_consumed=t)
+        return step.on_frame(read, TEL, t_setpoint=t)
+
+    return worker, step, frame
+
+
 def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> None:
     """Live flights run Pose on a worker thread (runtime/body_evidence.py): until its answer is
     back the operator's hand is unbound (no command); then the binding holds by the temporal
     rule.  The worker is held on a latch so the test decides when the evidence arrives."""
     import threading
-
-    from igate.runtime.body_evidence import BodyEvidenceWorker
 
     cfg = Config()
     release = threading.Event()
@@ -182,26 +210,7 @@ def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> N
             assert release.wait(30.0), "the test never released the worker"
             return super().probe(*a, **kw)
 
-    class _NobodyCloseUp:  # the close-up re-check's face detector: nobody else around her
-        def detect(self, frame):
-            return []
-
-    worker = BodyEvidenceWorker(cfg, pose_factory=lambda: _HeldPose({OP: hand_px}),
-                                face_detector_factory=_NobodyCloseUp)
-    perception = _Perception()
-    rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
-             "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(1, 200, 4)]
-    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
-                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
-                      identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
-                      expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
-
-    def frame(k):
-        t = k / 30
-        perception.next = ((hand_at(pointing_up, hand_px, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
-        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
-                         age_s=0.0, t_consumed=t)
-        return step.on_frame(read, TEL, t_setpoint=t)
+    worker, step, frame = _worker_flight(cfg, _HeldPose({OP: hand_px}), hand_px, pointing_up, scored_from_step=1)
 
     try:
         before = [frame(k) for k in range(40)]
@@ -295,8 +304,6 @@ def test_body_evidence_from_before_an_identity_change_binds_nothing_after_it(poi
     import threading
     import time as _time
 
-    from igate.runtime.body_evidence import BodyEvidenceWorker
-
     cfg = Config()
     latches = [threading.Event(), threading.Event()]
     calls = []
@@ -308,26 +315,7 @@ def test_body_evidence_from_before_an_identity_change_binds_nothing_after_it(poi
             assert latches[min(n, 1)].wait(30.0), "the test never released the worker"
             return super().probe(*a, **kw)
 
-    class _NobodyCloseUp:
-        def detect(self, frame):
-            return []
-
-    worker = BodyEvidenceWorker(cfg, pose_factory=lambda: _LatchedPose({OP: HAND}),
-                                face_detector_factory=_NobodyCloseUp)
-    perception = _Perception()
-    rows = [{"step_index": k, "score": 0.97, "det_t_rx": (k - 1) / 30, "det_seq": k - 1, "det_cx": OP[0] / W,
-             "det_cy": OP[1] / H, "det_area_frac": None, "compute_ms": 90.0} for k in range(21, 200, 4)]
-    step = FlightStep(cfg, clock=ManualClock(start_s=0.0), perception=perception,
-                      classifier=RuleClassifier.from_config(cfg.gesture), classifier_name="rule",
-                      identity=RecordedIdentityStep(rows, SchmittGate.from_config(cfg.identity)), t_start=0.0,
-                      expect_telemetry=False, recheck=lambda image_bgr, face: [], body=worker)
-
-    def frame(k):
-        t = k / 30
-        perception.next = ((hand_at(pointing_up, HAND, seq=k, t=t),), (face_at(OP, seq=k, t=t),))
-        read = FrameRead(Frame(seq=k, image_bgr=np.zeros((H, W, 3), np.uint8), t_rx=t, t_decoded=t, decode_ms=1.0),
-                         age_s=0.0, t_consumed=t)
-        return step.on_frame(read, TEL, t_setpoint=t)
+    worker, step, frame = _worker_flight(cfg, _LatchedPose({OP: HAND}), HAND, pointing_up, scored_from_step=21)
 
     def wait_done(n):
         t_end = _time.monotonic() + 30.0

@@ -1,0 +1,28 @@
+"""Real people for the binding tests: photos cut out as ``igate eval binding`` does, with the
+detectors the evaluation binds them with (shared by the composite tests of each rule)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from igate.config import Config
+
+
+@contextmanager
+def people_and_detectors(photos: Sequence[Any], cfg: Config) -> Iterator[tuple[list, Any, Any, Any, Any]]:
+    """(people, face detector, hidden-face detector, 4-hand detector, Pose probe), closed on exit."""
+    from igate.analysis.people_composites import load_people
+    from igate.perception._mp import solutions
+    from igate.perception.faces import FaceDetector
+    from igate.perception.hands import HandDetector
+    from igate.perception.pose import PoseProbe, hidden_face_detector
+
+    seg = solutions().selfie_segmentation.SelfieSegmentation(model_selection=0)
+    with FaceDetector.from_config(cfg.perception) as fd, hidden_face_detector() as hfd, \
+            HandDetector(static_image_mode=True, max_num_hands=2) as hd2, \
+            HandDetector(static_image_mode=True, max_num_hands=4) as hd4, PoseProbe() as pp:
+        people = [load_people([p], face_detector=fd, hand_detector=hd2, segmenter=seg)[0] for p in photos]
+        seg.close()
+        yield people, fd, hfd, hd4, pp
