@@ -33,7 +33,12 @@ track (centre c, width f):
 2. **Temporal.**  A hand track bound on an earlier frame keeps its binding while both
    tracks live and the face is still a candidate (evidence ``temporal``).  Tracks end on
    gaps and jumps (:mod:`igate.perception.tracks`), so a binding never survives a
-   tracker's hand-over to a new id.
+   tracker's hand-over to a new id.  Nor does it survive a change of *who* the face track
+   is: when a face track becomes, or stops being, the operator's, the shell
+   (:class:`igate.runtime.provenance.TrackProvenance`) drops every ``previous`` entry to it
+   before the next call, so the hand is re-bound from fresh evidence (detail
+   ``rebind_after_identity_change`` until then) — a bystander's hand bound to a track that a
+   tracker merge later hands her authorization does not inherit it.
 3. **Body evidence decides a new binding.**  Geometry alone never binds: with two
    candidates it is ambiguous by rule, and with one the hand may belong to a person whose
    face was not detected (a cap, a profile, an occluded face): on real composites every
