@@ -119,16 +119,17 @@ print("shown", win.size_px, flush=True)
 """
 
 
-def _window_geometry(display: str, timeout_s: float = 120.0) -> tuple[int, int] | None:
+def _window_geometry(display: str, child, timeout_s: float = 120.0) -> tuple[int, int] | None:
     import re
     import subprocess
     import time
 
     # A real X server and a real child: a bounded real-time poll until the window has shown a
     # frame (Qt maps it at a small initial size first) and its size is the same on two reads.
+    # A child that has exited shows no window: stop at once (its stderr says why).
     deadline = time.monotonic() + timeout_s
     last = None
-    while time.monotonic() < deadline:
+    while time.monotonic() < deadline and child.poll() is None:
         out = subprocess.run(["xwininfo", "-name", "IGate"], capture_output=True, text=True,
                              env={**__import__("os").environ, "DISPLAY": display}).stdout
         mw, mh = re.search(r"Width:\s*(\d+)", out), re.search(r"Height:\s*(\d+)", out)
@@ -138,6 +139,27 @@ def _window_geometry(display: str, timeout_s: float = 120.0) -> tuple[int, int] 
         last = geom
         time.sleep(0.5)
     return last
+
+
+def _show_window(display: str, photo: str):
+    """The child that shows the overlay window until terminated, and the window's settled size.
+
+    One retry when the first child exits without a window (beside a CPU hog, 1 of ~10 full runs:
+    the window never appeared in 120 s; a fresh Xvfb can refuse a client that connects just after
+    its socket appears).  A second failure is the test's: its stderr is in the message."""
+    import subprocess
+    import sys
+    import time
+
+    env = {**__import__("os").environ, "DISPLAY": display, "QT_QPA_PLATFORM": "xcb"}
+    for attempt in (1, 2):
+        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, photo, "180"], env=env,
+                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        geom = _window_geometry(display, child)
+        if geom is not None or child.poll() is None or attempt == 2:
+            return child, geom
+        time.sleep(1.0)  # the child exited without a window: once more
+    raise AssertionError("unreachable")
 
 
 _GRAB = r"""
@@ -171,8 +193,6 @@ def _status_text_height_px(shot: np.ndarray, win_wh: tuple[int, int]) -> int:
 
 @pytest.mark.parametrize("screen,expected", [((1280, 900), (960, 720)), ((800, 600), (693, 520))])
 def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_path, screen, expected) -> None:
-    import subprocess
-    import sys
 
     import cv2
     from matplotlib import cbook
@@ -181,19 +201,18 @@ def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_pa
 
     photo = cbook.get_sample_data("grace_hopper.jpg", asfileobj=False)
     with xvfb(*screen) as display:
-        env = {**__import__("os").environ, "DISPLAY": display, "QT_QPA_PLATFORM": "xcb"}
-        child = subprocess.Popen([sys.executable, "-c", _SHOW_WINDOW, str(photo), "180"], env=env,
-                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        child, geom = _show_window(display, str(photo))
+        shot, alive = None, False
         try:
-            geom = _window_geometry(display)
-            assert geom == expected, f"window {geom}, expected {expected}"
-            import time
-            time.sleep(1.0)  # let a few frames paint (real X server)
-            shot = _screenshot(display, screen, tmp_path / "shot.npy")
-            alive = child.poll() is None  # still showing: it did not crash while we looked
+            if geom == expected:
+                import time
+                time.sleep(1.0)  # let a few frames paint (real X server)
+                shot = _screenshot(display, screen, tmp_path / "shot.npy")
+                alive = child.poll() is None  # still showing: it did not crash while we looked
         finally:
             child.terminate()
             out, err = child.communicate(timeout=60)
+        assert geom == expected, f"window {geom}, expected {expected}; child exit {child.returncode}: {err[-1500:]}"
         assert alive, err[-2000:]
     cv2.imwrite(str(tmp_path / f"window-{screen[0]}x{screen[1]}.png"), shot)
     # the window shows the frame (not a blank or a toolbar) and the status text is legible
