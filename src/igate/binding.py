@@ -134,6 +134,9 @@ D_LOW_MARGIN = "low_margin"
 D_AMBIGUOUS = "ambiguous_geometry"  # two or more envelopes hold the wrist, no body evidence yet
 D_NEEDS_BODY = "needs_body_evidence"  # one envelope holds it, no body evidence yet
 D_UNSEEN_FACE = "unseen_face_in_reach"  # the close-up re-check found a face no track has, in reach of the hand
+# Re-check finds with a track id at or below this came from the hidden-face pass (tracked faces
+# greyed, :func:`igate.perception.pose.faces_near`); the plain 3 fw re-check numbers its finds -1, -2, ...
+HIDDEN_FACE_FIRST_ID = -101
 D_POSE_NO_MATCH = "pose_no_match"
 D_POSE_AMBIGUOUS = "pose_ambiguous"
 D_TOO_MANY = "too_many_hands"
@@ -399,8 +402,22 @@ def _over_a_face(hand: HandRef, faces: Sequence[FaceRef], cfg: Any) -> bool:
     return False
 
 
+def _centre_on_a_hand(face: FaceRef, hands: Sequence[HandRef], grow_frac: float) -> bool:
+    """Does ``face``'s centre lie inside the box of one of ``hands`` (each grown by ``grow_frac``
+    of its width / height on every side)?"""
+    cx, cy = face.centre_px
+    for h in hands:
+        if h.box_px is None:
+            continue
+        x0, y0, x1, y1 = h.box_px
+        gx, gy = grow_frac * (x1 - x0), grow_frac * (y1 - y0)
+        if x0 - gx <= cx <= x1 + gx and y0 - gy <= cy <= y1 + gy:
+            return True
+    return False
+
+
 def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequence[FaceRef], cfg: Any,
-                          candidate_width_px: float = 0.0) -> bool:
+                          candidate_width_px: float = 0.0, frame_hands: Sequence[HandRef] = ()) -> bool:
     """Did the close-up re-check find a face no track has, whose envelope holds the hand?
 
     With ``unseen_face_as_wide_as_candidate`` the found face's envelope is drawn at least as wide
@@ -416,6 +433,9 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
                     for f in faces)
         if known:
             continue
+        if (cfg.unseen_face_not_on_hand and (u.track_id <= HIDDEN_FACE_FIRST_ID or not cfg.unseen_face_on_hand_hidden_only)
+                and _centre_on_a_hand(u, frame_hands, cfg.unseen_face_on_hand_grow_frac)):
+            continue  # a "face" on a hand is that hand (issue 17's face-on-hand filter)
         if geometry_score(hand, u, cfg) is not None:
             return True
         if wide and geometry_score(hand, FaceRef(u.track_id, u.centre_px, max(u.width_px, candidate_width_px)), cfg,
@@ -427,7 +447,8 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
 def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
               pose: Mapping[int, PoseEvidence] | None, need: set[int],
               recheck: Mapping[int, Sequence[FaceRef]] | None, need_recheck: set[int],
-              pose_whole: Mapping[int, PoseEvidence] | None = None, need_whole: set[int] | None = None) -> Binding:
+              pose_whole: Mapping[int, PoseEvidence] | None = None, need_whole: set[int] | None = None,
+              frame_hands: Sequence[HandRef] = ()) -> Binding:
     scored = [(fc, geometry_score(hand, fc, cfg)) for fc in faces]
     cands = sorted(((fc, s) for fc, s in scored if s is not None), key=lambda t: -t[1])
     cand_ids = tuple(fc.track_id for fc, _ in cands)
@@ -471,7 +492,8 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
         return unbound(D_AMBIGUOUS if len(cands) > 1 or rivals else D_NEEDS_BODY)
     if cfg.face_recheck_fw > 0:
         for fc, _ in cands:
-            if _unseen_face_in_reach(hand, faces, recheck[fc.track_id], cfg, candidate_width_px=fc.width_px):
+            if _unseen_face_in_reach(hand, faces, recheck[fc.track_id], cfg, candidate_width_px=fc.width_px,
+                                     frame_hands=frame_hands):
                 return unbound(D_UNSEEN_FACE)
     ev = sorted(((*_pose_evidence_fw(hand, fc, pose.get(fc.track_id), cfg), fc) for fc, _ in cands),
                 key=lambda t: t[0])
@@ -542,7 +564,9 @@ def bind_hands(
     need: set[int] = set()
     need_recheck: set[int] = set()
     need_whole: set[int] = set()
-    out = [_bind_one(h, faces, bc, prev, pose, need, recheck, need_recheck, pose_whole, need_whole) for h in hands]
+    hands = list(hands)
+    out = [_bind_one(h, faces, bc, prev, pose, need, recheck, need_recheck, pose_whole, need_whole, hands)
+           for h in hands]
     per_face: dict[int, int] = {}
     for b in out:
         if b.face_track_id is not None:

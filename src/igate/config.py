@@ -494,6 +494,13 @@ class BindingConfig:
     # Bystander hands bound on A/B/C 0/9/4 -> 0/8/4 (0/6/3 -> 0/5/3 with the rule above); costs 1
     # unambiguous operator hand on A (<= 1 fw, 14.3 -> 11.4%).
     unseen_face_as_wide_as_candidate: bool = _f(True, bool, "a face the re-check finds is judged at least as wide as the candidate face, without the palm test")
+    # Spurious hidden faces (session 7b, docs/binding.md): the hidden-face pass finds a "face" in
+    # the raised hands above one photo's head and refuses the operator's own far hands (B / C 21 / 13
+    # in (4.5, 7] fw).  Issue 17's face-on-hand rule: a found face whose centre lies in a hand's box
+    # of the frame is that hand.  Risk: a hand held in front of a real face hides it (a leak).
+    unseen_face_not_on_hand: bool = _f(False, bool, "a face the re-check finds whose centre lies inside a hand's landmark box of the frame is not a face (it does not unbind)")
+    unseen_face_on_hand_hidden_only: bool = _f(False, bool, "the on-hand rule applies only to the hidden-face pass's finds (tracked faces greyed), not the plain re-check's")
+    unseen_face_on_hand_grow_frac: float = _f(0.0, float, "the hand box is grown by this fraction of its width / height on every side for the on-hand rule", lo=0.0)
     # A hand over a face (session 6b).  On validation sets B / C (igate eval binding --split 1
     # --pairs 100 / 50) 2 of the 8 and 3 of the 4 bystander hands bound to the operator had their wrist on
     # her face or just below it (0.8-1.0 fw below its centre, within 0.43 fw of it sideways: the

@@ -20,7 +20,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from igate.binding import FaceRef, PoseEvidence, require_binding_section
+from igate.binding import HIDDEN_FACE_FIRST_ID, FaceRef, PoseEvidence, require_binding_section
 from igate.config import BindingConfig
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
@@ -201,7 +201,7 @@ def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Bi
     known = list(tracked) or [face]
     if all(k.track_id != face.track_id for k in known):
         known.append(face)
-    a = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_fw, first_id=-101, grey=known)
+    a = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_fw, first_id=HIDDEN_FACE_FIRST_ID, grey=known)
     if not a:
         return out
     b = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_confirm_fw, first_id=-201, grey=known)
