@@ -1,5 +1,6 @@
 """Binding, session 7b: a re-check "face" whose centre lies in a hand's box is that hand
-(``binding.unseen_face_not_on_hand``, issue 16's spurious hidden faces; issue 17's face-on-hand rule).
+(``binding.unseen_face_not_on_hand``, issue 16's spurious hidden faces; issue 17's face-on-hand rule;
+measured, off by default: it bound one more bystander hand on validation set C, docs/binding.md).
 
 Constructed cases, and a known answer on a real composite: validation set B's composite 689
 (``igate eval binding --split 1 --pairs 100``), the person of ``google_sample_woman_hands.jpg``
@@ -22,8 +23,9 @@ from igate.config import Config
 
 pytestmark = MEDIAPIPE_WARNINGS
 CFG = Config()
-OFF = CFG.binding
-ON = replace(OFF, unseen_face_not_on_hand=True)
+OFF = CFG.binding  # the default: off (it bound one more bystander hand on validation set C)
+ON = replace(OFF, unseen_face_not_on_hand=True)  # the measured variant: the hidden pass's finds, box not grown
+ALL = replace(ON, unseen_face_on_hand_hidden_only=False)  # every re-check find (measured, not the default)
 
 
 def boxed(h: HandRef, box: tuple[float, float, float, float]) -> HandRef:
@@ -38,9 +40,10 @@ def scene():
     return f, mine, other
 
 
-def test_the_rule_follows_its_switch() -> None:
-    assert isinstance(OFF.unseen_face_not_on_hand, bool)
-    assert ON.unseen_face_not_on_hand
+def test_off_by_default_with_the_measured_variant_documented() -> None:
+    b = Config().binding
+    assert not b.unseen_face_not_on_hand
+    assert b.unseen_face_on_hand_hidden_only and b.unseen_face_on_hand_grow_frac == 0.0
 
 
 def test_a_found_face_centred_on_a_hand_of_the_frame_does_not_unbind() -> None:
@@ -66,12 +69,11 @@ def test_a_found_face_beside_a_hand_still_unbinds_and_the_margin_grows_the_box()
 def test_hidden_only_keeps_the_plain_recheck_finds() -> None:
     f, mine, other = scene()
     pose = {1: pose_at(f, (620, 300))}
-    hid_only = replace(ON, unseen_face_on_hand_hidden_only=True)
     plain = {1: [FaceRef(-1, (525.0, 130.0), 90.0)]}  # the 3 fw re-check's find, on the raised hand
     hidden = {1: [FaceRef(HIDDEN_FACE_FIRST_ID, (525.0, 130.0), 90.0)]}
-    assert bind_hands([mine, other], [f], cfg=hid_only, pose=pose, recheck=plain).of(7).detail == "unseen_face_in_reach"
-    assert bind_hands([mine, other], [f], cfg=hid_only, pose=pose, recheck=hidden).of(7).face_track_id == 1
-    assert bind_hands([mine, other], [f], cfg=ON, pose=pose, recheck=plain).of(7).face_track_id == 1
+    assert bind_hands([mine, other], [f], cfg=ON, pose=pose, recheck=plain).of(7).detail == "unseen_face_in_reach"
+    assert bind_hands([mine, other], [f], cfg=ON, pose=pose, recheck=hidden).of(7).face_track_id == 1
+    assert bind_hands([mine, other], [f], cfg=ALL, pose=pose, recheck=plain).of(7).face_track_id == 1
 
 
 # --------------------------------------------------------------------------- a real composite

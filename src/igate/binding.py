@@ -89,7 +89,13 @@ track (centre c, width f):
    face hides from the detector (right behind or beside it; composite 269 of igate eval
    binding, 0.8 fw apart, bound the hidden person's hand to her): every tracked face greyed
    out, MediaPipe's short-range model on two squares around the candidate
-   (``face_recheck_hidden_fw``; :func:`igate.perception.pose.faces_near`).  :attr:`BindResult.recheck_needed` names
+   (``face_recheck_hidden_fw``; :func:`igate.perception.pose.faces_near`).  That pass also
+   finds "faces" in raised hands (one photo's, refusing her own hands up to 7 fw away on set B);
+   ``unseen_face_not_on_hand`` (measured, **off**) ignores a find whose centre lies inside the
+   landmark box of a hand of the frame (issue 17's face-on-hand rule; the hidden pass's finds only
+   with ``unseen_face_on_hand_hidden_only``): it wins back 5-11 of the operator's own hands
+   per set but binds one more bystander hand on set C (a real hidden face behind a hand,
+   docs/binding.md "Session 7b").  :attr:`BindResult.recheck_needed` names
    the faces to re-check, with ``pose_needed``; ``face_recheck_fw = 0`` turns it off.
 4. ``require_body_evidence = false`` (not the default) restores geometry-only binding for
    a single candidate (margin = its score, at least ``min_margin``): cheaper, and unsafe

@@ -498,8 +498,16 @@ class BindingConfig:
     # the raised hands above one photo's head and refuses the operator's own far hands (B / C 21 / 13
     # in (4.5, 7] fw).  Issue 17's face-on-hand rule: a found face whose centre lies in a hand's box
     # of the frame is that hand.  Risk: a hand held in front of a real face hides it (a leak).
+    # Chosen on B (bystander hands bound 8 in every variant): the hidden pass's finds only, box not
+    # grown: 11 more unambiguous operator hands bound, 750 -> 761 of 954 (<= 1 fw 22.2 -> 24.7%,
+    # (4.5, 7] 90.0 -> 91.6%); every find: 1 more, in "hand on the other's face"; the box grown by
+    # 0.25: 12 more, all in <= 2 fw or on a face and all hands another real face is in reach of
+    # (bound on the true faces: 705 in all three), i.e. it drops real neighbours' faces: 0.
+    # Then fresh set C (--split 1 --pairs 50): 1 bystander hand more bound to the operator (4 -> 5,
+    # composite 452, 1.38 fw: the owner's face missed frame-wide, the hidden pass's find centred in a
+    # hand box was her), D 2 -> 2.  The rule leaks: off (the hidden-only, ungrown variant documented).
     unseen_face_not_on_hand: bool = _f(False, bool, "a face the re-check finds whose centre lies inside a hand's landmark box of the frame is not a face (it does not unbind)")
-    unseen_face_on_hand_hidden_only: bool = _f(False, bool, "the on-hand rule applies only to the hidden-face pass's finds (tracked faces greyed), not the plain re-check's")
+    unseen_face_on_hand_hidden_only: bool = _f(True, bool, "the on-hand rule applies only to the hidden-face pass's finds (tracked faces greyed), not the plain re-check's")
     unseen_face_on_hand_grow_frac: float = _f(0.0, float, "the hand box is grown by this fraction of its width / height on every side for the on-hand rule", lo=0.0)
     # A hand over a face (session 6b).  On validation sets B / C (igate eval binding --split 1
     # --pairs 100 / 50) 2 of the 8 and 3 of the 4 bystander hands bound to the operator had their wrist on
