@@ -121,6 +121,7 @@ __all__ = [
     "Binding",
     "BindResult",
     "FaceRef",
+    "HIDDEN_FACE_FIRST_ID",
     "HandRef",
     "PoseEvidence",
     "admit",
