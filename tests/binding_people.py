@@ -26,3 +26,22 @@ def people_and_detectors(photos: Sequence[Any], cfg: Config) -> Iterator[tuple[l
         people = [load_people([p], face_detector=fd, hand_detector=hd2, segmenter=seg)[0] for p in photos]
         seg.close()
         yield people, fd, hfd, hd4, pp
+
+
+def composite_binder(people_and_dets: tuple, spec: Any, cfg: Config, *, fields: Sequence[str] = ("owner", "bound_to")):
+    """``bind(binding_section)`` -> (faces found, one tuple of ``fields`` per hand): ``igate eval
+    binding``'s outcome of the composite ``spec`` (a :class:`igate.analysis.binding_eval.CompositeSpec`)
+    of those people, under that rule."""
+    from dataclasses import replace
+
+    from igate.analysis.binding_eval import bind_composite, build_composite
+
+    people, fd, hfd, hd4, pp = people_and_dets
+    comp = build_composite(people, spec)
+
+    def bind(binding_section: Any) -> tuple[list, list[tuple]]:
+        r = bind_composite(comp, face_detector=fd, hand_detector=hd4, pose_probe=pp,
+                           cfg=replace(cfg, binding=binding_section), hidden_detector=hfd)
+        return r["faces_found"], [tuple(h[f] for f in fields) for h in r["hands"]]
+
+    return bind

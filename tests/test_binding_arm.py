@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
-from binding_people import people_and_detectors
+from binding_people import composite_binder, people_and_detectors
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from test_binding import face, hand
 
@@ -77,19 +77,12 @@ def real():
 
 
 def test_composite_b907_the_bent_arm_to_the_hidden_persons_hand_is_refused_with_the_rule_on(real) -> None:
-    from igate.analysis.binding_eval import CompositeSpec, bind_composite, build_composite
+    from igate.analysis.binding_eval import CompositeSpec
 
-    people, fd, hfd, hd4, pp = real
     # set B's composite 907 (its placement drawn by composite_plan), persons renumbered 0, 1
     spec = CompositeSpec((0, 1), "side_by_side", 0.7419092493679849, front=1, face_width_px=105.00604313400132,
                          rise_fw=(0.0, 0.039288266858969134))
-    comp = build_composite(people, spec)
-
-    def run(bc):
-        r = bind_composite(comp, face_detector=fd, hand_detector=hd4, pose_probe=pp, cfg=replace(CFG, binding=bc),
-                           hidden_detector=hfd)
-        return r["faces_found"], [(h["owner"], h["bound_to"]) for h in r["hands"]]
-
+    run = composite_binder(real, spec, CFG)
     faces, off = run(OFF)
     assert faces == [1]  # the person behind (0) is found by no detector
     assert (0, 1) in off  # the leak: her hand bound to the person in front

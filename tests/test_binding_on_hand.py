@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import pytest
-from binding_people import people_and_detectors
+from binding_people import composite_binder, people_and_detectors
 from shared_testdata import MEDIAPIPE_WARNINGS, data_path
 from test_binding import face, hand, pose_at
 
@@ -88,19 +88,12 @@ def real():
 
 
 def test_composite_b689_her_own_hand_refused_for_a_face_in_her_hands_is_bound_with_the_rule_on(real) -> None:
-    from igate.analysis.binding_eval import CompositeSpec, bind_composite, build_composite
+    from igate.analysis.binding_eval import CompositeSpec
 
-    people, fd, hfd, hd4, pp = real
     # set B's composite 689 (its placement drawn by composite_plan), persons renumbered 0, 1
     spec = CompositeSpec((0, 1), "side_by_side", 4.947473535052577, front=1, face_width_px=99.43985449352824,
                          rise_fw=(0.0, 0.07362393612260532))
-    comp = build_composite(people, spec)
-
-    def run(bc):
-        r = bind_composite(comp, face_detector=fd, hand_detector=hd4, pose_probe=pp, cfg=replace(CFG, binding=bc),
-                           hidden_detector=hfd)
-        return r["faces_found"], [(h["owner"], h["bound_to"], h["detail"]) for h in r["hands"]]
-
+    run = composite_binder(real, spec, CFG, fields=("owner", "bound_to", "detail"))
     faces, off = run(OFF)
     assert sorted(faces) == [0, 1]
     mine_off = [(b, d) for o, b, d in off if o == 0]
