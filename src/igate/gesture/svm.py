@@ -52,6 +52,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from igate.config import GestureConfig
 from igate.gesture.features import DIGIT_CHAINS, FeatureError, features_for
 from igate.gesture.labels import GESTURES, NONE, OTHER
 from igate.gesture.prediction import GesturePrediction
@@ -67,6 +68,16 @@ PATTERN_FINGERS: tuple[str, ...] = ("index", "middle", "ring", "little")
 #: Classes the finger-pattern gate applies to: the motion commands (CENTER and OTHER never move).
 PATTERN_GATED: tuple[str, ...] = tuple(g for g in GESTURES if g != "CENTER")
 _N_PATTERNS = 1 << len(PATTERN_FINGERS)
+#: The config's default "extended" limit (``gesture.svm_pattern_extended_max_deg``), for callers
+#: that do not pass one (one source of truth: not a number of this module's own).
+DEFAULT_EXTENDED_MAX_DEG: float = GestureConfig().svm_pattern_extended_max_deg
+
+
+def check_extended_max_deg(deg: float) -> float:
+    """The config's bounds for the limit (0 < deg <= 359), as one check for training and flight."""
+    if not (np.isfinite(deg) and 0.0 < float(deg) <= 359.0):
+        raise SvmError(f"finger-pattern extended_max_deg: expected 0 < deg <= 359, got {deg!r}")
+    return float(deg)
 _FINGER_CHAINS = tuple(DIGIT_CHAINS[d] for d in ("index", "middle", "ring", "pinky"))  # wrist..tip per finger
 
 
@@ -387,7 +398,7 @@ class SvmClassifier:
         image_wh_px: tuple[int, int] = (960, 720),
         reject_min_kernel: float = 0.0,
         pattern_gate: "dict[str, Sequence[int]] | None" = None,
-        pattern_extended_max_deg: float = 90.0,
+        pattern_extended_max_deg: float = DEFAULT_EXTENDED_MAX_DEG,
     ) -> None:
         from igate.gesture.features import FEATURE_DIMS  # noqa: PLC0415
 
@@ -412,8 +423,7 @@ class SvmClassifier:
         # Per gated class: a bit mask over the 16 patterns.
         self._allowed: dict[str, int] | None = None
         if self.pattern_gate is not None:
-            if not (np.isfinite(self.pattern_extended_max_deg) and 0.0 < self.pattern_extended_max_deg < 360.0):
-                raise SvmError(f"pattern_extended_max_deg: expected 0 < deg < 360, got {pattern_extended_max_deg!r}")
+            check_extended_max_deg(self.pattern_extended_max_deg)
             bad = [p for v in self.pattern_gate.values() for p in v if not 0 <= p < _N_PATTERNS]
             if bad:
                 raise SvmError(f"pattern_gate: patterns must be 0..{_N_PATTERNS - 1}, got {bad[:3]}")
@@ -470,7 +480,7 @@ def pattern_gate_of(meta: dict[str, Any], *, name: str = "artifact") -> tuple[di
     it has no ``pattern_gate`` (an artifact from before session 7, or trained with the gate off)."""
     g = meta.get("pattern_gate")
     if not g:
-        return None, 90.0
+        return None, DEFAULT_EXTENDED_MAX_DEG
     try:
         patterns = {str(c): [parse_pattern(p) for p in v] for c, v in dict(g["patterns"]).items()}
         ext = float(g["extended_max_deg"])

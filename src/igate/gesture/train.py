@@ -58,7 +58,8 @@ from igate.gesture.artifact import hash_training_data, save_artifact
 from igate.gesture.dataset import DatasetError, Session
 from igate.gesture.features import FEATURE_DIMS, FeatureError, features_matrix
 from igate.gesture.labels import OTHER, TRAIN_LABELS
-from igate.gesture.svm import (PATTERN_FINGERS, PATTERN_GATED, SvmError, SvmModel, finger_patterns, pattern_name,
+from igate.gesture.svm import (DEFAULT_EXTENDED_MAX_DEG, PATTERN_FINGERS, PATTERN_GATED, SvmError,
+                               check_extended_max_deg, SvmModel, finger_patterns, pattern_name,
                                parse_gamma, train_svm)
 
 
@@ -110,14 +111,16 @@ def train_from_sessions(
     reject_mode: str = "auto",
     reject_min_class_acceptance: float = 0.95,
     pattern_gate: str = "auto",
-    pattern_extended_max_deg: float = 90.0,
+    pattern_extended_max_deg: float = DEFAULT_EXTENDED_MAX_DEG,
 ) -> TrainResult:
     from sklearn.model_selection import train_test_split  # noqa: PLC0415
 
     if pattern_gate not in PATTERN_GATE_MODES:
         raise TrainError(f"pattern gate: expected one of {', '.join(PATTERN_GATE_MODES)}, got {pattern_gate!r}")
-    if not (np.isfinite(pattern_extended_max_deg) and 0.0 < pattern_extended_max_deg <= 359.0):
-        raise TrainError(f"pattern gate extended_max_deg: expected 0 < deg <= 359, got {pattern_extended_max_deg!r}")
+    try:
+        check_extended_max_deg(pattern_extended_max_deg)
+    except SvmError as e:
+        raise TrainError(str(e)) from None
 
     if not sessions:
         raise TrainError("no sessions given: nothing to train on")
@@ -224,7 +227,7 @@ def _pattern_counts(y: np.ndarray, pat: np.ndarray) -> dict[str, np.ndarray]:
 
 def heldout_readings(
     sessions: Sequence[Session], *, feature_variant: str, mirror_left: bool = False, C: float = 10.0,
-    gamma: str | float = "scale", blocks: int = 4, pattern_extended_max_deg: float = 90.0,
+    gamma: str | float = "scale", blocks: int = 4, pattern_extended_max_deg: float = DEFAULT_EXTENDED_MAX_DEG,
 ) -> Heldout:
     """Fit one model per calibration fold (module docstring) and read its held-out vocabulary rows."""
     # Auxiliary sessions — OTHER rows only, or marked ``meta["auxiliary"]`` (public photos
@@ -297,7 +300,7 @@ def _allowed_patterns(counts: np.ndarray, min_share: float) -> np.ndarray:
 
 def choose_pattern_gate(
     heldout: Heldout, y_train: np.ndarray, pattern_train: np.ndarray, *, min_kernel: float = 0.0,
-    min_class_acceptance: float = 0.95, extended_max_deg: float = 90.0,
+    min_class_acceptance: float = 0.95, extended_max_deg: float = DEFAULT_EXTENDED_MAX_DEG,
 ) -> dict[str, Any]:
     """The finger-pattern gate (module docstring): ``min_share`` on the held-out folds, the stored
     patterns from the final model's training rows (``y_train``, ``pattern_train``); the artifact's
