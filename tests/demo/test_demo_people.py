@@ -105,10 +105,20 @@ def test_faces_hands_and_the_rules_reading_per_step(detections, step) -> None:
         assert labels == [label]
 
 
+def test_the_bystanders_raised_hand_is_whole_in_the_picture(detections) -> None:
+    """Side by side her raised hand is near the picture's left edge (at the standoff the field
+    is 0.67 m wide): every landmark >= 0.03 of the width inside it (88 px measured; the
+    pre-session-8 staging had her little finger at -23 px, and a demo read the cut hand OTHER
+    on all its frames)."""
+    (hand,) = detections["side-bystander"][1]
+    assert hand.landmarks_norm[:, 0].min() >= 0.03, hand.landmarks_norm[:, 0].min()
+    assert hand.landmarks_norm[:, 1].max() <= 0.97
+
+
 def test_people_are_life_size_at_their_depth(detections) -> None:
     """The calibrated optics: a face box is ~214.5 px*m / d wide.  The operator's face is
     0.94 m from the camera at the standoff (228 px) and 1.3 m at enrolment (165 px); the
-    bystander beside her stands 0.15 m further back (1.09 m: 197 px)."""
+    bystander beside her stands 0.6 m further back (1.54 m: 139 px; session 8, was 0.15 m)."""
     def width_px(f):
         return f.box_norm[2] * 960
 
@@ -118,7 +128,7 @@ def test_people_are_life_size_at_their_depth(detections) -> None:
     assert width_px(op) == pytest.approx(214.5 / 0.94, rel=0.1)
     by, op2 = sorted(detections["side-rest"][0], key=lambda f: f.box_norm[0])
     assert width_px(op2) == pytest.approx(214.5 / 0.94, rel=0.1)
-    assert width_px(by) == pytest.approx(214.5 / 1.09, rel=0.1)
+    assert width_px(by) == pytest.approx(214.5 / 1.54, rel=0.1)
     # The hand is hers at her depth: on a real adult hand the wrist to the tip of the
     # extended index finger is ~0.17 m (palm ~0.10 m + index ~0.08 m; landmarks, not skin).
     (hand,) = detections["gesture-UP"][1]
@@ -151,27 +161,34 @@ def test_the_staged_hand_positions_are_where_the_frames_show_the_hand(detections
         (hand,) = detections[step][1]
         lm = hand.landmarks_norm[:, :2]
         centre = (lm.min(axis=0) + lm.max(axis=0)) / 2.0
-        assert np.allclose(centre, view.centre_norm, atol=0.01), (step, centre, view)
+        # Her hand is turned 20 deg (not a right angle): the box of the turned landmarks is
+        # not the turned box of the photo's landmarks, whose centre the view computes (the
+        # catalogue keeps the box, not the 21 points): 0.016 of the width here.
+        tol = 0.01 if view.rotation_deg % 90.0 == 0.0 else 0.02
+        assert np.allclose(centre, view.centre_norm, atol=tol), (step, centre, view)
 
 
 def _pose_wrists(probe, img: np.ndarray, faces: list, i: int) -> list[tuple[float, float]]:
     """The product's body evidence (:class:`igate.perception.pose.PoseProbe`: the face's reach
-    envelope, her own cell of the picture, other faces greyed) for face ``i`` of ``faces``.  A
-    result counts as hers only if its nose lies on her face box; wrists with visibility < 0.5
-    or outside the frame are ignored.  Returns her visible wrists (px, full frame)."""
+    envelope, her own cell of the picture, other faces greyed; her whole region where the cell
+    finds nobody) for face ``i`` of ``faces``.  A result counts as hers only if its nose lies on
+    her face box; wrists with visibility < 0.5 or outside the frame are ignored.  Returns her
+    visible wrists (px, full frame)."""
     from igate.binding import FaceRef
 
     h, w = img.shape[:2]
     refs = [FaceRef(track_id=k, centre_px=((f.box_norm[0] + f.box_norm[2] / 2) * w, (f.box_norm[1] + f.box_norm[3] / 2) * h),
                     width_px=f.box_norm[2] * w) for k, f in enumerate(faces)]
-    ev = probe.probe(img, refs[i], load_config().binding, other_faces=refs)
-    if ev.nose_px is None:
-        return []
     f = faces[i]
     bx, by, bw, bh = f.box_norm[0] * w, f.box_norm[1] * h, f.box_norm[2] * w, f.box_norm[3] * h
-    if not (bx <= ev.nose_px[0] <= bx + bw and by <= ev.nose_px[1] <= by + bh):
-        return []
-    return [(x, y) for x, y, vis in ev.wrists if vis >= 0.5 and 0.0 <= x < w and 0.0 <= y < h]
+    for split in (True, False):
+        # Her cell first; where it finds nobody whose head is hers, her whole region (other
+        # faces greyed), the product's own second look (binding.pose_whole_region_single): the
+        # bystander 1.54 m away side by side (session 8) is found only there.
+        ev = probe.probe(img, refs[i], load_config().binding, other_faces=refs, split_cells=split)
+        if ev.nose_px is not None and bx <= ev.nose_px[0] <= bx + bw and by <= ev.nose_px[1] <= by + bh:
+            return [(x, y) for x, y, vis in ev.wrists if vis >= 0.5 and 0.0 <= x < w and 0.0 <= y < h]
+    return []
 
 
 @pytest.fixture(scope="module")

@@ -49,14 +49,14 @@ face, outside the 15 deg half vertical field at the standoff, so the gate closes
 her absence; from 1.94 m it sees her again, the gate reopens and the follow closes
 in; the next step starts once the aircraft holds the standoff (true pose).
 Side by side (step 4) the bystander
-stands 0.15 m behind her and 0.19 m to the image's left (west), her face 0.12 m
-higher (a taller person): at the standoff her face is ~1.09 m from the camera, ~16 px
-clear of the operator's in the image, and her raised hand, at the left edge of the
-picture (partly outside it: in a 0.67 m field two people and a raised hand do not
-fit otherwise), reads UP by the rule (|v| 0.118 of the frame > theta_dir 0.10; from
-1.3 m, before the follow has closed in, it reads CENTER).  She lowers it before the
-operator gestures (RIGHT, on the side away from her), so only one hand is up at a
-time.  Alone (step 5) she stands where the operator stood.
+walks in 0.6 m behind her and 0.26 m to the image's left, her face 0.12 m higher (a
+taller person), placed in the camera's frame where the aircraft holds the operator, so
+her picture does not depend on how well the hold converged: her face ~1.54 m from the
+camera, and her raised open hand (HaGRID "four", CENTER for the rule) whole near the
+picture's left edge (at 0.94 m the field is 0.67 m wide; nearer the operator the two
+could not be told apart by Pose, see SIDE_BY_SIDE_OFFSET_M).  She
+lowers it before the operator gestures (RIGHT, on the side away from her), so only one
+hand is up at a time.  Alone (step 5) she stands where the operator stood.
 """
 
 from __future__ import annotations
@@ -100,17 +100,30 @@ OPERATOR_POSES: dict[str, ArmPose] = {
 }
 #: The bystander (photographed raising her left hand; staged mirrored, so she raises
 #: her right, on the image's left, the side away from the operator): the forearm
-#: tilted 40 deg toward her head and the hand turned back 40 deg, fingers up, so that
-#: beside the operator her hand stays inside the 39 deg field; at rest it hangs.
+#: tilted 40 deg toward her head and the hand turned back 20 deg of it (fingers 20 deg
+#: toward her head), so that her whole hand stays inside the 39 deg field; at rest it
+#: hangs.  (Session 8: turned back the full 40 deg, upright, at the old 0.15 m behind the
+#: operator, her little finger sat at the picture's edge, landmark x -23 px; one demo in
+#: seven read that hand OTHER, its edge finger folded.)
 BYSTANDER_POSES: dict[str, ArmPose] = {
     "rest": ArmPose(elbow_deg=167.0, mirror=True),
-    "UP": ArmPose(elbow_deg=40.0, wrist_deg=-40.0, mirror=True),
+    "UP": ArmPose(elbow_deg=40.0, wrist_deg=-20.0, mirror=True),
 }
-#: Side by side: the bystander's face relative to the operator's (m, in the aircraft camera's
-#: frame: right, forward, up): 0.18 m to the image's left, 0.15 m behind her, 0.12 m taller
-#: (her raised hand ~75 px inside the picture's left edge; 0.19 m left it at ~50 px, where
-#: live Hands missed it on some runs).
-SIDE_BY_SIDE_OFFSET_M = (-0.18, 0.15, 0.12)
+#: Side by side: the bystander's face relative to where the operator's face is when the
+#: aircraft holds her (m, in the aircraft camera's frame: right, forward, up; see
+#: :meth:`DemoScript._start_side`): 0.26 m to the image's left, 0.60 m further away
+#: (1.54 m from the camera: her face ~139 px wide, ~230 px left of the operator's, her raised
+#: hand's leftmost landmark ~88 px inside the picture), 0.12 m taller.  Session 8 measured
+#: the staging on rendered frames through an H.264 round trip, with the aircraft off its
+#: hold as the demo's regain and the follow's deadband allow (standoff 0.86-1.02 m, yaw
+#: +-1.2 deg), with ``igate.binding`` as shipped: at 0.15 m behind her (faces ~1 fw apart,
+#: the bystander right behind the operator's shoulder) the operator's own RIGHT gesture was
+#: bound on 8-13 of 18 frames (pose_ambiguous: the bystander's hanging wrist guessed inside
+#: the picture at visibility 0.4-0.5, 2 fw from the operator's hand) and, at 1.2 deg off,
+#: the bystander's raised hand was bound to the *operator* on 2-3 of 18 (it lay in the
+#: operator's Pose cell; binding.rivals_block_outside_cell).  Here: the operator bound on
+#: 18 of 18, the bystander's hand on none, read CENTER on 14 of 15 readings.
+SIDE_BY_SIDE_OFFSET_M = (-0.26, 0.60, 0.12)
 #: After the gestures the operator steps back this far so the aircraft (low after
 #: DOWN) sees her again; the side-by-side step starts once it holds the standoff within
 #: these tolerances for 1 s (true pose), or after REGAIN_MAX_S.
@@ -435,17 +448,28 @@ class DemoScript:
         """The bystander walks in beside the operator (both in the field of view)."""
         op, by = self.operator_person, self.bystander_person
         self._close()
-        f = op.face_world()
-        # The offset is in the camera's frame (right, forward, up), so she stands where the
-        # aircraft sees her whatever its heading: the follow centres the operator by yaw, and at
-        # 7 deg of yaw a world-frame offset put the bystander's raised hand past the picture's
-        # left edge (2026-12-18 demo: her hand not detected).
+        # She stands where the aircraft's camera puts her in the picture as the script
+        # stages it (the camera level with the operator's face, STANDOFF_M from it, her face
+        # centred), whatever the aircraft's true pose when she walks in: SIDE_BY_SIDE_OFFSET_M
+        # is taken in the camera's frame (right, forward, up) from where the operator's face
+        # would be.  Relative to the operator herself it varied with the hold: the regain lets
+        # the standoff be off by REGAIN_DISTANCE_TOL_M (0.12 m) and the follow's 0.02-frame
+        # deadband lets her sit ~1.2 deg off the axis, and at 0.82 m or 1.5 deg of yaw her
+        # raised hand left the picture (rendered, H.264 round trip: no hand detected; one demo
+        # of seven beside a CPU hog read it OTHER on all 31 frames, its edge finger cut).  The
+        # aircraft holds still through the step once she is in (yaw 0.00 deg, 3-6 cm of drift
+        # in four demos), so her picture stays put.
+        from igate.emulator.camera import CAMERA_ABOVE_BODY_M
+
         dr, dfw, dz = SIDE_BY_SIDE_OFFSET_M
-        yaw = math.radians(self._pose().yaw_deg)
+        p = self._pose()
+        yaw = math.radians(p.yaw_deg)
         right, fwd = (math.cos(yaw), -math.sin(yaw)), (math.sin(yaw), math.cos(yaw))
+        cam = (p.x_m, p.y_m, p.z_m + CAMERA_ABOVE_BODY_M)
+        depth = STANDOFF_M + dfw
         by.set_pose("rest")
         by.board.facing_deg = op.board.facing_deg
-        by.set_face((f[0] + dr * right[0] + dfw * fwd[0], f[1] + dr * right[1] + dfw * fwd[1], f[2] + dz))
+        by.set_face((cam[0] + dr * right[0] + depth * fwd[0], cam[1] + dr * right[1] + depth * fwd[1], cam[2] + dz))
         by.visible = True
         self._enter("side", "step 4: a bystander beside the operator; she gestures (ignored), then the operator (obeyed)")
         # 3 s for both to be seen at rest, then each gestures for 2 s, with 4 s rests.
