@@ -228,6 +228,26 @@ def test_body_evidence_off_the_loop_binds_only_once_it_arrives(pointing_up) -> N
         step.close()
 
 
+def test_the_log_says_what_the_worker_judged_when_body_evidence_binds_nothing(pointing_up) -> None:
+    """Live, a hand whose body evidence came back negative is logged with that verdict
+    (here ``pose_no_match``: her Pose wrist hangs far from the hand), not with the frame's own
+    geometry-only "needs body evidence" (the replay, binding inline, says the same); no command."""
+    cfg = Config()
+    hand_px = (OP[0] + 100, OP[1] + 60)
+    worker, step, frame = _worker_flight(cfg, _Pose({OP: (OP[0] - 200, OP[1] + 300)}), hand_px, pointing_up,
+                                         scored_from_step=1)
+    try:
+        first = [frame(k) for k in range(6)]
+        assert worker.jobs_submitted >= 1 and worker.wait_idle(30.0)
+        later = [frame(k) for k in range(6, 20)]
+        details = [r.frame_record.to_record()["hand_binding_details"] for r in first + later]
+        assert details[0] == "needs_body_evidence"  # before the worker answered
+        assert details[-1] == "pose_no_match", details
+        assert not _gesture(first + later)
+    finally:
+        step.close()
+
+
 # ---------------------------------------------------------------- a binding does not survive an identity change
 
 HAND = (OP[0] + 100, OP[1] + 60)  # her raised hand, right of her face

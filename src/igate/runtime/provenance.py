@@ -149,6 +149,12 @@ class TrackProvenance:
         # (replays and tests, reproducible frame by frame).
         self._body = body
         self.body_errors: list[str] = []
+        # Live: the worker's latest verdict on a hand track it did not bind (pose_ambiguous,
+        # pose_no_match, unseen_face_in_reach, ...).  Logged as the hand's binding detail while
+        # the frame's own (geometry-only) answer is still "needs body evidence": without it the
+        # log said ambiguous_geometry on every frame of an operator's gesture that Pose had in
+        # fact judged ambiguous (2026-12-18 demo), where a replay binding inline says why.
+        self._verdict: dict[int, str] = {}
 
     # ------------------------------------------------------------------ hands
 
@@ -191,6 +197,9 @@ class TrackProvenance:
         self._bound = res.as_previous()
         views = []
         by_id = {t.id: t for t in seen_hands}
+        live_hands = {t.id for t in self.hands.tracks}
+        for tid in [t for t in self._verdict if t not in live_hands]:
+            del self._verdict[tid]
         for h in hrefs:
             b = res.of(h.track_id)
             pred: GesturePrediction | None = by_id[h.track_id].state.get("prediction")
@@ -198,8 +207,11 @@ class TrackProvenance:
             detail = b.detail if b is not None else "no_binding"
             if face is not None:
                 self._rebind.discard(h.track_id)
+                self._verdict.pop(h.track_id, None)
             elif h.track_id in self._rebind and detail in (D_NEEDS_BODY, D_AMBIGUOUS):
                 detail = D_REBIND  # still waiting for the evidence an identity change asked for
+            elif detail in (D_NEEDS_BODY, D_AMBIGUOUS) and h.track_id in self._verdict:
+                detail = self._verdict[h.track_id]  # what body evidence said last (worker)
             views.append(HandView(track_id=h.track_id, label=pred.label if pred is not None else NONE,
                                   face_track_id=face, score=b.score if b is not None else 0.0,
                                   reason=b.reason if b is not None else R_NOT_BOUND, detail=detail))
@@ -266,8 +278,12 @@ class TrackProvenance:
                 self.body_errors.append(r.error)
                 continue
             for b in r.result.bindings:
+                if not b.bound and b.hand_track_id in live_hands:
+                    self._verdict[b.hand_track_id] = b.detail
+                    continue
                 if not (b.bound and b.hand_track_id in live_hands and b.face_track_id in live_faces):
                     continue
+                self._verdict.pop(b.hand_track_id, None)
                 if r.job.status_epoch is None or self._face_status_epoch.get(b.face_track_id, 0) > r.job.status_epoch:
                     self._rebind.add(b.hand_track_id)  # evidence from before the change: the next job decides
                     continue
