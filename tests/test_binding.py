@@ -78,12 +78,19 @@ def test_two_envelopes_are_never_decided_by_geometry() -> None:
     for cfg in (BC, replace(BC, require_body_evidence=False)):
         r = bind_hands([h], [a, b], cfg=cfg)
         assert r.of(5).detail == "ambiguous_geometry" and set(r.pose_needed) == {1, 2}
-    # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b
+    # body evidence: b's wrist meets the hand, a's arms are elsewhere -> bound to b, once a's
+    # whole-region pose rules her out too: the hand lies in b's cell, where a's cell pose is
+    # blind (rivals_block_outside_cell, on by default since session 8)
     pose = {1: pose_at(a, (300, 400)), 2: pose_at(b, (522, 262))}
-    assert bind_hands([h], [a, b], cfg=BC, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
-    # rivals_block_on_whole_region (off by default, docs/binding.md session 6b): only once a's
-    # whole-region pose (no cell split) rules her out too
-    on = replace(BC, rivals_block_on_whole_region=True)
+    r = bind_hands([h], [a, b], cfg=BC, pose=pose, recheck=NOBODY)
+    assert r.of(5).detail == "pose_ambiguous" and r.pose_whole_needed == (1,)
+    assert bind_hands([h], [a, b], cfg=BC, pose=pose, recheck=NOBODY,
+                      pose_whole={1: pose_at(a, (300, 400))}).of(5).face_track_id == 2
+    cells_only = replace(BC, rivals_block_outside_cell=False)
+    assert bind_hands([h], [a, b], cfg=cells_only, pose=pose, recheck=NOBODY).of(5).face_track_id == 2
+    # rivals_block_on_whole_region (off by default, docs/binding.md session 6b): every rival,
+    # her cell holding the hand or not, must be ruled out by her whole-region pose too
+    on = replace(cells_only, rivals_block_on_whole_region=True)
     r = bind_hands([h], [a, b], cfg=on, pose=pose, recheck=NOBODY)
     assert r.of(5).detail == "pose_ambiguous" and r.pose_whole_needed == (1,)
     assert bind_hands([h], [a, b], cfg=on, pose=pose, recheck=NOBODY,
@@ -97,6 +104,54 @@ def test_two_envelopes_are_never_decided_by_geometry() -> None:
     # a's pose is someone else's (its nose is not at a's face): unknown, so it blocks
     pose3 = {1: PoseEvidence(1, nose_px=(600, 200), wrists=((522, 262, 1.0),)), 2: pose_at(b, (522, 262))}
     assert bind_hands([h], [a, b], cfg=BC, pose=pose3, recheck=NOBODY).of(5).reason == R_NOT_BOUND
+
+
+def test_a_rival_whose_cell_cannot_see_the_hand_is_ruled_out_only_by_her_whole_region() -> None:
+    """binding.rivals_block_outside_cell (session 8, measured in docs/binding.md): a nearer,
+    larger face owns more of the picture, so a hand can lie in her Pose cell though it is the
+    smaller neighbour's; the neighbour's cell pose, blind there, then put her wrists anywhere and
+    ruled her out of her own hand (the demo's bystander, bound to the operator)."""
+    big, small = face(1, 600, 300, w=120.0), face(2, 400, 250, w=70.0)
+    h = hand(5, 470, 390, label="Left")  # 1.1 of big's widths from big, 2.3 of small's from small: big's cell
+    assert geometry_score(h, big, BC) is not None and geometry_score(h, small, BC) is not None
+    # big's pose meets the hand; small's cell pose (blind there) puts her wrist far away
+    pose = {1: PoseEvidence(1, nose_px=big.centre_px, wrists=((-1e4, -1e4, 0.99), (472, 392, 0.99)),
+                            elbows=((-1e4, -1e4), (472, 452))),
+            2: PoseEvidence(2, nose_px=small.centre_px, wrists=((-1e4, -1e4, 0.99), (400, 600, 0.99)),
+                            elbows=((-1e4, -1e4), (400, 660)))}
+    off = replace(BC, rivals_block_outside_cell=False)
+    assert bind_hands([h], [big, small], cfg=off, pose=pose, recheck=NOBODY).of(5).face_track_id == 1
+    on = replace(BC, rivals_block_outside_cell=True)  # the default
+    assert BC.rivals_block_outside_cell
+    r = bind_hands([h], [big, small], cfg=on, pose=pose, recheck=NOBODY)
+    assert r.of(5).detail == "pose_ambiguous" and r.pose_whole_needed == (2,)
+    # her whole region shows her arm reaching the hand: still ambiguous, no command
+    whole_reach = {2: PoseEvidence(2, nose_px=small.centre_px, wrists=((-1e4, -1e4, 0.99), (468, 388, 0.99)),
+                                   elbows=((-1e4, -1e4), (440, 440)))}
+    assert bind_hands([h], [big, small], cfg=on, pose=pose, recheck=NOBODY,
+                      pose_whole=whole_reach).of(5).detail == "pose_ambiguous"
+    # her whole region rules her out too: bound to the face whose pose meets it
+    assert bind_hands([h], [big, small], cfg=on, pose=pose, recheck=NOBODY,
+                      pose_whole={2: pose[2]}).of(5).face_track_id == 1
+    from igate.binding import _in_cell
+
+    assert _in_cell(h.wrist_px, big, [big, small]) and not _in_cell(h.wrist_px, small, [big, small])
+
+
+def test_binding_cells_are_the_pixels_pose_cells_see() -> None:
+    """binding's cell test and Pose's cell mask (perception.pose.cell_mask) are one definition."""
+    import numpy as np
+
+    from igate.binding import _in_cell
+    from igate.perception.pose import cell_mask
+
+    faces = [face(1, 600, 300, w=120.0), face(2, 400, 250, w=70.0), face(3, 800, 200, w=90.0)]
+    box = (300, 150, 900, 600)
+    for f in faces:
+        mask = cell_mask(box, f, faces)
+        ys, xs = np.mgrid[box[1]:box[3]:37, box[0]:box[2]:41]
+        for x, y in zip(xs.ravel(), ys.ravel()):
+            assert _in_cell((float(x), float(y)), f, faces) == bool(mask[y - box[1], x - box[0]]), (f.track_id, x, y)
 
 
 def test_pose_alone_is_not_enough_without_the_close_up_face_recheck() -> None:
@@ -324,7 +379,10 @@ def test_wrists_outside_the_frame_rule_a_neighbour_out_but_unseen_ones_inside_do
     her = _pose(b, [(793, 1105, 0.23), (404, 616, 0.98)], [(776, 873), (151, 711)])
     # the bystander at rest: her wrists hang below the picture
     rest = _pose(a, [(300, 900, 0.2), (120, 950, 0.3)], [(330, 700), (100, 720)])
-    assert bind_hands([h], [a, b], cfg=BC, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).face_track_id == 2
+    # (the hand lies in b's cell: a's whole-region pose must rule her out too, and at rest it
+    # does the same, rivals_block_outside_cell)
+    assert bind_hands([h], [a, b], cfg=BC, pose={1: rest, 2: her}, pose_whole={1: rest},
+                      recheck={1: [], 2: []}).of(5).face_track_id == 2
     old = replace(BC, pose_outside_is_absent=False)
     assert bind_hands([h], [a, b], cfg=old, pose={1: rest, 2: her}, recheck={1: [], 2: []}).of(5).detail == "pose_ambiguous"
     # her wrist on the hand's side unseen INSIDE the frame: it could be the hand

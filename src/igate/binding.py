@@ -57,10 +57,13 @@ track (centre c, width f):
    (a candidate without a pose, with someone else's, or with that wrist unseen inside the
    frame counts as 0 fw away: unknown is not evidence against her; a wrist Pose places
    outside the frame is accounted for: ``pose_outside_is_absent``).  Her cell's pose cannot
-   see an arm of hers that reaches into a neighbour's cell; ``rivals_block_on_whole_region``
-   (off: it refused the demo's operator beside the bystander, config.binding says why) rules her
-   out only when her pose on her whole region (other faces greyed, no cell split) puts no wrist
-   there either (:attr:`BindResult.pose_whole_needed` asks for it).  A wrist Pose calls unseen
+   see an arm of hers that reaches into a neighbour's cell, so where the hand's wrist lies
+   outside her cell (nearer, in face widths, to another face) she is ruled out only when her pose
+   on her whole region (other faces greyed, no cell split) puts no wrist there either
+   (``rivals_block_outside_cell``, on since session 8: blind there, her cell pose had ruled the
+   demo's bystander out of her own hand; :attr:`BindResult.pose_whole_needed` asks for it).
+   ``rivals_block_on_whole_region`` (off: it refused the demo's operator beside the bystander at
+   the old staging, config.binding says why) asks it of every rival.  A wrist Pose calls unseen
    (visibility below 0.5) but still places at the hand (visibility >= ``pose_match_min_visibility``
    0.3) may match; it never rules its person out.  *Arm proportions*
    (``pose_forearm_min_ratio``, off: measured at 0.45, it closed 2 of 8 bystander hands on one
@@ -451,6 +454,14 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
     return False
 
 
+def _in_cell(pt: tuple[float, float], face: FaceRef, faces: Sequence[FaceRef]) -> bool:
+    """Is ``pt`` in ``face``'s Pose cell: at least as near her face as any other, in widths of
+    each face (:func:`igate.perception.pose.cell_mask`, the pixels her cell pose sees)?"""
+    own = math.hypot(pt[0] - face.centre_px[0], pt[1] - face.centre_px[1]) / face.width_px
+    return all(own <= math.hypot(pt[0] - o.centre_px[0], pt[1] - o.centre_px[1]) / o.width_px
+               for o in faces if o.track_id != face.track_id and o.width_px > 0)
+
+
 def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
               pose: Mapping[int, PoseEvidence] | None, need: set[int],
               recheck: Mapping[int, Sequence[FaceRef]] | None, need_recheck: set[int],
@@ -516,8 +527,10 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
         if pose_whole is None or fc.track_id not in pose_whole:
             if need_whole is not None:
                 need_whole.add(fc.track_id)
-                if block_whole and (not others or min(others) >= cfg.pose_wrist_reject_fw):
-                    need_whole.update(o.track_id for o in other_faces)  # asked at once: one more round, not two
+                if not others or min(others) >= cfg.pose_wrist_reject_fw:
+                    # asked at once: one more round, not two
+                    need_whole.update(o.track_id for o in other_faces if block_whole or (
+                        cfg.rivals_block_outside_cell and not _in_cell(hand.wrist_px, o, faces)))
             return unbound(D_POSE_NO_MATCH)
         d0 = min(d0, _pose_evidence_fw(hand, fc, pose_whole[fc.track_id], cfg)[0])
     # Every other candidate must be accounted for away from the hand: its nearest pose
@@ -527,16 +540,21 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
         return unbound(D_POSE_NO_MATCH)
     if others and min(others) < cfg.pose_wrist_reject_fw:
         return unbound(D_POSE_AMBIGUOUS)
-    if others and block_whole:
-        # Her cell cut away whatever of her arm reaches into a neighbour's cell, so her cell's pose
-        # cannot rule her out of a hand there: her whole-region pose must rule her out too
-        # (``rivals_block_on_whole_region``; the validation composites' two-candidate leaks).
-        missing = [o.track_id for o in other_faces if pose_whole is None or o.track_id not in pose_whole]
+    # Her cell cut away whatever of her arm reaches into a neighbour's cell, so her cell's pose
+    # cannot rule her out of a hand there: her whole-region pose must rule her out too
+    # (``rivals_block_on_whole_region``: every rival; ``rivals_block_outside_cell``: a rival
+    # whose cell does not hold the hand's wrist; the two-candidate leaks of the validation
+    # composites and of the demo's side-by-side frames).
+    blind = [o for o in other_faces
+             if block_whole or (cfg.rivals_block_outside_cell and not _in_cell(hand.wrist_px, o, faces))]
+    if others and blind:
+        missing = [o.track_id for o in blind if pose_whole is None or o.track_id not in pose_whole]
         if missing:
             if need_whole is not None:
                 need_whole.update(missing)
             return unbound(D_POSE_AMBIGUOUS)
-        others = [min(blk, _pose_evidence_fw(hand, o, pose_whole[o.track_id], cfg)[1])
+        ids = {o.track_id for o in blind}
+        others = [min(blk, _pose_evidence_fw(hand, o, pose_whole[o.track_id], cfg)[1]) if o.track_id in ids else blk
                   for blk, o in zip(others, other_faces)]
         if min(others) < cfg.pose_wrist_reject_fw:
             return unbound(D_POSE_AMBIGUOUS)

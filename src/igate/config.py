@@ -483,6 +483,17 @@ class BindingConfig:
     # 1.1 fw apart) both people's whole-region poses put a wrist on the operator's hand (0.17 and
     # 0.10 fw), so the operator beside the bystander was never obeyed (igate demo: 25/27 + 8/9 claims).
     rivals_block_on_whole_region: bool = _f(False, bool, "another candidate is ruled out only if her whole-region Pose (no cell split) also puts no wrist at the hand")
+    # Session 8: the same, only for a rival whose own cell does not hold the hand's wrist (it is
+    # nearer, in face widths, to another face): her cell's pose was blind there, so its wrists say
+    # nothing about the hand.  Found on the demo's own side-by-side frames: with the aircraft
+    # 1.2 deg off the operator's axis (inside the follow's deadband) the bystander's raised hand
+    # lay in the operator's (nearer, larger) cell, the bystander's cell pose put her wrists at her
+    # face (visibility 0.8, 2.1 fw from her hand: ruled out) and the operator's pose put a wrist
+    # on it: her hand bound to the operator on 2 of 3 H.264 frames (docs/binding.md "Session 8").
+    # igate eval binding, bystander hands bound A / B / C / D: 0 / 8 / 4 / 2 -> 0 / 5 / 3 / 2; the
+    # operator's unambiguous hands unchanged (one candidate: no rival); all her hands bound,
+    # (1,2] fw on A 36.0 -> 23.2% (two candidates now need both looks to agree); Pose calls +10%.
+    rivals_block_outside_cell: bool = _f(True, bool, "another candidate whose cell does not hold the hand's wrist is ruled out only if her whole-region Pose also puts no wrist at the hand")
     # One of the 9: the owner's face was kept out of the candidates by the side test alone (a
     # 'Left' hand 1.3 fw right of its face).  Making every face whose envelope holds the wrist
     # without the side test a rival Pose must rule out closes it (with both rules: B 5 -> 4, C 3) but drops
