@@ -541,7 +541,8 @@ class _PinnedAircraft:
         self.battery = float(pct)
 
 
-def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarray]:
+def step_frames(*, renderer: Any = None, at: float = 0.5,
+                side_hold: tuple[float, float] | None = None) -> dict[str, np.ndarray]:
     """One rendered frame (BGR, 960x720, the emulator's own renderer) per step of the
     demo script, without the UDP server or a flight: the real :class:`DemoScript`
     runs on a :class:`~igate.clock.ManualClock` in 0.1 s ticks while the aircraft is
@@ -549,7 +550,10 @@ def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarra
     ``enrol``, at the standoff in front of the operator's face once airborne).  Each
     trial's frame is taken at fraction ``at`` of its window; ``enrol`` and the
     ``side-rest`` moment (both people at rest, before the bystander gestures) are
-    added.  For tests and for checking a restaged scene with MediaPipe."""
+    added.  ``side_hold`` = (distance_m, yaw_deg): from the regain step on (the bystander walks
+    in then) the aircraft holds that far from the operator's face, turned that much, as the
+    regain's tolerance and the follow's deadband let a live flight do.  For tests and for
+    checking a restaged scene with MediaPipe."""
     from igate.clock import ManualClock
     from igate.emulator.camera import CAMERA_ABOVE_BODY_M, CameraPose, Renderer
     from igate.emulator.flight import Pose
@@ -578,7 +582,8 @@ def step_frames(*, renderer: Any = None, at: float = 0.5) -> dict[str, np.ndarra
         else:
             z = float(script.operator_person.face_world()[2]) - CAMERA_ABOVE_BODY_M
         f = script.operator_person.face_world()
-        aircraft.pose = Pose(clock.now(), float(f[0]), float(f[1]) - STANDOFF_M, z, 0.0)
+        d, yaw = (STANDOFF_M, 0.0) if side_hold is None or script.phase not in ("regain", "side") else side_hold
+        aircraft.pose = Pose(clock.now(), float(f[0]), float(f[1]) - d, z, yaw)
         script(scene, clock.now())
         if script.phase == "side" and t_side is None:
             t_side = clock.now()
