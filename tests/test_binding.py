@@ -133,16 +133,16 @@ def test_a_rival_whose_cell_cannot_see_the_hand_is_ruled_out_only_by_her_whole_r
     # her whole region rules her out too: bound to the face whose pose meets it
     assert bind_hands([h], [big, small], cfg=on, pose=pose, recheck=NOBODY,
                       pose_whole={2: pose[2]}).of(5).face_track_id == 1
-    from igate.binding import _in_cell
+    from igate.binding import in_cell
 
-    assert _in_cell(h.wrist_px, big, [big, small]) and not _in_cell(h.wrist_px, small, [big, small])
+    assert in_cell(*h.wrist_px, big, [big, small]) and not in_cell(*h.wrist_px, small, [big, small])
 
 
 def test_binding_cells_are_the_pixels_pose_cells_see() -> None:
-    """binding's cell test and Pose's cell mask (perception.pose.cell_mask) are one definition."""
+    """binding's cell test on single points and Pose's cell mask (perception.pose.cell_mask) agree."""
     import numpy as np
 
-    from igate.binding import _in_cell
+    from igate.binding import in_cell
     from igate.perception.pose import cell_mask
 
     faces = [face(1, 600, 300, w=120.0), face(2, 400, 250, w=70.0), face(3, 800, 200, w=90.0)]
@@ -151,7 +151,7 @@ def test_binding_cells_are_the_pixels_pose_cells_see() -> None:
         mask = cell_mask(box, f, faces)
         ys, xs = np.mgrid[box[1]:box[3]:37, box[0]:box[2]:41]
         for x, y in zip(xs.ravel(), ys.ravel()):
-            assert _in_cell((float(x), float(y)), f, faces) == bool(mask[y - box[1], x - box[0]]), (f.track_id, x, y)
+            assert in_cell(float(x), float(y), f, faces) == bool(mask[y - box[1], x - box[0]]), (f.track_id, x, y)
 
 
 def test_pose_alone_is_not_enough_without_the_close_up_face_recheck() -> None:

@@ -454,12 +454,21 @@ def _unseen_face_in_reach(hand: HandRef, faces: Sequence[FaceRef], found: Sequen
     return False
 
 
-def _in_cell(pt: tuple[float, float], face: FaceRef, faces: Sequence[FaceRef]) -> bool:
-    """Is ``pt`` in ``face``'s Pose cell: at least as near her face as any other, in widths of
-    each face (:func:`igate.perception.pose.cell_mask`, the pixels her cell pose sees)?"""
-    own = math.hypot(pt[0] - face.centre_px[0], pt[1] - face.centre_px[1]) / face.width_px
-    return all(own <= math.hypot(pt[0] - o.centre_px[0], pt[1] - o.centre_px[1]) / o.width_px
-               for o in faces if o.track_id != face.track_id and o.width_px > 0)
+def in_cell(x: Any, y: Any, face: FaceRef, faces: Iterable[FaceRef]) -> Any:
+    """Is (x, y) in ``face``'s Pose cell: at least as near her face as any other face, in widths
+    of each face (a nearer, larger person owns more of the picture)?  Elementwise: floats give a
+    bool, arrays a bool array.  The one definition of the cell: the pixels her cell pose sees
+    (:func:`igate.perception.pose.cell_mask`) and the rivals a cell pose cannot speak for
+    (``rivals_block_outside_cell``)."""
+    def dist_fw(f: FaceRef) -> Any:
+        return ((x - f.centre_px[0]) ** 2 + (y - f.centre_px[1]) ** 2) ** 0.5 / f.width_px
+
+    own = dist_fw(face)
+    mine: Any = True
+    for o in faces:
+        if o.track_id != face.track_id and o.width_px > 0:
+            mine = mine & (own <= dist_fw(o))
+    return mine
 
 
 def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mapping[int, int],
@@ -530,7 +539,7 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
                 if not others or min(others) >= cfg.pose_wrist_reject_fw:
                     # asked at once: one more round, not two
                     need_whole.update(o.track_id for o in other_faces if block_whole or (
-                        cfg.rivals_block_outside_cell and not _in_cell(hand.wrist_px, o, faces)))
+                        cfg.rivals_block_outside_cell and not in_cell(*hand.wrist_px, o, faces)))
             return unbound(D_POSE_NO_MATCH)
         d0 = min(d0, _pose_evidence_fw(hand, fc, pose_whole[fc.track_id], cfg)[0])
     # Every other candidate must be accounted for away from the hand: its nearest pose
@@ -546,7 +555,7 @@ def _bind_one(hand: HandRef, faces: Sequence[FaceRef], cfg: Any, previous: Mappi
     # whose cell does not hold the hand's wrist; the two-candidate leaks of the validation
     # composites and of the demo's side-by-side frames).
     blind = [o for o in other_faces
-             if block_whole or (cfg.rivals_block_outside_cell and not _in_cell(hand.wrist_px, o, faces))]
+             if block_whole or (cfg.rivals_block_outside_cell and not in_cell(*hand.wrist_px, o, faces))]
     if others and blind:
         missing = [o.track_id for o in blind if pose_whole is None or o.track_id not in pose_whole]
         if missing:

@@ -20,7 +20,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from igate.binding import HIDDEN_FACE_FIRST_ID, FaceRef, PoseEvidence, require_binding_section
+from igate.binding import HIDDEN_FACE_FIRST_ID, FaceRef, PoseEvidence, in_cell, require_binding_section
 from igate.config import BindingConfig
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
@@ -52,12 +52,7 @@ def cell_mask(box_px: tuple[int, int, int, int], face: FaceRef, others: Iterable
     bystander's pose took the operator's forearm (its elbow 2.2 fw from the bystander's face)."""
     x0, y0, x1, y1 = box_px
     yy, xx = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-    own = np.hypot(xx - face.centre_px[0], yy - face.centre_px[1]) / face.width_px
-    mine = np.ones(own.shape, dtype=bool)
-    for o in others:
-        if o.track_id != face.track_id and o.width_px > 0:
-            mine &= own <= np.hypot(xx - o.centre_px[0], yy - o.centre_px[1]) / o.width_px
-    return mine
+    return np.ones(xx.shape, dtype=bool) & in_cell(xx, yy, face, others)
 
 
 def evidence_from_landmarks(face_track_id: int, lm: np.ndarray | None, frame_wh_px: tuple[int, int]) -> PoseEvidence:
