@@ -90,6 +90,12 @@ def _hands_section(hb: dict[str, Any], eh: dict[str, Any]) -> list[str]:
                                         _f(r.get("bound_floor_plus_decode_plus_3ms"), 2),
                                         "met" if r.get("c2c_two_le_bound") else "**missed**"])
         L.append("")
+        ga = et.get("igate_graph_alone") or {}
+        if ga.get("ratio_two_over_one") is not None:
+            L += [f"The igate graph alone after the session (nothing else of the loop running, the scene's frames "
+                  f"after H.264): one hand {_f(_g(ga, 'one_hand.median_ms'), 2)} ms, two hands "
+                  f"{_f(_g(ga, 'two_hands.median_ms'), 2)} ms, two / one {_f(ga.get('ratio_two_over_one'), 3)}: "
+                  f"the loop's excess over this is the cost of sharing two cores with the rest of the loop.", ""]
     bd = hb.get("binding") or {}
     if bd:
         L += [f"Binding on {bd.get('composites')} real-photo composites ({_f(bd.get('mean_faces'), 2)} faces, "

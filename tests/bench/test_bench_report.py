@@ -39,3 +39,22 @@ def test_report_renders_the_two_hand_figures() -> None:
 
 def test_report_without_hand_benches_has_no_hand_section() -> None:
     assert "Two hands in view" not in render(_combined(), json_name="x.json")
+
+
+def test_report_renders_the_graph_alone_beside_the_loop() -> None:
+    """Session 9's `bench.e2e_hands --graphs igate` run: the loop's two conditions and, after the
+    session, the igate graph alone on the same scene; the report shows both ratios."""
+    e2e_hands = json.loads((RESULTS / "e2e_hands-s9-igate-load1.1-1.9.json").read_text())
+    md = render(_combined(e2e_hands=e2e_hands), json_name="x.json")
+    ga = e2e_hands["targets"]["igate_graph_alone"]
+    assert f"two / one {ga['ratio_two_over_one']:.3f}" in md
+    assert "igate graph, parallel branches (deployed)" in md
+    assert "stock MediaPipe" not in md.split("The igate graph alone")[0].split("In the loop")[1]  # igate only
+
+
+def test_e2e_hands_refuses_an_unknown_graph(capsys) -> None:
+    from bench.e2e_hands import main
+
+    assert main(["--graphs", "igate,fast"]) == 2
+    err = capsys.readouterr().err
+    assert "--graphs expected a comma-separated subset of stock,igate_seq,igate" in err and "'igate,fast'" in err
