@@ -154,7 +154,7 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
         bind_ms += got.bind_ms
     if timings is not None:
         timings.setdefault("bind_ms", []).append(bind_ms)
-    face_truth, hand_truth = comp.face_truth(), comp.hand_truth()
+    face_truth, hand_truth = comp.face_truth(), comp.hand_truth(visible_only=True)
     face_idx = _match([f.centre_px for f in face_refs], face_truth, radius_units=0.5)
     hand_idx = _match([h.wrist_px for h in hand_refs], hand_truth, radius_units=1.0)
     face_person = {fr.track_id: (face_truth[i][0] if i is not None else None) for fr, i in zip(face_refs, face_idx)}
@@ -182,7 +182,8 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
                           "wrist_in_face": any(w for _, w in over),
                           "faces_rel": [_rel(hr, fr, face_person.get(fr.track_id)) for fr in face_refs]})
     return {"faces_found": sorted(p for p in face_person.values() if p is not None), "hands": out_hands,
-            "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous}
+            "n_faces": len(faces), "n_hands": len(hands), "pose_calls": pose_calls, "owner_ambiguous": ambiguous,
+            "hands_hidden": len(comp.hand_truth()) - len(hand_truth)}
 
 
 #: The tuning set's size (split 0 with the defaults): validation splits stay off its pairs and triples.
@@ -361,6 +362,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     timings: dict[str, list[float]] = {}
     n_pose = 0
     n_owner_ambiguous = 0
+    n_hidden = 0
     dists: list[float] = []
     with FaceDetector.from_config(cfg.perception) as fd, HandDetector(static_image_mode=True, max_num_hands=4) as hd, \
             PoseProbe() as pp, hidden_face_detector() as hfd:
@@ -371,6 +373,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
                                timings=timings, hidden_detector=hfd)
             n_pose += r["pose_calls"]
             n_owner_ambiguous += r["owner_ambiguous"]
+            n_hidden += r["hands_hidden"]
             b = HAND_ON_FACE if comp.scenario == "hand_on_face" else distance_bin(comp.distance_fw)
             for op in range(len(comp.placements)):
                 for h in r["hands"]:
@@ -391,6 +394,7 @@ def run_binding_eval(photo_dirs: Sequence[Path], *, out_dir: Path, cfg: Any, max
     summary = {
         "people": len(people), "split": split, "seed": seed, "composites": len(plan), "hand_outcomes": len(outcomes), "min_count": min_count,
         "hands_owner_ambiguous": n_owner_ambiguous,
+        "hands_hidden": n_hidden,
         "pose_calls": n_pose, "pose_enabled": bool(use_pose and cfg.binding.pose_enabled),
         "bind_ms_median": med(timings.get("bind_ms", [])), "bind_ms_p99": (float(np.percentile(timings["bind_ms"], 99))
                                                                               if timings.get("bind_ms") else None),
@@ -434,7 +438,8 @@ def render_markdown(s: dict[str, Any]) -> str:
         f"{s['people']} people, {s['composites']} composites, {s['hand_outcomes']} (hand, operator) outcomes; "
         f"Pose {'on' if s['pose_enabled'] else 'off'} ({s['pose_calls']} calls, median {pose_ms} ms); "
         f"binding median {bind_ms} ms per frame (excluding Pose).  Hands not scored because two people's "
-        f"hands overlap (the detection about as near both wrists): {s.get('hands_owner_ambiguous', 0)}.",
+        f"hands overlap (the detection about as near both wrists): {s.get('hands_owner_ambiguous', 0)}; "
+        f"photo hands a person in front covers (not in the picture, so no detection's truth): {s.get('hands_hidden', 0)}.",
         "",
         "| distance between faces | bystander hands | bound to operator | operator hands | operator bound | "
         f"unambiguous | unambiguous bound | unambiguous on true faces | bound | n >= {s['min_count']} |",

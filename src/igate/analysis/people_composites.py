@@ -43,6 +43,8 @@ class Person:
     face_width_px: float
     wrists_px: tuple[tuple[float, float], ...]
     palms_px: tuple[float, ...]
+    # per hand, its 21 landmarks (x, y) in source pixels; () where unknown (a hand is then judged by its wrist)
+    hand_points_px: tuple[tuple[tuple[float, float], ...], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -55,6 +57,12 @@ class Placement:
 
     def to_canvas(self, p: tuple[float, float]) -> tuple[float, float]:
         return (p[0] * self.scale + self.offset_px[0], p[1] * self.scale + self.offset_px[1])
+
+
+#: A photo hand with more than this fraction of its landmarks under people pasted in front of it
+#: is hidden (:meth:`Composite.hand_truth`).  Half: a hand whose palm and fingers show above a
+#: front person's arm (its wrist behind it) is still detected and still its owner's.
+HIDDEN_HAND_COVER = 0.5
 
 
 @dataclass(frozen=True)
@@ -70,14 +78,42 @@ class Composite:
         return [(pl.person, pl.to_canvas(self.people[pl.person].face_centre_px),
                  self.people[pl.person].face_width_px * pl.scale) for pl in self.placements]
 
-    def hand_truth(self) -> list[tuple[int, tuple[float, float], float]]:
-        """(owner person index, wrist, palm length) on the canvas."""
+    def hand_truth(self, *, visible_only: bool = False) -> list[tuple[int, tuple[float, float], float]]:
+        """(owner person index, wrist, palm length) on the canvas.
+
+        ``visible_only``: leave out a hand the people pasted in front of it hide: more than
+        :data:`HIDDEN_HAND_COVER` of its 21 landmarks under a front cut-out (alpha >= 0.5 there,
+        as :func:`compose` blends it; its wrist alone where the landmarks are unknown).  Such a
+        hand is not in the picture, so no detection can be it.  (Seen on the validation
+        composites: a front person's raised hand drawn over a hand of the person behind, 0.2 fw
+        apart; matching gave the visible hand's detection to the hidden hand's owner.)"""
         out = []
-        for pl in self.placements:
+        for i, pl in enumerate(self.placements):
             p = self.people[pl.person]
-            for w, palm in zip(p.wrists_px, p.palms_px):
-                out.append((pl.person, pl.to_canvas(w), palm * pl.scale))
+            for k, (w, palm) in enumerate(zip(p.wrists_px, p.palms_px)):
+                q = pl.to_canvas(w)
+                if visible_only and self.hand_cover(i, k) > HIDDEN_HAND_COVER:
+                    continue
+                out.append((pl.person, q, palm * pl.scale))
         return out
+
+    def hand_cover(self, placement: int, hand: int) -> float:
+        """The fraction of hand ``hand`` of placement ``placement`` (its landmarks, or its wrist)
+        that the people pasted in front of it cover."""
+        pl = self.placements[placement]
+        p = self.people[pl.person]
+        pts = p.hand_points_px[hand] if hand < len(p.hand_points_px) else (p.wrists_px[hand],)
+        fronts = self.placements[placement + 1:]
+        if not fronts:
+            return 0.0
+        return sum(any(self._covers(f, pl.to_canvas(pt)) for f in fronts) for pt in pts) / len(pts)
+
+    def _covers(self, pl: Placement, q: tuple[float, float]) -> bool:
+        """Does placement ``pl``'s cut-out cover canvas point ``q`` (alpha >= 0.5: mask >= 0.5)?"""
+        m = self.people[pl.person].mask
+        x = int(round((q[0] - pl.offset_px[0]) / pl.scale))
+        y = int(round((q[1] - pl.offset_px[1]) / pl.scale))
+        return 0 <= y < m.shape[0] and 0 <= x < m.shape[1] and float(m[y, x]) >= 0.5
 
 
 def _palm(h: HandReading, wh: tuple[int, int]) -> float:
@@ -111,6 +147,7 @@ def load_people(paths: Iterable[Path], *, face_detector: Any, hand_detector: Any
             name=p.name, image_bgr=img, mask=mask, face_centre_px=(x + fw / 2, y + fh / 2), face_width_px=fw,
             wrists_px=tuple((float(hh.landmarks_norm[0, 0] * w), float(hh.landmarks_norm[0, 1] * h)) for hh in hands),
             palms_px=tuple(_palm(hh, (w, h)) for hh in hands),
+            hand_points_px=tuple(tuple((float(x * w), float(y * h)) for x, y in hh.landmarks_norm[:, :2]) for hh in hands),
         ))
     return people
 
