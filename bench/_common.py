@@ -103,17 +103,28 @@ class _DroneAddr:
     video_port: int
 
 
+def _sched_idle() -> None:
+    """In the child before exec: the SCHED_IDLE policy (inherited by every thread it starts)."""
+    os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+
+
 class EmulatorProcess:
     """The emulator in a child process (``python -m bench._emuchild``).
 
     Quacks like the in-process ``Emulator`` as far as ``run_fly(FlyOptions(emulator=...))``
     needs (``ip``, ``command_address``, ``drone.state_port/video_port``, ``stop()``).
     ``send(line)`` forwards a scene command to the child's stdin (``faces N``, ``hand on|off``).
+    ``sched_idle``: run the child (and every thread it starts) under Linux's ``SCHED_IDLE`` policy,
+    so it takes only CPU the host stack leaves.  The emulator renders and encodes the drone's
+    video (36% of one core at 30 fps here), work a real Tello does on board; beside one busy
+    process at normal priority two parallel hand-model passes cost 1.8x one, at nice 19 still
+    1.52x, under ``SCHED_IDLE`` 1.05x (2026-12-18, kernel 6.18 on this 2-vCPU KVM guest: the nice
+    value does not protect the branches here, the policy does).
     Its frame log (``frames.jsonl``: counter, t_encode_start, t_sent) lands in ``log_dir``.
     """
 
     def __init__(self, *, scene: dict[str, Any], fanout: list[tuple[str, int]] = (), fps: float = 30.0,
-                 start_timeout_s: float = 60.0) -> None:
+                 start_timeout_s: float = 60.0, sched_idle: bool = False) -> None:
         self.ip = EMU_IP
         self.log_dir = tempfile.mkdtemp(prefix="igate-bench-emu-")
         cmd_port = free_port(EMU_IP)
@@ -121,8 +132,10 @@ class EmulatorProcess:
         self.drone = _DroneAddr(free_port(HOST_IP), free_port(HOST_IP))
         spec = {"command_port": cmd_port, "state_port": self.drone.state_port, "video_port": self.drone.video_port,
                 "fanout": [list(a) for a in fanout], "fps": fps, "log_dir": self.log_dir, "scene": scene}
+        self.sched_idle = bool(sched_idle) and hasattr(os, "SCHED_IDLE")
         self._proc = subprocess.Popen([sys.executable, "-m", "bench._emuchild", json.dumps(spec)], cwd=str(REPO),
-                                      stdin=subprocess.PIPE, text=True)
+                                      stdin=subprocess.PIPE, text=True,
+                                      preexec_fn=_sched_idle if self.sched_idle else None)
         deadline = time.monotonic() + start_timeout_s
         while not Path(self.log_dir, "ready").exists():
             if self._proc.poll() is not None or time.monotonic() > deadline:
@@ -166,7 +179,8 @@ class EmulatorProcess:
 
 def run_session(*, scene: dict[str, Any], controller: Callable[[Any, EmulatorProcess], None],
                 max_duration_s: float, cfg_overrides: dict[str, Any] | None = None,
-                takeoff: bool = True, rerun_path: str | None = None) -> tuple[Path, EmulatorProcess]:
+                takeoff: bool = True, rerun_path: str | None = None,
+                emulator_sched_idle: bool = False) -> tuple[Path, EmulatorProcess]:
     """One ``run_fly(drone=emulator, camera=drone)`` session with the emulator in a child.
 
     ``controller(session, emu)`` runs on its own thread once the loop consumes frames
@@ -180,7 +194,7 @@ def run_session(*, scene: dict[str, Any], controller: Callable[[Any, EmulatorPro
     cfg = load_config(base=cfg_overrides or {})
     runs = Path(tempfile.mkdtemp(prefix="igate-bench-runs-"))
     cfg = replace(cfg, run=replace(cfg.run, runs_dir=str(runs)))
-    emu = EmulatorProcess(scene=scene)
+    emu = EmulatorProcess(scene=scene, sched_idle=emulator_sched_idle)
     box: dict[str, Any] = {}
 
     def drive() -> None:

@@ -15,8 +15,10 @@ most every ``binding.pose_retry_s`` per track).  After the session, in the same 
 hand-model floor (``HandLandmarkCpu`` alone, ``bench.binding.LandmarkFloor``) on the scene's
 rendered frame.  Targets: two-hand c2c <= floor + decode + 3 ms and <= 1.15x one-hand c2c.
 
-    python -m bench.e2e_hands [--quick] [--graphs igate] [--window-s 2 --rounds 16] [--json-out PATH]
+    python -m bench.e2e_hands [--quick] [--graphs igate] [--window-s 2 --rounds 16] [--emulator-idle] [--json-out PATH]
 
+``--emulator-idle`` runs the emulator child under SCHED_IDLE (bench._common.EmulatorProcess says
+why): the drone's encoder then takes only CPU the host leaves, as on a real Tello.
 ``--graphs igate`` rotates only the deployed graph's two conditions, so short windows interleave
 them tightly (the ratio's two figures see the same load drift).
 """
@@ -140,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--graphs", default=",".join(GRAPH_NAMES),
                     help="comma-separated hand graphs to rotate through (default all three; 'igate' alone gives "
                          "its two conditions all the windows)")
+    ap.add_argument("--emulator-idle", action="store_true",
+                    help="run the emulator child (the drone's renderer and encoder) under SCHED_IDLE, so it "
+                         "takes only CPU the host leaves, as a real Tello's on-board encoder does")
     args = ap.parse_args(argv)
     graphs = tuple(g.strip() for g in args.graphs.split(",") if g.strip())
     bad = [g for g in graphs if g not in GRAPH_NAMES]
@@ -187,7 +192,8 @@ def main(argv: list[str] | None = None) -> int:
     # On the ground (no takeoff): airborne, FACE_FOLLOW moves the aircraft and the world-fixed
     # hands 0.7 m ahead leave the view within a second; the loop's path per frame is the same.
     run_dir, _emu = run_session(scene={"kind": "faces", "n": 1, "hand": True, "hand2": True},
-                                controller=controller, max_duration_s=budget_s, takeoff=args.takeoff)
+                                controller=controller, max_duration_s=budget_s, takeoff=args.takeoff,
+                                emulator_sched_idle=args.emulator_idle)
     wall_s = time.monotonic() - t_start
     run = load(run_dir)
     by = {f"{g}_{n}": condition_figures(run, windows, g, n) for g, n in conditions}
@@ -208,7 +214,7 @@ def main(argv: list[str] | None = None) -> int:
             ent["c2c_two_le_bound"] = bool(two <= bound)
         targets[g] = ent
     result = {"bench": "e2e_hands", "quick": args.quick, "window_s": window_s, "rounds": rounds,
-              "graphs": list(graphs),
+              "graphs": list(graphs), "emulator_sched_idle": bool(args.emulator_idle),
               "wall_s": round(wall_s, 1), "run_dir": str(run_dir), "host": host_info(), "loadavg_before": load0,
               "loadavg_after": open("/proc/loadavg").read().split()[:3],
               "conditions": by, "targets": targets,

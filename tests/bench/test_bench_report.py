@@ -58,3 +58,19 @@ def test_e2e_hands_refuses_an_unknown_graph(capsys) -> None:
     assert main(["--graphs", "igate,fast"]) == 2
     err = capsys.readouterr().err
     assert "--graphs expected a comma-separated subset of stock,igate_seq,igate" in err and "'igate,fast'" in err
+
+
+def test_the_emulator_child_can_run_under_sched_idle() -> None:
+    """``bench.e2e_hands --emulator-idle``: the child's policy is SCHED_IDLE (what its threads inherit)."""
+    import os
+    import subprocess
+    import sys
+
+    from bench._common import _sched_idle
+
+    out = subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"], preexec_fn=_sched_idle,
+                         capture_output=True, text=True, check=True).stdout
+    assert int(out) == os.SCHED_IDLE
+    plain = subprocess.run([sys.executable, "-c", "import os; print(os.sched_getscheduler(0))"],
+                           capture_output=True, text=True, check=True).stdout
+    assert int(plain) == os.SCHED_OTHER
