@@ -73,7 +73,7 @@ class _Pose:
         pass
 
 
-def _run(pointing_up, *, people, hands_of, score_of, n=60, rows_at=None, score_at=None, pose=None, steps=None):
+def _run(pointing_up, *, people, hands_of, score_of, n=60, score_at=None, pose=None, steps=None):
     """people(k) -> [(centre, is_operator)], hands_of(k) -> [wrist px]; embeds scored every 4th frame.
 
     ``score_at(k, is_op)`` (default ``score_of(is_op)``): the score of the crop of frame k;
