@@ -206,8 +206,15 @@ def test_overlay_window_opens_at_the_stream_size_or_the_largest_that_fits(tmp_pa
         try:
             if geom == expected:
                 import time
-                time.sleep(1.0)  # let a few frames paint (real X server)
-                shot = _screenshot(display, screen, tmp_path / "shot.npy")
+                # A real X server paints when the child gets the CPU: poll the screen until the
+                # window shows the frame, up to 30 s (beside a loaded CPU one fixed 1 s wait showed a
+                # black window; the paint cannot be driven by a manual clock).
+                deadline = time.monotonic() + 30.0
+                while True:
+                    shot = _screenshot(display, screen, tmp_path / "shot.npy")
+                    if shot[: expected[1], : expected[0]].std() > 20 or time.monotonic() > deadline:
+                        break
+                    time.sleep(0.25)
                 alive = child.poll() is None  # still showing: it did not crash while we looked
         finally:
             child.terminate()
