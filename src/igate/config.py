@@ -494,6 +494,17 @@ class BindingConfig:
     # operator's unambiguous hands unchanged (one candidate: no rival); all her hands bound,
     # (1,2] fw on A 36.0 -> 23.2% (two candidates now need both looks to agree); Pose calls +10%.
     rivals_block_outside_cell: bool = _f(True, bool, "another candidate whose cell does not hold the hand's wrist is ruled out only if her whole-region Pose also puts no wrist at the hand")
+    # Session 9: a find of the hidden-face pass whose six keypoints do not look like a face (issue
+    # 17's test, the perception.face_* constants) is no face.  That pass finds "faces" in raised
+    # hands (google_sample_woman_hands.jpg) and refuses the operator's own far, unambiguous hands
+    # (``unseen_face_in_reach``: 21 of B's 250 in (4.5, 7] fw).  igate eval binding, A / B / C / D:
+    # bystander hands bound 0 / 5 / 3 / 1 unchanged; unambiguous operator hands bound +0 / +2 / +4 /
+    # +3 (most of the hands it frees fall to ``pose_no_match`` next: her crossed forearms); Pose
+    # calls on B 1857 -> 1867.  C 452, the hand session 7b's on-hand rule leaked (a real face behind
+    # a hand), is still refused (``unseen_face_in_reach``).  ``recheck_face_geometry_all``: the plain
+    # 3 fw re-check's finds too (measured, off: docs/binding.md "Session 9").
+    recheck_face_geometry: bool = _f(True, bool, "re-check finds (hidden-face pass) whose keypoints do not look like a face are no face")
+    recheck_face_geometry_all: bool = _f(False, bool, "with recheck_face_geometry: the plain close-up re-check's finds too, not only the hidden pass's")
     # One of the 9: the owner's face was kept out of the candidates by the side test alone (a
     # 'Left' hand 1.3 fw right of its face).  Making every face whose envelope holds the wrist
     # without the side test a rival Pose must rule out closes it (with both rules: B 5 -> 4, C 3) but drops

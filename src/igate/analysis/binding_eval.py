@@ -130,7 +130,7 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
     ``hidden_detector``: the re-check's detector for faces hidden beside a candidate's
     (:func:`igate.perception.pose.hidden_face_detector`); None: that pass is skipped.
     """
-    from igate.perception.pose import faces_near  # noqa: PLC0415
+    from igate.perception.pose import faces_near, recheck_geometry  # noqa: PLC0415
     from igate.perception.types import Frame  # noqa: PLC0415
 
     frame = Frame(seq=0, image_bgr=comp.image_bgr, t_rx=0.0, t_decoded=0.0, decode_ms=0.0)
@@ -148,7 +148,8 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
         # the flight's own evidence passes (Pose, re-check, bind, whole-region Pose, bind)
         got = gather_evidence(comp.image_bgr, hand_refs, face_refs, cfg=cfg.binding, probe=pose_probe,
                               recheck=lambda img, fr: faces_near(face_detector, img, fr, cfg.binding, tracked=face_refs,
-                                                                 hidden_detector=hidden_detector),
+                                                                 hidden_detector=hidden_detector,
+                                                                 geometry=recheck_geometry(cfg)),
                               pose_faces=res.pose_needed, recheck_faces=res.recheck_needed, timings=timings)
         res, pose_calls = got.result, got.pose_calls
         bind_ms += got.bind_ms

@@ -24,7 +24,8 @@ from igate.binding import HIDDEN_FACE_FIRST_ID, FaceRef, PoseEvidence, in_cell, 
 from igate.config import BindingConfig
 from igate.perception._mp import PerceptionError, image_rgb, solutions
 
-__all__ = ["PoseProbe", "cell_mask", "evidence_from_landmarks", "faces_near", "hidden_face_detector", "pose_region_px"]
+__all__ = ["PoseProbe", "cell_mask", "evidence_from_landmarks", "faces_near", "hidden_face_detector", "pose_region_px",
+           "recheck_geometry"]
 
 # MediaPipe Pose landmark indices
 NOSE, LEFT_SHOULDER, RIGHT_SHOULDER, LEFT_ELBOW, RIGHT_ELBOW, LEFT_WRIST, RIGHT_WRIST = 0, 11, 12, 13, 14, 15, 16
@@ -147,8 +148,10 @@ class PoseProbe:
 
 
 def _detect_square(face_detector: Any, img: np.ndarray, face: FaceRef, half_fw: float, *, first_id: int,
-                   grey: Iterable[FaceRef] = ()) -> list[FaceRef]:
-    """Faces on the square of ``2 * half_fw`` face widths around ``face`` (``grey`` faces greyed first)."""
+                   grey: Iterable[FaceRef] = (), geometry: Any | None = None) -> list[FaceRef]:
+    """Faces on the square of ``2 * half_fw`` face widths around ``face`` (``grey`` faces greyed
+    first); with ``geometry`` (:class:`igate.perception.face_filter.FaceFilterParams`) only finds
+    whose six keypoints look like a face."""
     from igate.perception.types import Frame  # noqa: PLC0415
 
     h, w = img.shape[:2]
@@ -167,6 +170,10 @@ def _detect_square(face_detector: Any, img: np.ndarray, face: FaceRef, half_fw: 
             gx1, gy1 = max(0, int(o.centre_px[0] + g) - x0), max(0, int(o.centre_px[1] + g) - y0)
             crop[gy0:gy1, gx0:gx1] = 128
     dets = face_detector.detect(Frame(seq=0, image_bgr=crop, t_rx=0.0, t_decoded=0.0, decode_ms=0.0))
+    if geometry is not None:
+        from igate.perception.face_filter import plausible_face_geometry  # noqa: PLC0415
+
+        dets = [d for d in dets if plausible_face_geometry(d, geometry)]
     out = []
     for i, d in enumerate(dets):
         bx, by, bw, bh = d.box_px
@@ -175,7 +182,8 @@ def _detect_square(face_detector: Any, img: np.ndarray, face: FaceRef, half_fw: 
 
 
 def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: BindingConfig, *,
-               tracked: Iterable[FaceRef] = (), hidden_detector: Any | None = None) -> list[FaceRef]:
+               tracked: Iterable[FaceRef] = (), hidden_detector: Any | None = None,
+               geometry: Any | None = None) -> list[FaceRef]:
     """Faces on the square of ``2 * binding.face_recheck_fw`` face widths around ``face``, and
     faces hidden beside it.
 
@@ -186,20 +194,24 @@ def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Bi
     greyed out, on squares of ``2 * face_recheck_hidden_fw`` and ``2 *
     face_recheck_hidden_confirm_fw``; it counts when found on both (centres within 0.25 of its
     width) at least ``face_recheck_hidden_min_fw`` from every tracked face (config.binding says
-    why).  Frame pixels, negative track ids (they belong to no track).
+    why).  Frame pixels, negative track ids (they belong to no track).  ``geometry``
+    (:func:`recheck_geometry`): finds whose keypoints do not look like a face are no face.
     """
     bc = require_binding_section(cfg)
     img = np.asarray(image_bgr)
-    out = _detect_square(face_detector, img, face, bc.face_recheck_fw, first_id=-1)
+    out = _detect_square(face_detector, img, face, bc.face_recheck_fw, first_id=-1,
+                         geometry=geometry if bc.recheck_face_geometry_all else None)
     if hidden_detector is None or not bc.face_recheck_hidden_fw > 0:
         return out
     known = list(tracked) or [face]
     if all(k.track_id != face.track_id for k in known):
         known.append(face)
-    a = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_fw, first_id=HIDDEN_FACE_FIRST_ID, grey=known)
+    a = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_fw, first_id=HIDDEN_FACE_FIRST_ID, grey=known,
+                       geometry=geometry)
     if not a:
         return out
-    b = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_confirm_fw, first_id=-201, grey=known)
+    b = _detect_square(hidden_detector, img, face, bc.face_recheck_hidden_confirm_fw, first_id=-201, grey=known,
+                       geometry=geometry)
     for u in a:
         again = any(math.hypot(u.centre_px[0] - v.centre_px[0], u.centre_px[1] - v.centre_px[1]) <= 0.25 * u.width_px
                     for v in b)
@@ -208,6 +220,15 @@ def faces_near(face_detector: Any, image_bgr: np.ndarray, face: FaceRef, cfg: Bi
         if again and far:
             out.append(u)
     return out
+
+
+def recheck_geometry(cfg: Any) -> Any | None:
+    """The face-geometry test the re-check applies to its finds (``binding.recheck_face_geometry``):
+    issue 17's keypoint test (:func:`igate.perception.face_filter.plausible_face_geometry`) with
+    the config's perception constants; None when off.  ``cfg`` is the whole config."""
+    from igate.perception.face_filter import FaceFilterParams  # noqa: PLC0415
+
+    return FaceFilterParams.from_config(cfg.perception) if cfg.binding.recheck_face_geometry else None
 
 
 def hidden_face_detector() -> Any:

@@ -151,13 +151,14 @@ class BodyEvidenceWorker:
                     g.close()
 
     def _answer(self, job: BodyJob, pose: Any, fd: Any, hfd: Any = None) -> BodyResult:
-        from igate.perception.pose import faces_near  # noqa: PLC0415
+        from igate.perception.pose import faces_near, recheck_geometry  # noqa: PLC0415
 
         faces = list(job.faces)
         recheck = None
         if fd is not None:
             def recheck(img: np.ndarray, f: FaceRef) -> list[FaceRef]:
-                return faces_near(fd, img, f, self.cfg.binding, tracked=faces, hidden_detector=hfd)
+                return faces_near(fd, img, f, self.cfg.binding, tracked=faces, hidden_detector=hfd,
+                                  geometry=recheck_geometry(self.cfg))
         # the job's own frame only: no temporal rule here (the loop applies it to the result)
         got = gather_evidence(job.image_bgr, job.hands, faces, cfg=self.cfg.binding, probe=pose, recheck=recheck,
                               pose_faces=job.pose_faces, recheck_faces=job.recheck_faces, previous={})

@@ -294,7 +294,7 @@ class TrackProvenance:
             return self._recheck
         if self._face_detector is None:
             return None
-        from igate.perception.pose import faces_near
+        from igate.perception.pose import faces_near, recheck_geometry
 
         det = self._face_detector
         if self._hidden_detector is None and self.cfg.binding.face_recheck_hidden_fw > 0:
@@ -302,7 +302,9 @@ class TrackProvenance:
 
             self._hidden_detector = hidden_face_detector()
         hid = self._hidden_detector
-        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg.binding, tracked=faces, hidden_detector=hid)
+        geo = recheck_geometry(self.cfg)
+        return lambda image_bgr, face: faces_near(det, image_bgr, face, self.cfg.binding, tracked=faces, hidden_detector=hid,
+                                                  geometry=geo)
 
     def _pose_probe(self) -> Any | None:
         if self._pose is None and self._pose_factory is not None and self.cfg.binding.pose_enabled:
