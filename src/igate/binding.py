@@ -93,7 +93,10 @@ track (centre c, width f):
    binding, 0.8 fw apart, bound the hidden person's hand to her): every tracked face greyed
    out, MediaPipe's short-range model on two squares around the candidate
    (``face_recheck_hidden_fw``; :func:`igate.perception.pose.faces_near`).  That pass also
-   finds "faces" in raised hands (one photo's, refusing her own hands up to 7 fw away on set B);
+   finds "faces" in raised hands (one photo's, refusing her own hands up to 7 fw away on set B):
+   a find whose six keypoints do not look like a face (issue 17's test,
+   :func:`igate.perception.face_filter.plausible_face_geometry`) is no face
+   (``recheck_face_geometry``, on since session 9; :func:`igate.perception.pose.faces_near`).  And
    ``unseen_face_not_on_hand`` (measured, **off**) ignores a find whose centre lies inside the
    landmark box of a hand of the frame (issue 17's face-on-hand rule; the hidden pass's finds only
    with ``unseen_face_on_hand_hidden_only``): it wins back 5-11 of the operator's own hands
