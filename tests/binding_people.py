@@ -7,6 +7,8 @@ from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
+import pytest
+
 from igate.config import Config
 
 
@@ -45,3 +47,16 @@ def composite_binder(people_and_dets: tuple, spec: Any, cfg: Config, *, fields: 
         return r["faces_found"], [tuple(h[f] for f in fields) for h in r["hands"]]
 
     return bind
+
+
+def people_fixture(*photos: tuple[str, ...], cfg: Config | None = None):
+    """A module-scoped fixture: :func:`people_and_detectors` of these shared-data photos (each a
+    path under ``../shared/data`` as parts)."""
+    from shared_testdata import data_path
+
+    @pytest.fixture(scope="module")
+    def real():
+        with people_and_detectors([data_path(*p) for p in photos], cfg or Config()) as got:
+            yield got
+
+    return real

@@ -12,9 +12,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import pytest
-from binding_people import composite_binder, people_and_detectors
-from shared_testdata import MEDIAPIPE_WARNINGS, data_path
+from binding_people import composite_binder, people_fixture
+from shared_testdata import MEDIAPIPE_WARNINGS
 from test_binding import face, hand
 
 from igate.binding import PoseEvidence, bind_hands
@@ -68,12 +67,8 @@ def test_a_short_forearm_still_blocks_its_person() -> None:
 # --------------------------------------------------------------------------- a real composite
 
 
-@pytest.fixture(scope="module")
-def real():
-    photos = [data_path("images", "mediapipe_samples", "pose_landmarker_test_image.jpg"),
-              data_path("images", "hagrid_sample", "call", "1d65a858-623a-4984-9420-958c7e870c3e.jpg")]
-    with people_and_detectors(photos, CFG) as got:
-        yield got
+real = people_fixture(("images", "mediapipe_samples", "pose_landmarker_test_image.jpg"),
+                      ("images", "hagrid_sample", "call", "1d65a858-623a-4984-9420-958c7e870c3e.jpg"), cfg=CFG)
 
 
 def test_composite_b907_the_bent_arm_to_the_hidden_persons_hand_is_refused_with_the_rule_on(real) -> None:

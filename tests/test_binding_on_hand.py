@@ -13,9 +13,8 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import pytest
-from binding_people import composite_binder, people_and_detectors
-from shared_testdata import MEDIAPIPE_WARNINGS, data_path
+from binding_people import composite_binder, people_fixture
+from shared_testdata import MEDIAPIPE_WARNINGS
 from test_binding import face, hand, pose_at
 
 from igate.binding import HIDDEN_FACE_FIRST_ID, FaceRef, HandRef, bind_hands
@@ -79,12 +78,8 @@ def test_hidden_only_keeps_the_plain_recheck_finds() -> None:
 # --------------------------------------------------------------------------- a real composite
 
 
-@pytest.fixture(scope="module")
-def real():
-    photos = [data_path("images", "google_samples", "google_sample_woman_hands.jpg"),
-              data_path("images", "hagrid_sample", "call", "044768ad-1709-44ba-b041-c2f8cbe4c166.jpg")]
-    with people_and_detectors(photos, CFG) as got:
-        yield got
+real = people_fixture(("images", "google_samples", "google_sample_woman_hands.jpg"),
+                      ("images", "hagrid_sample", "call", "044768ad-1709-44ba-b041-c2f8cbe4c166.jpg"), cfg=CFG)
 
 
 def test_composite_b689_her_own_hand_refused_for_a_face_in_her_hands_is_bound_with_the_rule_on(real) -> None:

@@ -14,9 +14,8 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
-import pytest
-from binding_people import composite_binder, people_and_detectors
-from shared_testdata import MEDIAPIPE_WARNINGS, data_path
+from binding_people import composite_binder, people_fixture
+from shared_testdata import MEDIAPIPE_WARNINGS
 
 from igate.binding import FaceRef
 from igate.config import Config
@@ -78,12 +77,8 @@ def test_a_hidden_find_that_is_no_face_by_its_keypoints_is_dropped() -> None:
         assert len(faces_near(det, img, her, OFF, tracked=far + [her], hidden_detector=det)) == 2
 
 
-@pytest.fixture(scope="module")
-def real():
-    photos = [data_path("images", "google_samples", "google_sample_woman_hands.jpg"),
-              data_path("images", "hagrid_sample", "call", "1d65a858-623a-4984-9420-958c7e870c3e.jpg")]
-    with people_and_detectors(photos, CFG) as got:
-        yield got
+real = people_fixture(("images", "google_samples", "google_sample_woman_hands.jpg"),
+                      ("images", "hagrid_sample", "call", "1d65a858-623a-4984-9420-958c7e870c3e.jpg"), cfg=CFG)
 
 
 def test_composite_d266_her_own_hand_refused_for_a_face_in_her_hands_is_bound(real) -> None:
