@@ -146,10 +146,10 @@ def bind_composite(comp: Composite, *, face_detector: Any, hand_detector: Any, p
     pose_calls = 0
     if res.pose_needed and pose_probe is not None and cfg.binding.pose_enabled:
         # the flight's own evidence passes (Pose, re-check, bind, whole-region Pose, bind)
+        geo = recheck_geometry(cfg)
         got = gather_evidence(comp.image_bgr, hand_refs, face_refs, cfg=cfg.binding, probe=pose_probe,
                               recheck=lambda img, fr: faces_near(face_detector, img, fr, cfg.binding, tracked=face_refs,
-                                                                 hidden_detector=hidden_detector,
-                                                                 geometry=recheck_geometry(cfg)),
+                                                                 hidden_detector=hidden_detector, geometry=geo),
                               pose_faces=res.pose_needed, recheck_faces=res.recheck_needed, timings=timings)
         res, pose_calls = got.result, got.pose_calls
         bind_ms += got.bind_ms

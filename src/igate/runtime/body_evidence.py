@@ -156,9 +156,10 @@ class BodyEvidenceWorker:
         faces = list(job.faces)
         recheck = None
         if fd is not None:
+            geo = recheck_geometry(self.cfg)
+
             def recheck(img: np.ndarray, f: FaceRef) -> list[FaceRef]:
-                return faces_near(fd, img, f, self.cfg.binding, tracked=faces, hidden_detector=hfd,
-                                  geometry=recheck_geometry(self.cfg))
+                return faces_near(fd, img, f, self.cfg.binding, tracked=faces, hidden_detector=hfd, geometry=geo)
         # the job's own frame only: no temporal rule here (the loop applies it to the result)
         got = gather_evidence(job.image_bgr, job.hands, faces, cfg=self.cfg.binding, probe=pose, recheck=recheck,
                               pose_faces=job.pose_faces, recheck_faces=job.recheck_faces, previous={})
